@@ -1,0 +1,13 @@
+//! The GPU side: a headless wgpu device (no window or surface), the WGSL sources in
+//! `shaders/`, their Pod mirrors, and the kernels. Nothing here is needed to fit on the
+//! CPU; everything here is checked against the CPU in the tests.
+
+mod context;
+mod error;
+pub mod layout;
+pub mod shaders;
+mod transform;
+
+pub use context::{AdapterChoice, GpuContext, GpuOptions};
+pub use error::GpuError;
+pub use transform::transform_points;

@@ -1,0 +1,8 @@
+//! Every WGSL source of the crate, embedded at compile time from `shaders/`.
+
+/// `transform_points.wgsl`: a similarity transform of a point list (bring-up kernel).
+pub const TRANSFORM_POINTS: &str = include_str!("../../shaders/transform_points.wgsl");
+
+/// All embedded shaders as (file name, source), for validation and for checking that
+/// no file in `shaders/` is left unused.
+pub const ALL: &[(&str, &str)] = &[("transform_points.wgsl", TRANSFORM_POINTS)];

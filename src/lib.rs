@@ -1,0 +1,15 @@
+//! facemorph: fits a rigged prototype head onto any target head automatically, so that
+//! facial animation made for the prototype works on the target.
+//!
+//! It implements Bui, Poel, Heylen and Nijholt, *Automatic face morphing for
+//! transferring facial animation*: RBF networks morph the prototype onto the target
+//! from pairs of feature points, a genetic algorithm finds the feature points that
+//! cannot be detected, and the prototype's muscles are carried to the morphed face.
+//!
+//! Modules by concept, dependencies pointing one way: [`mesh`] → [`rig`]; [`gpu`] beside
+//! them; [`cli`] on top.
+
+pub mod cli;
+pub mod gpu;
+pub mod mesh;
+pub mod rig;

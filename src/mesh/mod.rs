@@ -1,0 +1,16 @@
+//! Triangle meshes: the data type, OBJ input and output, topology, ray casting and the
+//! head frame every face is brought into (DESIGN §3 "Frame", §5).
+
+mod error;
+mod frame;
+mod obj;
+mod raycast;
+mod topology;
+mod trimesh;
+
+pub use error::MeshError;
+pub use frame::{Axis, AxisConvention, HeadFrame, REFERENCE_HEIGHT, Similarity};
+pub use obj::{LoadOptions, LoadReport, load_obj, parse_obj, write_obj, write_obj_to};
+pub use raycast::{RayHit, cast_ray};
+pub use topology::MeshTopology;
+pub use trimesh::{Aabb, TriMesh};

@@ -1,0 +1,300 @@
+//! OBJ input (through tobj) and output.
+//!
+//! tobj numbers vertices in order of first use per object, which would change a
+//! prototype's identity. So the file's own `v` list is read first, in file order, and
+//! every vertex tobj returns is mapped back to it by its exact coordinates. Vertices the
+//! file repeats (exporters split vertices along UV or normal seams) are welded to the
+//! first copy; the order of the remaining vertices is the file's order.
+
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use glam::DVec3;
+
+use super::{MeshError, TriMesh};
+
+/// How to read an OBJ file.
+#[derive(Debug, Clone)]
+pub struct LoadOptions {
+    /// Weld vertices with bit-identical coordinates into the first of them (default on).
+    /// Off keeps every `v` line as a vertex (indices stay the file's own); faces then
+    /// use the first copy and the later copies are unreferenced.
+    pub weld: bool,
+}
+
+impl Default for LoadOptions {
+    fn default() -> Self {
+        LoadOptions { weld: true }
+    }
+}
+
+/// What loading did to the file's data, for `inspect` and for logs.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LoadReport {
+    /// `v` lines in the file.
+    pub file_vertices: usize,
+    /// Vertices dropped because an earlier vertex had the same coordinates.
+    pub welded_vertices: usize,
+    /// Faces with more than three corners, split into triangles.
+    pub polygons_triangulated: usize,
+    /// Vertices that no triangle uses (kept, so indices stay as in the file).
+    pub unreferenced_vertices: usize,
+    /// Triangles of zero area (collinear corners); kept.
+    pub zero_area_triangles: usize,
+}
+
+/// Reads and checks an OBJ mesh.
+///
+/// # Errors
+/// A [`MeshError`] for a missing file, malformed text, an empty mesh, no triangles,
+/// non-finite coordinates, out-of-range indices, degenerate triangles, or non-manifold
+/// or inconsistently wound edges.
+pub fn load_obj(path: &Path, options: &LoadOptions) -> Result<(TriMesh, LoadReport), MeshError> {
+    let text = std::fs::read_to_string(path).map_err(|source| MeshError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse_obj(&text, path, options)
+}
+
+/// Parses OBJ text; `path` only names the source in errors.
+///
+/// # Errors
+/// As [`load_obj`].
+pub fn parse_obj(
+    text: &str,
+    path: &Path,
+    options: &LoadOptions,
+) -> Result<(TriMesh, LoadReport), MeshError> {
+    let scan = scan_file(text, path)?;
+    if scan.positions.is_empty() {
+        return Err(MeshError::Empty {
+            path: path.to_path_buf(),
+        });
+    }
+
+    // First file vertex at each coordinate triple, and its number in our list: with
+    // welding, later copies are dropped (file order kept); without, every `v` line
+    // stays a vertex so indices are the file's own, and faces use the first copy.
+    let key = |p: &DVec3| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()];
+    let mut first_index: HashMap<[u64; 3], u32> = HashMap::new();
+    let mut positions = Vec::with_capacity(scan.positions.len());
+    for (i, p) in scan.positions.iter().enumerate() {
+        if !p.is_finite() {
+            return Err(MeshError::NonFinite {
+                path: path.to_path_buf(),
+                vertex: i,
+                x: p.x,
+                y: p.y,
+                z: p.z,
+            });
+        }
+        let new = !first_index.contains_key(&key(p));
+        if new || !options.weld {
+            positions.push(*p);
+        }
+        if new {
+            first_index.insert(key(p), (positions.len() - 1) as u32);
+        }
+    }
+
+    let load = tobj::LoadOptions {
+        triangulate: true,
+        single_index: false,
+        ignore_points: true,
+        ignore_lines: true,
+        ..Default::default()
+    };
+    let mut reader = std::io::BufReader::new(text.as_bytes());
+    let (models, _materials) =
+        tobj::load_obj_buf(&mut reader, &load, |_| Err(tobj::LoadError::OpenFileFailed))
+            .map_err(|e| tobj_error(e, text, path, scan.positions.len()))?;
+
+    let mut triangles = Vec::new();
+    for model in &models {
+        let m = &model.mesh;
+        // Map tobj's per-object vertex numbering back to ours by exact coordinates.
+        let map: Vec<u32> = m
+            .positions
+            .chunks_exact(3)
+            .map(|c| {
+                let p = DVec3::new(c[0], c[1], c[2]);
+                first_index.get(&key(&p)).copied().ok_or_else(|| MeshError::Parse {
+                    path: path.to_path_buf(),
+                    line: None,
+                    message: format!("a face vertex at {p} matches no 'v' line"),
+                })
+            })
+            .collect::<Result<_, _>>()?;
+        for t in m.indices.chunks_exact(3) {
+            triangles.push([map[t[0] as usize], map[t[1] as usize], map[t[2] as usize]]);
+        }
+    }
+
+    let mesh = TriMesh::new(positions, triangles);
+    let welded = scan.positions.len() - mesh.positions.len();
+    if let Err(MeshError::DegenerateTriangle {
+        path,
+        triangle,
+        a,
+        b,
+        c,
+        ..
+    }) = mesh.check(path)
+    {
+        let hint = if welded > 0 {
+            format!(
+                "; {welded} repeated vertices were welded, so two corners may have had the same coordinates in the file"
+            )
+        } else {
+            String::new()
+        };
+        return Err(MeshError::DegenerateTriangle {
+            path,
+            triangle,
+            a,
+            b,
+            c,
+            hint,
+        });
+    }
+    mesh.check(path)?;
+
+    let used = mesh.referenced_vertices();
+    let report = LoadReport {
+        file_vertices: scan.positions.len(),
+        welded_vertices: welded,
+        polygons_triangulated: scan.polygons,
+        unreferenced_vertices: used.iter().filter(|u| !**u).count(),
+        zero_area_triangles: (0..mesh.triangle_count())
+            .filter(|&t| mesh.triangle_normal(t).length_squared() == 0.0)
+            .count(),
+    };
+    Ok((mesh, report))
+}
+
+struct FileScan {
+    positions: Vec<DVec3>,
+    polygons: usize,
+}
+
+/// Reads the `v` lines in file order (exactly as tobj parses them: an optional fourth
+/// value is a w that divides x, y, z; three more are a colour) and counts polygons.
+fn scan_file(text: &str, path: &Path) -> Result<FileScan, MeshError> {
+    let mut positions = Vec::new();
+    let mut polygons = 0;
+    for (n, line) in text.lines().enumerate() {
+        let mut words = line.split_whitespace();
+        match words.next() {
+            Some("v") => {
+                let vals: Vec<&str> = words.collect();
+                let num = |s: &str| {
+                    s.parse::<f64>().map_err(|_| MeshError::Parse {
+                        path: path.to_path_buf(),
+                        line: Some(n + 1),
+                        message: format!("'{s}' is not a number in vertex line '{line}'"),
+                    })
+                };
+                if vals.len() < 3 {
+                    return Err(MeshError::Parse {
+                        path: path.to_path_buf(),
+                        line: Some(n + 1),
+                        message: format!("a vertex needs three coordinates: '{line}'"),
+                    });
+                }
+                let mut p = DVec3::new(num(vals[0])?, num(vals[1])?, num(vals[2])?);
+                if vals.len() == 4 {
+                    p /= num(vals[3])?;
+                }
+                positions.push(p);
+            }
+            Some("f") if words.count() > 3 => polygons += 1,
+            _ => {}
+        }
+    }
+    Ok(FileScan {
+        positions,
+        polygons,
+    })
+}
+
+/// Turns a tobj error into one that names the line, finding the first face that
+/// refers past the vertex list when that is the problem.
+fn tobj_error(e: tobj::LoadError, text: &str, path: &Path, vertices: usize) -> MeshError {
+    if e == tobj::LoadError::FaceVertexOutOfBounds || e == tobj::LoadError::FaceParseError {
+        let mut seen_v = 0usize;
+        let mut face = 0usize;
+        for (n, line) in text.lines().enumerate() {
+            let mut words = line.split_whitespace();
+            match words.next() {
+                Some("v") => seen_v += 1,
+                Some("f") => {
+                    for w in words {
+                        let first = w.split('/').next().unwrap_or("");
+                        match first.parse::<i64>() {
+                            Ok(i) => {
+                                let resolved = if i < 0 { seen_v as i64 + i } else { i - 1 };
+                                if i == 0 || resolved < 0 || resolved as usize >= vertices {
+                                    return MeshError::IndexOutOfRange {
+                                        path: path.to_path_buf(),
+                                        triangle: face,
+                                        index: i.unsigned_abs(),
+                                        vertices,
+                                    };
+                                }
+                            }
+                            Err(_) => {
+                                return MeshError::Parse {
+                                    path: path.to_path_buf(),
+                                    line: Some(n + 1),
+                                    message: format!("bad face index '{w}' in '{line}'"),
+                                };
+                            }
+                        }
+                    }
+                    face += 1;
+                }
+                _ => {}
+            }
+        }
+    }
+    MeshError::Parse {
+        path: path.to_path_buf(),
+        line: None,
+        message: e.to_string(),
+    }
+}
+
+/// Writes `mesh` as OBJ, with `header` lines as comments. Coordinates are written in
+/// Rust's shortest round-trip form, so reading the file back gives the same bits.
+///
+/// # Errors
+/// [`MeshError::Write`] when the file cannot be created or written.
+pub fn write_obj(path: &Path, mesh: &TriMesh, header: &[&str]) -> Result<(), MeshError> {
+    let err = |source| MeshError::Write {
+        path: PathBuf::from(path),
+        source,
+    };
+    let file = std::fs::File::create(path).map_err(err)?;
+    let mut w = std::io::BufWriter::new(file);
+    write_obj_to(&mut w, mesh, header).map_err(err)?;
+    w.flush().map_err(err)
+}
+
+/// Writes `mesh` as OBJ text to any writer.
+///
+/// # Errors
+/// The writer's I/O error.
+pub fn write_obj_to(w: &mut impl Write, mesh: &TriMesh, header: &[&str]) -> std::io::Result<()> {
+    for h in header {
+        writeln!(w, "# {h}")?;
+    }
+    for p in &mesh.positions {
+        writeln!(w, "v {} {} {}", p.x, p.y, p.z)?;
+    }
+    for t in &mesh.triangles {
+        writeln!(w, "f {} {} {}", t[0] + 1, t[1] + 1, t[2] + 1)?;
+    }
+    Ok(())
+}

@@ -1,0 +1,151 @@
+//! Meshes the built-in head's distance field as a radial graph about a centre inside
+//! the head: every vertex is the outermost surface point in its direction (θ azimuth
+//! from +Z towards +X, φ polar angle from +Y). A radial graph cannot intersect itself,
+//! and the grid gives exact mirror symmetry and a known place for every landmark.
+//!
+//! The grid: a pole at the top of the head, rings of `columns` vertices (denser at the
+//! front), rows denser over the face, a slit along one row between the lips (the
+//! two lips get separate vertices, a fraction of a millimetre apart, so the jaw can
+//! open later) and an open ring where the neck is cut.
+
+use glam::DVec3;
+
+use super::shape::head_sdf;
+
+/// Parameters of the radial grid. `Default` gives the built-in head (about 5.4k
+/// triangles).
+#[derive(Debug, Clone)]
+pub struct GridParams {
+    /// Vertices per ring; even, so the grid is mirror-symmetric about x = 0.
+    pub columns: usize,
+    /// Rings from just below the pole down to the under-chin (θ-independent φ).
+    pub head_rows: usize,
+    /// Rings from the under-chin down to the neck cut.
+    pub neck_rows: usize,
+    /// The centre rays start from, inside the head (cm).
+    pub center: DVec3,
+    /// Height of the neck cut (cm).
+    pub neck_cut_y: f64,
+    /// Polar angle of the last head ring (radians).
+    pub phi_low: f64,
+    /// Ratio of column spacing at the back to that at the front, via a sine warp.
+    pub front_density: f64,
+}
+
+impl Default for GridParams {
+    fn default() -> Self {
+        GridParams {
+            columns: 72,
+            head_rows: 34,
+            neck_rows: 4,
+            center: DVec3::new(0.0, -2.0, 1.5),
+            neck_cut_y: -18.5,
+            phi_low: 150f64.to_radians(),
+            front_density: 0.6,
+        }
+    }
+}
+
+/// Where the grid puts a node before it is turned into a position.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Node {
+    pub theta: f64,
+    pub phi: f64,
+}
+
+/// Unit direction of (θ, φ).
+pub fn direction(theta: f64, phi: f64) -> DVec3 {
+    DVec3::new(phi.sin() * theta.sin(), phi.cos(), phi.sin() * theta.cos())
+}
+
+/// (θ, φ) of the direction from `center` to `p`; θ in (−π, π].
+pub fn angles_of(center: DVec3, p: DVec3) -> Node {
+    let d = (p - center).normalize();
+    Node {
+        theta: d.x.atan2(d.z),
+        phi: d.y.clamp(-1.0, 1.0).acos(),
+    }
+}
+
+/// The outermost point where the ray from `center` in direction `d` leaves the head,
+/// or `None` when it never leaves within 30 cm (straight down the open neck).
+pub fn cast_to_surface(center: DVec3, d: DVec3) -> Option<DVec3> {
+    const STEP: f64 = 0.04;
+    const MAX: f64 = 30.0;
+    let f = |r: f64| head_sdf(center + r * d);
+    let mut last_exit = None;
+    let mut prev = f(0.0);
+    let mut r = 0.0;
+    while r < MAX {
+        let next_r = r + STEP;
+        let cur = f(next_r);
+        if prev < 0.0 && cur >= 0.0 {
+            last_exit = Some((r, next_r));
+        }
+        prev = cur;
+        r = next_r;
+    }
+    if prev < 0.0 {
+        return None;
+    }
+    let (mut lo, mut hi) = last_exit?;
+    for _ in 0..50 {
+        let mid = 0.5 * (lo + hi);
+        if f(mid) < 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    Some(center + 0.5 * (lo + hi) * d)
+}
+
+/// Column azimuths: θ_c for c in 0..n, θ_0 = 0 (front midline), θ_{n/2} = π, and
+/// θ_{n−c} = −θ_c, spaced `(1−β)` : `(1+β)` front to back.
+pub fn column_angles(n: usize, beta: f64) -> Vec<f64> {
+    (0..n)
+        .map(|c| {
+            let u = c as f64 / n as f64;
+            let t = 2.0 * std::f64::consts::PI * u - beta * (2.0 * std::f64::consts::PI * u).sin();
+            if t > std::f64::consts::PI {
+                t - 2.0 * std::f64::consts::PI
+            } else {
+                t
+            }
+        })
+        .collect()
+}
+
+/// `count` values in (a, b] spaced inversely to `density`: values a + …, ending at b.
+pub fn warp(count: usize, a: f64, b: f64, density: impl Fn(f64) -> f64) -> Vec<f64> {
+    const SAMPLES: usize = 4000;
+    let mut cdf = vec![0.0; SAMPLES + 1];
+    for i in 0..SAMPLES {
+        let x = a + (b - a) * (i as f64 + 0.5) / SAMPLES as f64;
+        cdf[i + 1] = cdf[i] + density(x);
+    }
+    let total = cdf[SAMPLES];
+    (1..=count)
+        .map(|k| {
+            let target = total * k as f64 / count as f64;
+            let i = cdf.partition_point(|&c| c < target).clamp(1, SAMPLES);
+            let frac = (target - cdf[i - 1]) / (cdf[i] - cdf[i - 1]);
+            a + (b - a) * ((i - 1) as f64 + frac) / SAMPLES as f64
+        })
+        .collect()
+}
+
+/// Polar angle at which the neck surface reaches `cut_y` in azimuth θ.
+pub fn neck_cut_phi(center: DVec3, theta: f64, phi_low: f64, cut_y: f64) -> f64 {
+    let y_at = |phi: f64| cast_to_surface(center, direction(theta, phi)).map_or(f64::NEG_INFINITY, |p| p.y);
+    let (mut lo, mut hi) = (phi_low, std::f64::consts::PI - 1e-3);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if y_at(mid) > cut_y {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
+}
