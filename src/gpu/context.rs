@@ -64,7 +64,9 @@ pub struct GpuContext {
 
 impl std::fmt::Debug for GpuContext {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("GpuContext").field("adapter", &self.describe()).finish()
+        f.debug_struct("GpuContext")
+            .field("adapter", &self.describe())
+            .finish()
     }
 }
 
@@ -100,7 +102,9 @@ impl GpuContext {
             AdapterChoice::NameContains(part) => adapters
                 .into_iter()
                 .find(|a| a.get_info().name.to_ascii_lowercase().contains(part))
-                .ok_or_else(|| GpuError::NoAdapter(format!("none is named like '{part}'; found: {names:?}")))?,
+                .ok_or_else(|| {
+                    GpuError::NoAdapter(format!("none is named like '{part}'; found: {names:?}"))
+                })?,
             _ => adapters
                 .into_iter()
                 .min_by_key(rank)
@@ -137,12 +141,15 @@ impl GpuContext {
     /// One line naming the adapter: name, type, backend and driver.
     pub fn describe(&self) -> String {
         let i = &self.info;
-        format!("{} ({:?}, {:?}, driver {} {})", i.name, i.device_type, i.backend, i.driver, i.driver_info)
+        format!(
+            "{} ({:?}, {:?}, driver {} {})",
+            i.name, i.device_type, i.backend, i.driver, i.driver_info
+        )
     }
 
     /// Largest storage buffer one binding may hold, bytes.
     pub fn max_storage_binding(&self) -> u64 {
-        self.device.limits().max_storage_buffer_binding_size as u64
+        self.device.limits().max_storage_buffer_binding_size
     }
 
     /// Runs `f` inside a validation error scope and turns a captured error into
@@ -150,7 +157,11 @@ impl GpuContext {
     ///
     /// # Errors
     /// The validation error, if any, or the one `f` returns.
-    pub fn validated<T>(&self, context: &str, f: impl FnOnce() -> Result<T, GpuError>) -> Result<T, GpuError> {
+    pub fn validated<T>(
+        &self,
+        context: &str,
+        f: impl FnOnce() -> Result<T, GpuError>,
+    ) -> Result<T, GpuError> {
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let out = f();
         if let Some(e) = pollster::block_on(scope.pop()) {
@@ -188,16 +199,23 @@ impl GpuContext {
     ///
     /// # Errors
     /// As [`GpuContext::wait`], and [`GpuError::Readback`] when mapping fails.
-    pub fn read_back(&self, source: &wgpu::Buffer, size: u64, context: &str) -> Result<Vec<u8>, GpuError> {
+    pub fn read_back(
+        &self,
+        source: &wgpu::Buffer,
+        size: u64,
+        context: &str,
+    ) -> Result<Vec<u8>, GpuError> {
         let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("facemorph readback"),
             size,
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
-            label: Some("facemorph readback copy"),
-        });
+        let mut enc = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("facemorph readback copy"),
+            });
         enc.copy_buffer_to_buffer(source, 0, &staging, 0, size);
         let idx = self.queue.submit([enc.finish()]);
         let result = Arc::new(Mutex::new(None));

@@ -5,7 +5,9 @@
 pub enum GpuError {
     /// No Vulkan, Metal or DX12 adapter: install a driver (on Debian, lavapipe comes in
     /// `mesa-vulkan-drivers`) or use the CPU backend.
-    #[error("no GPU adapter found ({0}); install a Vulkan driver (Debian: apt-get install mesa-vulkan-drivers) or use the CPU backend")]
+    #[error(
+        "no GPU adapter found ({0}); install a Vulkan driver (Debian: apt-get install mesa-vulkan-drivers) or use the CPU backend"
+    )]
     NoAdapter(String),
     /// The adapter refused to open a device.
     #[error("the adapter {adapter} could not open a device: {message}")]
@@ -14,8 +16,14 @@ pub enum GpuError {
     #[error("GPU validation error in {context}: {message}")]
     Validation { context: String, message: String },
     /// A buffer larger than the adapter allows in one binding.
-    #[error("{what} needs {requested} bytes in one storage binding, but the adapter allows {limit}")]
-    TooLarge { what: String, requested: u64, limit: u64 },
+    #[error(
+        "{what} needs {requested} bytes in one storage binding, but the adapter allows {limit}"
+    )]
+    TooLarge {
+        what: String,
+        requested: u64,
+        limit: u64,
+    },
     /// The device was lost (driver reset, out of memory, or a hung kernel).
     #[error("the GPU device was lost: {0}")]
     DeviceLost(String),

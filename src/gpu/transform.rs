@@ -11,7 +11,11 @@ use crate::mesh::Similarity;
 /// # Errors
 /// [`GpuError::TooLarge`] when the points exceed one storage binding, and the errors of
 /// [`GpuContext::validated`] and [`GpuContext::read_back`].
-pub fn transform_points(ctx: &GpuContext, points: &[[f32; 3]], s: &Similarity) -> Result<Vec<[f32; 3]>, GpuError> {
+pub fn transform_points(
+    ctx: &GpuContext,
+    points: &[[f32; 3]],
+    s: &Similarity,
+) -> Result<Vec<[f32; 3]>, GpuError> {
     if points.is_empty() {
         return Ok(Vec::new());
     }
@@ -24,7 +28,10 @@ pub fn transform_points(ctx: &GpuContext, points: &[[f32; 3]], s: &Similarity) -
         });
     }
     let dev = &ctx.device;
-    let padded: Vec<PaddedPoint> = points.iter().map(|&xyz| PaddedPoint { xyz, pad: 0.0 }).collect();
+    let padded: Vec<PaddedPoint> = points
+        .iter()
+        .map(|&xyz| PaddedPoint { xyz, pad: 0.0 })
+        .collect();
     ctx.validated("transform_points", || {
         let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("transform_points.wgsl"),
@@ -59,11 +66,13 @@ pub fn transform_points(ctx: &GpuContext, points: &[[f32; 3]], s: &Similarity) -
         });
         let pipeline = dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
             label: Some("transform_points"),
-            layout: Some(&dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some("transform_points pipeline layout"),
-                bind_group_layouts: &[Some(&layout)],
-                immediate_size: 0,
-            })),
+            layout: Some(
+                &dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                    label: Some("transform_points pipeline layout"),
+                    bind_group_layouts: &[Some(&layout)],
+                    immediate_size: 0,
+                }),
+            ),
             module: &module,
             entry_point: Some("main"),
             compilation_options: Default::default(),
@@ -76,11 +85,19 @@ pub fn transform_points(ctx: &GpuContext, points: &[[f32; 3]], s: &Similarity) -
         });
         let params = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("transform_points params"),
-            contents: bytemuck::bytes_of(&TransformParams { rows: s.to_rows_f32() }),
+            contents: bytemuck::bytes_of(&TransformParams {
+                rows: s.to_rows_f32(),
+            }),
             usage: wgpu::BufferUsages::UNIFORM,
         });
         // Poisoned, so a kernel that skips a point cannot pass for a correct one.
-        let poison = vec![PaddedPoint { xyz: [f32::NAN; 3], pad: f32::NAN }; points.len()];
+        let poison = vec![
+            PaddedPoint {
+                xyz: [f32::NAN; 3],
+                pad: f32::NAN
+            };
+            points.len()
+        ];
         let output = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("transform_points out"),
             contents: bytemuck::cast_slice(&poison),

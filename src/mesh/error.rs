@@ -43,7 +43,9 @@ pub enum MeshError {
         z: f64,
     },
     /// A face refers to a vertex that does not exist.
-    #[error("{path}: triangle {triangle} refers to vertex {index}, but there are only {vertices} vertices")]
+    #[error(
+        "{path}: triangle {triangle} refers to vertex {index}, but there are only {vertices} vertices"
+    )]
     IndexOutOfRange {
         path: PathBuf,
         triangle: usize,
@@ -51,7 +53,9 @@ pub enum MeshError {
         vertices: usize,
     },
     /// A triangle uses the same vertex twice, so one of its edges has zero length.
-    #[error("{path}: triangle {triangle} is degenerate: it has vertices {a}, {b}, {c} (a repeated vertex gives a zero-length edge){hint}")]
+    #[error(
+        "{path}: triangle {triangle} is degenerate: it has vertices {a}, {b}, {c} (a repeated vertex gives a zero-length edge){hint}"
+    )]
     DegenerateTriangle {
         path: PathBuf,
         triangle: usize,
@@ -61,7 +65,9 @@ pub enum MeshError {
         hint: String,
     },
     /// More than two triangles share an edge: the surface is not a 2-manifold there.
-    #[error("{path}: edge ({a}, {b}) at ({x:.4}, {y:.4}, {z:.4}) is non-manifold: it is shared by {count} triangles ({triangles:?}); at most 2 are allowed")]
+    #[error(
+        "{path}: edge ({a}, {b}) at ({x:.4}, {y:.4}, {z:.4}) is non-manifold: it is shared by {count} triangles ({triangles:?}); at most 2 are allowed"
+    )]
     NonManifoldEdge {
         path: PathBuf,
         a: u32,
@@ -74,7 +80,9 @@ pub enum MeshError {
     },
     /// Two triangles run along a shared edge in the same direction: their windings
     /// disagree (one is flipped), so the surface has no consistent outside.
-    #[error("{path}: edge ({a}, {b}) is traversed in the same direction by triangles {t0} and {t1}: their winding is inconsistent (one of them is flipped)")]
+    #[error(
+        "{path}: edge ({a}, {b}) is traversed in the same direction by triangles {t0} and {t1}: their winding is inconsistent (one of them is flipped)"
+    )]
     InconsistentWinding {
         path: PathBuf,
         a: u32,
@@ -89,6 +97,8 @@ pub enum MeshError {
     #[error("the up axis {up} and the front axis {front} are not perpendicular")]
     AxesNotPerpendicular { up: String, front: String },
     /// The mesh has no extent along the up axis, so it cannot be scaled to a head.
-    #[error("{path}: the mesh is flat along the up axis (height {height}); cannot scale it to a head")]
+    #[error(
+        "{path}: the mesh is flat along the up axis (height {height}); cannot scale it to a head"
+    )]
     Flat { path: PathBuf, height: f64 },
 }

@@ -177,7 +177,12 @@ mod mat3_rows {
 
     pub fn serialize<S: Serializer>(m: &DMat3, s: S) -> Result<S::Ok, S::Error> {
         let t = m.transpose();
-        [t.x_axis.to_array(), t.y_axis.to_array(), t.z_axis.to_array()].serialize(s)
+        [
+            t.x_axis.to_array(),
+            t.y_axis.to_array(),
+            t.z_axis.to_array(),
+        ]
+        .serialize(s)
     }
 
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<DMat3, D::Error> {
@@ -209,7 +214,11 @@ impl HeadFrame {
     ///
     /// # Errors
     /// [`MeshError::Flat`] when the mesh has no height along up.
-    pub fn fit(mesh: &TriMesh, convention: AxisConvention, source: &Path) -> Result<Self, MeshError> {
+    pub fn fit(
+        mesh: &TriMesh,
+        convention: AxisConvention,
+        source: &Path,
+    ) -> Result<Self, MeshError> {
         let rot = Similarity {
             rotation: convention.rotation(),
             ..Similarity::IDENTITY
@@ -243,5 +252,43 @@ impl HeadFrame {
     /// A frame mesh back in the original coordinates and units.
     pub fn from_frame_mesh(&self, mesh: &TriMesh) -> TriMesh {
         mesh.transformed(&self.to_frame.inverse())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gpu_rows_apply_the_same_map() {
+        let s = Similarity {
+            rotation: AxisConvention::new(Axis::PosZ, Axis::NegX)
+                .unwrap()
+                .rotation(),
+            scale: 3.0,
+            translation: DVec3::new(1.0, 2.0, 3.0),
+        };
+        let p = DVec3::new(0.5, -1.5, 2.0);
+        let rows = s.to_rows_f32();
+        let q = s.apply(p);
+        for (i, r) in rows.iter().enumerate() {
+            let v = r[0] as f64 * p.x + r[1] as f64 * p.y + r[2] as f64 * p.z + r[3] as f64;
+            assert!((v - q[i]).abs() < 1e-5);
+        }
+    }
+
+    #[test]
+    fn similarity_serialises_row_major() {
+        let s = Similarity {
+            rotation: AxisConvention::new(Axis::PosZ, Axis::NegY)
+                .unwrap()
+                .rotation(),
+            ..Similarity::IDENTITY
+        };
+        let v = serde_json::to_value(s).unwrap();
+        // Row 1 of the rotation maps the mesh's up (+z) to frame +y.
+        assert_eq!(v["rotation"][1], serde_json::json!([0.0, 0.0, 1.0]));
+        let back: Similarity = serde_json::from_value(v).unwrap();
+        assert_eq!(back, s);
     }
 }

@@ -104,7 +104,6 @@ pub fn parse_obj(
         single_index: false,
         ignore_points: true,
         ignore_lines: true,
-        ..Default::default()
     };
     let mut reader = std::io::BufReader::new(text.as_bytes());
     let (models, _materials) =
@@ -120,11 +119,14 @@ pub fn parse_obj(
             .chunks_exact(3)
             .map(|c| {
                 let p = DVec3::new(c[0], c[1], c[2]);
-                first_index.get(&key(&p)).copied().ok_or_else(|| MeshError::Parse {
-                    path: path.to_path_buf(),
-                    line: None,
-                    message: format!("a face vertex at {p} matches no 'v' line"),
-                })
+                first_index
+                    .get(&key(&p))
+                    .copied()
+                    .ok_or_else(|| MeshError::Parse {
+                        path: path.to_path_buf(),
+                        line: None,
+                        message: format!("a face vertex at {p} matches no 'v' line"),
+                    })
             })
             .collect::<Result<_, _>>()?;
         for t in m.indices.chunks_exact(3) {

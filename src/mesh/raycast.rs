@@ -70,3 +70,36 @@ pub fn cast_ray(mesh: &TriMesh, origin: DVec3, dir: DVec3) -> Option<RayHit> {
     }
     best
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hits_the_nearest_triangle_at_the_right_place() {
+        let m = TriMesh::new(
+            vec![
+                DVec3::new(-1.0, -1.0, 0.0),
+                DVec3::new(1.0, -1.0, 0.0),
+                DVec3::new(0.0, 1.0, 0.0),
+                DVec3::new(-1.0, -1.0, 2.0),
+                DVec3::new(1.0, -1.0, 2.0),
+                DVec3::new(0.0, 1.0, 2.0),
+            ],
+            vec![[0, 1, 2], [3, 4, 5]],
+        );
+        let h = cast_ray(&m, DVec3::new(0.0, 0.0, 5.0), DVec3::new(0.0, 0.0, -2.0)).unwrap();
+        assert_eq!(h.triangle, 1);
+        assert!(
+            (h.t - 3.0).abs() < 1e-12 && (h.point - DVec3::new(0.0, 0.0, 2.0)).length() < 1e-12
+        );
+        let b = h.barycentric;
+        assert!((b.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        assert_eq!(h.nearest_corner(&m), 5);
+        assert!(cast_ray(&m, DVec3::new(5.0, 0.0, 5.0), DVec3::NEG_Z).is_none());
+        assert!(
+            cast_ray(&m, DVec3::new(0.0, 0.0, 5.0), DVec3::Z).is_none(),
+            "hits behind the origin do not count"
+        );
+    }
+}

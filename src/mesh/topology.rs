@@ -79,7 +79,8 @@ impl MeshTopology {
                     triangles: group.iter().map(|h| h.2).collect(),
                 });
             }
-            let directed_from = |h: &(u32, u32, u32, u8)| mesh.triangles[h.2 as usize][h.3 as usize];
+            let directed_from =
+                |h: &(u32, u32, u32, u8)| mesh.triangles[h.2 as usize][h.3 as usize];
             if group.len() == 2 {
                 let (h0, h1) = (group[0], group[1]);
                 if directed_from(&h0) == directed_from(&h1) {
@@ -163,6 +164,22 @@ impl MeshTopology {
             .count()
     }
 
+    /// The angle (degrees) between the normals of the two triangles on each interior
+    /// edge, with the edge's index: 0 for flat, 180 for folded back. Zero-area triangles
+    /// have no normal and are left out.
+    pub fn dihedral_angles(&self, mesh: &TriMesh) -> Vec<(f64, usize)> {
+        self.edge_triangles
+            .iter()
+            .enumerate()
+            .filter(|(_, t)| t[1] != NO_TRIANGLE)
+            .filter_map(|(e, t)| {
+                let a = mesh.triangle_normal(t[0] as usize).try_normalize()?;
+                let b = mesh.triangle_normal(t[1] as usize).try_normalize()?;
+                Some((a.dot(b).clamp(-1.0, 1.0).acos().to_degrees(), e))
+            })
+            .collect()
+    }
+
     /// Euler characteristic V − E + F over the vertices that triangles use.
     pub fn euler_characteristic(&self, mesh: &TriMesh) -> i64 {
         let used = mesh.referenced_vertices().iter().filter(|u| **u).count() as i64;
@@ -221,5 +238,7 @@ fn count_components(nt: usize, neighbours: &[[u32; 3]]) -> usize {
             }
         }
     }
-    (0..nt as u32).filter(|&t| root(&mut parent, t) == t).count()
+    (0..nt as u32)
+        .filter(|&t| root(&mut parent, t) == t)
+        .count()
 }

@@ -179,10 +179,11 @@ impl Prototype {
     pub fn load(rig_path: &Path) -> Result<Prototype, RigError> {
         let rig = Rig::load(rig_path)?;
         let mesh_path = rig_path.parent().unwrap_or(Path::new(".")).join(&rig.mesh);
-        let (mesh, _) = load_obj(&mesh_path, &LoadOptions::default()).map_err(|source| RigError::Mesh {
-            rig: rig_path.to_path_buf(),
-            source,
-        })?;
+        let (mesh, _) =
+            load_obj(&mesh_path, &LoadOptions::default()).map_err(|source| RigError::Mesh {
+                rig: rig_path.to_path_buf(),
+                source,
+            })?;
         rig.check_against(&mesh, rig_path)?;
         Ok(Prototype { mesh, rig })
     }
@@ -198,12 +199,15 @@ impl Prototype {
             source,
         })?;
         let obj = format!("{stem}.obj");
-        write_obj(&dir.join(&obj), &self.mesh, &["facemorph prototype mesh; rig in the .rig.json beside it"]).map_err(
-            |e| RigError::Write {
-                path: dir.join(&obj),
-                source: std::io::Error::other(e.to_string()),
-            },
-        )?;
+        write_obj(
+            &dir.join(&obj),
+            &self.mesh,
+            &["facemorph prototype mesh; rig in the .rig.json beside it"],
+        )
+        .map_err(|e| RigError::Write {
+            path: dir.join(&obj),
+            source: std::io::Error::other(e.to_string()),
+        })?;
         let mut rig = self.rig.clone();
         rig.mesh = obj;
         let rig_path = dir.join(format!("{stem}.rig.json"));
@@ -272,24 +276,45 @@ impl Rig {
             problem: problem.to_string(),
         };
         if self.format != RIG_FORMAT {
-            return Err(bad("format".into(), format!("{:?}", self.format), "expected \"facemorph-rig\""));
+            return Err(bad(
+                "format".into(),
+                format!("{:?}", self.format),
+                "expected \"facemorph-rig\"",
+            ));
         }
         if self.version != RIG_VERSION {
-            return Err(bad("version".into(), self.version.to_string(), "this build reads version 1"));
+            return Err(bad(
+                "version".into(),
+                self.version.to_string(),
+                "this build reads version 1",
+            ));
         }
-        AxisConvention::new(self.frame.up, self.frame.front)
-            .map_err(|e| bad("frame".into(), format!("{}/{}", self.frame.up, self.frame.front), &e.to_string()))?;
+        AxisConvention::new(self.frame.up, self.frame.front).map_err(|e| {
+            bad(
+                "frame".into(),
+                format!("{}/{}", self.frame.up, self.frame.front),
+                &e.to_string(),
+            )
+        })?;
         let nv = self.vertex_count;
         let check_vertex = |field: String, v: u32| {
             if (v as usize) < nv {
                 Ok(())
             } else {
-                Err(bad(field, v.to_string(), &format!("vertex index out of range (the mesh has {nv} vertices)")))
+                Err(bad(
+                    field,
+                    v.to_string(),
+                    &format!("vertex index out of range (the mesh has {nv} vertices)"),
+                ))
             }
         };
         if let Some(lm) = &self.landmarks68 {
             if lm.len() != 68 {
-                return Err(bad("landmarks68".into(), format!("{} entries", lm.len()), "expected 68"));
+                return Err(bad(
+                    "landmarks68".into(),
+                    format!("{} entries", lm.len()),
+                    "expected 68",
+                ));
             }
             for (i, &v) in lm.iter().enumerate() {
                 check_vertex(format!("landmarks68[{i}]"), v)?;
@@ -306,19 +331,31 @@ impl Rig {
         let mut detectors = HashSet::new();
         for (i, f) in self.feature_points.iter().enumerate() {
             if f.name.is_empty() || !names.insert(f.name.as_str()) {
-                return Err(bad(format!("feature_points[{i}].name"), format!("{:?}", f.name), "names must be unique and non-empty"));
+                return Err(bad(
+                    format!("feature_points[{i}].name"),
+                    format!("{:?}", f.name),
+                    "names must be unique and non-empty",
+                ));
             }
             check_vertex(format!("feature_points[{i}].vertex"), f.vertex)?;
             if let Some(d) = f.detect
                 && !detectors.insert(d)
             {
-                return Err(bad(format!("feature_points[{i}].detect"), format!("{d:?}"), "each detector may be used once"));
+                return Err(bad(
+                    format!("feature_points[{i}].detect"),
+                    format!("{d:?}"),
+                    "each detector may be used once",
+                ));
             }
         }
         let mut region_names = HashSet::new();
         for (i, r) in self.regions.iter().enumerate() {
             if r.name.is_empty() || !region_names.insert(r.name.as_str()) {
-                return Err(bad(format!("regions[{i}].name"), format!("{:?}", r.name), "names must be unique and non-empty"));
+                return Err(bad(
+                    format!("regions[{i}].name"),
+                    format!("{:?}", r.name),
+                    "names must be unique and non-empty",
+                ));
             }
             for (j, &v) in r.vertices.iter().enumerate() {
                 check_vertex(format!("regions[{i}].vertices[{j}]"), v)?;
@@ -327,7 +364,11 @@ impl Rig {
         let mut tag_names = HashSet::new();
         for (i, t) in self.tags.iter().enumerate() {
             if t.name.is_empty() || !tag_names.insert(t.name.as_str()) {
-                return Err(bad(format!("tags[{i}].name"), format!("{:?}", t.name), "names must be unique and non-empty"));
+                return Err(bad(
+                    format!("tags[{i}].name"),
+                    format!("{:?}", t.name),
+                    "names must be unique and non-empty",
+                ));
             }
             for (j, &v) in t.vertices.iter().enumerate() {
                 check_vertex(format!("tags[{i}].vertices[{j}]"), v)?;
@@ -339,18 +380,37 @@ impl Rig {
                     &format!("expected one per vertex ({})", t.vertices.len()),
                 ));
             }
-            if let Some((j, w)) = t.weights.iter().enumerate().find(|(_, w)| !(0.0..=1.0).contains(*w)) {
-                return Err(bad(format!("tags[{i}].weights[{j}]"), w.to_string(), "weights lie in [0, 1]"));
+            if let Some((j, w)) = t
+                .weights
+                .iter()
+                .enumerate()
+                .find(|(_, w)| !(0.0..=1.0).contains(*w))
+            {
+                return Err(bad(
+                    format!("tags[{i}].weights[{j}]"),
+                    w.to_string(),
+                    "weights lie in [0, 1]",
+                ));
             }
             let p = t.pivot;
-            if !p.origin.iter().chain(&p.axis).all(|x| x.is_finite()) || p.axis.iter().all(|&x| x == 0.0) {
-                return Err(bad(format!("tags[{i}].pivot"), format!("{p:?}"), "needs a finite origin and a non-zero finite axis"));
+            if !p.origin.iter().chain(&p.axis).all(|x| x.is_finite())
+                || p.axis.iter().all(|&x| x == 0.0)
+            {
+                return Err(bad(
+                    format!("tags[{i}].pivot"),
+                    format!("{p:?}"),
+                    "needs a finite origin and a non-zero finite axis",
+                ));
             }
         }
         let mut muscle_names = HashSet::new();
         for (i, m) in self.muscles.iter().enumerate() {
             if m.name().is_empty() || !muscle_names.insert(m.name()) {
-                return Err(bad(format!("muscles[{i}].name"), format!("{:?}", m.name()), "names must be unique and non-empty"));
+                return Err(bad(
+                    format!("muscles[{i}].name"),
+                    format!("{:?}", m.name()),
+                    "names must be unique and non-empty",
+                ));
             }
             let ok = match m {
                 Muscle::Linear {
@@ -373,7 +433,11 @@ impl Rig {
                     semi_axes,
                     depth,
                     ..
-                } => center.iter().all(|x| x.is_finite()) && semi_axes.iter().all(|&a| a > 0.0) && *depth > 0.0,
+                } => {
+                    center.iter().all(|x| x.is_finite())
+                        && semi_axes.iter().all(|&a| a > 0.0)
+                        && *depth > 0.0
+                }
             };
             if !ok {
                 return Err(bad(
@@ -386,10 +450,18 @@ impl Rig {
         for (i, e) in self.expressions.iter().enumerate() {
             for (k, c) in &e.contractions {
                 if !muscle_names.contains(k.as_str()) && !tag_names.contains(k.as_str()) {
-                    return Err(bad(format!("expressions[{i}].contractions.{k}"), c.to_string(), "no muscle or tag has this name"));
+                    return Err(bad(
+                        format!("expressions[{i}].contractions.{k}"),
+                        c.to_string(),
+                        "no muscle or tag has this name",
+                    ));
                 }
                 if !c.is_finite() {
-                    return Err(bad(format!("expressions[{i}].contractions.{k}"), c.to_string(), "must be a finite number"));
+                    return Err(bad(
+                        format!("expressions[{i}].contractions.{k}"),
+                        c.to_string(),
+                        "must be a finite number",
+                    ));
                 }
             }
         }

@@ -10,8 +10,8 @@ mod rules;
 
 pub use error::RigError;
 pub use format::{
-    Detector, Expression, FeaturePoint, Muscle, Pivot, Prototype, RIG_FORMAT, RIG_VERSION, Region, Rig, Tag,
-    TagKind,
+    Detector, Expression, FeaturePoint, Muscle, Pivot, Prototype, RIG_FORMAT, RIG_VERSION, Region,
+    Rig, Tag, TagKind,
 };
 pub use landmarks::{IBUG_MIRROR, read_landmarks_csv};
 pub use rules::{RigOptions, rig_from_landmarks};

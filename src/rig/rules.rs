@@ -102,7 +102,12 @@ impl Measure<'_> {
     }
 
     /// The vertex maximising `key` among used vertices passing `filter`.
-    fn extreme(&self, what: &str, filter: impl Fn(DVec3) -> bool, key: impl Fn(DVec3) -> f64) -> Result<u32, RigError> {
+    fn extreme(
+        &self,
+        what: &str,
+        filter: impl Fn(DVec3) -> bool,
+        key: impl Fn(DVec3) -> f64,
+    ) -> Result<u32, RigError> {
         self.vertices()
             .filter(|(_, p)| filter(*p))
             .max_by(|a, b| key(a.1).total_cmp(&key(b.1)))
@@ -114,7 +119,11 @@ impl Measure<'_> {
     fn ray(&self, what: &str, origin: DVec3, dir: DVec3) -> Result<u32, RigError> {
         cast_ray(&self.mesh, origin, dir)
             .map(|h| h.nearest_corner(&self.mesh))
-            .ok_or_else(|| RigError::Rule(format!("the ray for {what} from {origin:.2} along {dir:.2} misses the mesh")))
+            .ok_or_else(|| {
+                RigError::Rule(format!(
+                    "the ray for {what} from {origin:.2} along {dir:.2} misses the mesh"
+                ))
+            })
     }
 }
 
@@ -142,7 +151,10 @@ pub fn rig_from_landmarks(
                 path: "landmarks".into(),
                 field: format!("landmark {i}"),
                 value: v.to_string(),
-                problem: format!("vertex index out of range (the mesh has {} vertices)", mesh.vertex_count()),
+                problem: format!(
+                    "vertex index out of range (the mesh has {} vertices)",
+                    mesh.vertex_count()
+                ),
             });
         }
     }
@@ -164,8 +176,10 @@ pub fn rig_from_landmarks(
         mesh: framed,
     };
     m.s = m.p(45).distance(m.p(36)) / 9.0;
-    if !(m.s > 0.0) {
-        return Err(RigError::Rule("the outer eye corners (36, 45) coincide".into()));
+    if m.s.is_nan() || m.s <= 0.0 {
+        return Err(RigError::Rule(
+            "the outer eye corners (36, 45) coincide".into(),
+        ));
     }
     if m.p(45).x <= m.p(36).x {
         return Err(RigError::Rule(format!(
@@ -173,7 +187,11 @@ pub fn rig_from_landmarks(
             options.convention.up, options.convention.front
         )));
     }
-    m.mid_x = [8, 27, 30, 33, 51, 57].iter().map(|&i| m.p(i).x).sum::<f64>() / 6.0;
+    m.mid_x = [8, 27, 30, 33, 51, 57]
+        .iter()
+        .map(|&i| m.p(i).x)
+        .sum::<f64>()
+        / 6.0;
     m.eye_y = [36, 39, 42, 45].iter().map(|&i| m.p(i).y).sum::<f64>() / 4.0;
     m.brow_y = (17..=26).map(|i| m.p(i).y).sum::<f64>() / 10.0;
     let top = m.extreme("top of head", |_| true, |p| p.y)?;
@@ -223,10 +241,18 @@ pub fn rig_from_landmarks(
     // Under the chin: straight down from inside the jaw, behind the chin.
     let chin = m.p(8);
     let under = DVec3::new(m.mid_x, chin.y + 1.0 * m.s, chin.z - 2.5 * m.s);
-    push("under_chin", m.ray("under_chin", under, DVec3::NEG_Y)?, None);
+    push(
+        "under_chin",
+        m.ray("under_chin", under, DVec3::NEG_Y)?,
+        None,
+    );
     // Neck: four rays from the neck's axis, below the chin.
     let neck_y = chin.y - 0.35 * (m.eye_y - chin.y);
-    let ring: Vec<DVec3> = m.vertices().filter(|(_, p)| (p.y - neck_y).abs() < 0.5 * m.s).map(|(_, p)| p).collect();
+    let ring: Vec<DVec3> = m
+        .vertices()
+        .filter(|(_, p)| (p.y - neck_y).abs() < 0.5 * m.s)
+        .map(|(_, p)| p)
+        .collect();
     if ring.is_empty() {
         return Err(RigError::Rule(format!(
             "no neck below the chin: no vertex at height {neck_y:.2} (the chin is at {:.2})",
@@ -270,7 +296,9 @@ pub fn rig_from_landmarks(
             .into_iter()
             .map(|mut t| {
                 t.pivot.origin = back_rot.apply(DVec3::from_array(t.pivot.origin)).to_array();
-                t.pivot.axis = back_rot.apply_direction(DVec3::from_array(t.pivot.axis)).to_array();
+                t.pivot.axis = back_rot
+                    .apply_direction(DVec3::from_array(t.pivot.axis))
+                    .to_array();
                 t
             })
             .collect(),
@@ -322,7 +350,13 @@ fn place_regions_and_tags(m: &Measure, neck_y: f64, back_z: f64) -> (Vec<Region>
     let normals = m.mesh.vertex_normals();
     let front_facing = |i: u32| normals[i as usize].z > 0.1;
     let verts: Vec<(u32, DVec3)> = m.vertices().collect();
-    let select = |f: &dyn Fn(u32, DVec3) -> bool| -> Vec<u32> { verts.iter().filter(|(i, p)| f(*i, *p)).map(|(i, _)| *i).collect() };
+    let select = |f: &dyn Fn(u32, DVec3) -> bool| -> Vec<u32> {
+        verts
+            .iter()
+            .filter(|(i, p)| f(*i, *p))
+            .map(|(i, _)| *i)
+            .collect()
+    };
     let face_z = m.p(0).z.min(m.p(16).z);
 
     // Mouth line: mid-points of the inner-lip pairs, corner to corner.
@@ -334,10 +368,13 @@ fn place_regions_and_tags(m: &Measure, neck_y: f64, back_z: f64) -> (Vec<Region>
     let grow = |poly: &[(f64, f64)], by: f64| -> Vec<(f64, f64)> {
         let c = poly.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
         let c = (c.0 / poly.len() as f64, c.1 / poly.len() as f64);
-        poly.iter().map(|p| (c.0 + (p.0 - c.0) * by, c.1 + (p.1 - c.1) * by)).collect()
+        poly.iter()
+            .map(|p| (c.0 + (p.0 - c.0) * by, c.1 + (p.1 - c.1) * by))
+            .collect()
     };
     let lips_area = grow(&outer_lip, 1.08);
-    let in_lips = |i: u32, p: DVec3| front_facing(i) && p.z > face_z && inside_polygon(&lips_area, p.x, p.y);
+    let in_lips =
+        |i: u32, p: DVec3| front_facing(i) && p.z > face_z && inside_polygon(&lips_area, p.x, p.y);
     let upper_lip = select(&|i, p| in_lips(i, p) && p.y >= polyline_y(&mouth_line, p.x));
     let lower_lip = select(&|i, p| in_lips(i, p) && p.y < polyline_y(&mouth_line, p.x));
 
@@ -345,7 +382,11 @@ fn place_regions_and_tags(m: &Measure, neck_y: f64, back_z: f64) -> (Vec<Region>
     let eye = |ids: [usize; 6], up: bool| -> (Vec<u32>, Vec<f64>) {
         let (c0, c1) = (m.p(ids[0]), m.p(ids[3]));
         let width = c0.distance(c1);
-        let lid: Vec<usize> = if up { vec![ids[1], ids[2]] } else { vec![ids[5], ids[4]] };
+        let lid: Vec<usize> = if up {
+            vec![ids[1], ids[2]]
+        } else {
+            vec![ids[5], ids[4]]
+        };
         let reach = if up { 0.45 * width } else { -0.3 * width };
         let mut poly = vec![xy(ids[0])];
         poly.extend(lid.iter().map(|&l| xy(l)));
@@ -354,7 +395,10 @@ fn place_regions_and_tags(m: &Measure, neck_y: f64, back_z: f64) -> (Vec<Region>
         let mut corner_line = vec![xy(ids[0]), xy(ids[3])];
         corner_line.sort_by(|a, b| a.0.total_cmp(&b.0));
         let lid_line: Vec<(f64, f64)> = {
-            let mut l: Vec<(f64, f64)> = [ids[0], lid[0], lid[1], ids[3]].iter().map(|&i| xy(i)).collect();
+            let mut l: Vec<(f64, f64)> = [ids[0], lid[0], lid[1], ids[3]]
+                .iter()
+                .map(|&i| xy(i))
+                .collect();
             l.sort_by(|a, b| a.0.total_cmp(&b.0));
             l
         };
@@ -366,10 +410,14 @@ fn place_regions_and_tags(m: &Measure, neck_y: f64, back_z: f64) -> (Vec<Region>
             }
             let base = polyline_y(&corner_line, p.x);
             let on_side = if up { p.y >= base } else { p.y < base };
-            if on_side && (inside_polygon(&poly, p.x, p.y) || {
-                let lid_y = polyline_y(&lid_line, p.x);
-                p.x > corner_line[0].0 && p.x < corner_line[1].0 && if up { p.y <= lid_y } else { p.y >= lid_y }
-            }) {
+            if on_side
+                && (inside_polygon(&poly, p.x, p.y) || {
+                    let lid_y = polyline_y(&lid_line, p.x);
+                    p.x > corner_line[0].0
+                        && p.x < corner_line[1].0
+                        && if up { p.y <= lid_y } else { p.y >= lid_y }
+                })
+            {
                 let beyond = (p.y - polyline_y(&lid_line, p.x)) / reach; // 0 at the lid line, 1 at the reach
                 vs.push(i);
                 ws.push(1.0 - smoothstep(0.3, 1.0, beyond.max(0.0)));
@@ -386,8 +434,14 @@ fn place_regions_and_tags(m: &Measure, neck_y: f64, back_z: f64) -> (Vec<Region>
     };
     let mut tags = Vec::new();
     let mut regions = Vec::new();
-    for (side, ids) in [("left", [42, 43, 44, 45, 46, 47]), ("right", [39, 38, 37, 36, 41, 40])] {
-        for (up, kind, name) in [(true, TagKind::EyelidUpper, "upper_eyelid"), (false, TagKind::EyelidLower, "lower_eyelid")] {
+    for (side, ids) in [
+        ("left", [42, 43, 44, 45, 46, 47]),
+        ("right", [39, 38, 37, 36, 41, 40]),
+    ] {
+        for (up, kind, name) in [
+            (true, TagKind::EyelidUpper, "upper_eyelid"),
+            (false, TagKind::EyelidLower, "lower_eyelid"),
+        ] {
             let (vs, ws) = eye(ids, up);
             regions.push(Region {
                 name: format!("{name}_{side}"),
@@ -405,8 +459,11 @@ fn place_regions_and_tags(m: &Measure, neck_y: f64, back_z: f64) -> (Vec<Region>
 
     // Jaw: below the mouth line, in front of the jaw joints, fading out towards the jaw
     // contour's sides and down the neck.
-    let joint_l = m.p(16) - DVec3::new(0.0, 0.0, 1.0 * s);
-    let joint_r = m.p(0) - DVec3::new(0.0, 0.0, 1.0 * s);
+    // The jaw joints sit just in front of the ears, at about ear-canal height.
+    let ear_y = 0.5 * (m.eye_y + m.p(33).y);
+    let joint_z = m.p(0).z.min(m.p(16).z) - 0.5 * s;
+    let joint_l = DVec3::new(m.p(16).x, ear_y, joint_z);
+    let joint_r = DVec3::new(m.p(0).x, ear_y, joint_z);
     let corner_y = 0.5 * (m.p(60).y + m.p(64).y);
     let jaw_half = 0.5 * (m.p(12).x - m.p(4).x).abs();
     let chin = m.p(8);
@@ -429,7 +486,11 @@ fn place_regions_and_tags(m: &Measure, neck_y: f64, back_z: f64) -> (Vec<Region>
         let neck = 1.0 - smoothstep(0.0, 3.0 * s, chin.y - p.y);
         let w = vertical * lateral * neck;
         // The lower lip itself moves fully with the jaw right down to the mouth line.
-        let w = if lower_lip.binary_search(&i).is_ok() { w.max(lateral) } else { w };
+        let w = if lower_lip.binary_search(&i).is_ok() {
+            w.max(lateral)
+        } else {
+            w
+        };
         if w > 0.01 {
             jaw_v.push(i);
             jaw_w.push(w.min(1.0));
@@ -525,4 +586,29 @@ fn place_regions_and_tags(m: &Measure, neck_y: f64, back_z: f64) -> (Vec<Region>
         });
     }
     (regions, tags)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn polygon_inclusion_and_polyline_interpolation() {
+        let square = [(0.0, 0.0), (2.0, 0.0), (2.0, 2.0), (0.0, 2.0)];
+        assert!(inside_polygon(&square, 1.0, 1.0));
+        assert!(!inside_polygon(&square, 3.0, 1.0));
+        assert!(!inside_polygon(&square, 1.0, -0.1));
+        let line = [(0.0, 0.0), (1.0, 2.0), (3.0, 2.0)];
+        assert_eq!(polyline_y(&line, 0.5), 1.0);
+        assert_eq!(polyline_y(&line, 2.0), 2.0);
+        assert_eq!(polyline_y(&line, -5.0), 0.0);
+        assert_eq!(polyline_y(&line, 9.0), 2.0);
+    }
+
+    #[test]
+    fn ray_directions_follow_azimuth_and_elevation() {
+        assert!((dir_deg(0.0, 0.0) - DVec3::Z).length() < 1e-12);
+        assert!((dir_deg(90.0, 0.0) - DVec3::X).length() < 1e-12);
+        assert!((dir_deg(0.0, 90.0) - DVec3::Y).length() < 1e-12);
+    }
 }

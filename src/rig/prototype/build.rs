@@ -60,6 +60,8 @@ fn front_point(x: f64, y: f64) -> DVec3 {
 /// the centre is used.
 enum Aim {
     Front(f64, f64),
+    /// The front-most point of the midline.
+    FrontMost,
     Toward(f64, f64, f64),
 }
 
@@ -89,7 +91,7 @@ fn left_landmark_aims() -> Vec<(usize, Aim)> {
         (27, Front(0.0, 0.35)),
         (28, Front(0.0, -0.75)),
         (29, Front(0.0, -1.85)),
-        (30, Front(0.0, -2.95)),
+        (30, FrontMost),
         (33, Front(0.0, -4.4)),
         (34, Front(0.6, -4.3)),
         (35, Front(1.25, -4.2)),
@@ -114,15 +116,15 @@ impl BuiltinHead {
     /// Builds the head on the grid `p`.
     pub fn build(p: &GridParams) -> BuiltinHead {
         let n = p.columns;
-        assert!(n % 4 == 0, "columns must be a multiple of 4");
+        assert!(n.is_multiple_of(4), "columns must be a multiple of 4");
         let half = n / 2;
         let c0 = p.center;
         let thetas = column_angles(n, p.front_density);
 
         // Rows of the head part, denser over the face band.
-        let face_phi = 1.85;
+        let face_phi = 1.66;
         let mut head_phis = warp(p.head_rows, 0.0, p.phi_low, |phi| {
-            1.0 + 2.2 * (-((phi - face_phi) / 0.45).powi(2)).exp()
+            1.0 + 2.5 * (-((phi - face_phi) / 0.65).powi(2)).exp()
         });
 
         // The mouth line: the deepest point of the groove between the lips on the
@@ -140,10 +142,23 @@ impl BuiltinHead {
         // Nodes for columns 0..=half (x >= 0); the rest mirror them.
         // Ring r (0-based below the pole) of column c.
         let rings = p.head_rows + p.neck_rows;
-        let mut nodes = vec![vec![Node { theta: 0.0, phi: 0.0 }; half + 1]; rings];
+        let mut nodes = vec![
+            vec![
+                Node {
+                    theta: 0.0,
+                    phi: 0.0
+                };
+                half + 1
+            ];
+            rings
+        ];
         for c in 0..=half {
             let theta = thetas[c % n].abs();
-            let theta = if c == half { std::f64::consts::PI } else { theta };
+            let theta = if c == half {
+                std::f64::consts::PI
+            } else {
+                theta
+            };
             let phi_cut = neck_cut_phi(c0, theta, p.phi_low, p.neck_cut_y);
             for r in 0..rings {
                 let phi = if r < p.head_rows {
@@ -162,9 +177,19 @@ impl BuiltinHead {
         for (lm, aim) in left_landmark_aims() {
             let target = match aim {
                 Aim::Front(x, y) => angles_of(c0, front_point(x, y)),
+                Aim::FrontMost => angles_of(
+                    c0,
+                    (0..=400)
+                        .map(|i| front_point(0.0, -6.0 + 0.01 * i as f64))
+                        .max_by(|a, b| a.z.total_cmp(&b.z))
+                        .expect("non-empty scan"),
+                ),
                 Aim::Toward(x, y, z) => angles_of(c0, DVec3::new(x, y, z)),
             };
-            let c = nearest(&thetas[..=half].iter().map(|t| t.abs()).collect::<Vec<_>>(), target.theta);
+            let c = nearest(
+                &thetas[..=half].iter().map(|t| t.abs()).collect::<Vec<_>>(),
+                target.theta,
+            );
             let r = nearest(&head_phis, target.phi);
             assert!(r != row_mouth, "landmark {lm} would land on the lip slit");
             let node = &mut nodes[r][c];
@@ -178,14 +203,29 @@ impl BuiltinHead {
         // Vertex numbering: pole, then each ring in column order; on the mouth ring the
         // lower-lip copies of the slit's interior nodes follow the ring.
         let col = |c: isize| c.rem_euclid(n as isize) as usize;
-        let slit: Vec<usize> = (-(col_corner as isize) + 1..col_corner as isize).map(col).collect();
+        let slit: Vec<usize> = (-(col_corner as isize) + 1..col_corner as isize)
+            .map(col)
+            .collect();
         let mut index = vec![vec![0u32; n]; rings];
         let mut lower = vec![u32::MAX; n];
-        let mut nodes_out = vec![(Node { theta: 0.0, phi: 0.0 }, 0.0f64)]; // (node, lip offset sign)
-        for r in 0..rings {
-            for c in 0..n {
-                index[r][c] = nodes_out.len() as u32;
-                nodes_out.push((mirrored(&nodes[r], c, n), if r == row_mouth && slit.contains(&c) { -1.0 } else { 0.0 }));
+        let mut nodes_out = vec![(
+            Node {
+                theta: 0.0,
+                phi: 0.0,
+            },
+            0.0f64,
+        )]; // (node, lip offset sign)
+        for (r, ring_index) in index.iter_mut().enumerate() {
+            for (c, slot) in ring_index.iter_mut().enumerate() {
+                *slot = nodes_out.len() as u32;
+                nodes_out.push((
+                    mirrored(&nodes[r], c, n),
+                    if r == row_mouth && slit.contains(&c) {
+                        -1.0
+                    } else {
+                        0.0
+                    },
+                ));
             }
             if r == row_mouth {
                 for &c in &slit {
@@ -205,8 +245,12 @@ impl BuiltinHead {
                     let k = 1.0 - (node.theta / corner.theta).powi(2);
                     phi += side * gap * k.max(0.0) / (stomion - c0).length();
                 }
-                let mut q = cast_to_surface(c0, direction(node.theta, phi))
-                    .unwrap_or_else(|| panic!("grid direction θ={:.4} φ={:.4} misses the head", node.theta, phi));
+                let mut q = cast_to_surface(c0, direction(node.theta, phi)).unwrap_or_else(|| {
+                    panic!(
+                        "grid direction θ={:.4} φ={:.4} misses the head",
+                        node.theta, phi
+                    )
+                });
                 if node.theta == 0.0 || node.theta.abs() == std::f64::consts::PI {
                     q.x = 0.0;
                 }
@@ -260,7 +304,10 @@ impl BuiltinHead {
         let slit_col = |x: f64| {
             let t = angles_of(c0, front_point(x, stomion.y)).theta;
             let c = nearest(&thetas[..half], t);
-            assert!(c > 0 && c < col_corner, "inner-lip point at x = {x} must lie inside the slit");
+            assert!(
+                c > 0 && c < col_corner,
+                "inner-lip point at x = {x} must lie inside the slit"
+            );
             c
         };
         let c_inner = slit_col(1.0);
@@ -277,11 +324,18 @@ impl BuiltinHead {
                 }
             }
         }
-        assert!(landmarks.iter().all(|&v| v != u32::MAX), "every landmark placed");
-        let mut sorted = landmarks.to_vec();
-        sorted.sort_unstable();
-        sorted.dedup();
-        assert_eq!(sorted.len(), 68, "landmarks on distinct vertices");
+        assert!(
+            landmarks.iter().all(|&v| v != u32::MAX),
+            "every landmark placed"
+        );
+        for a in 0..68 {
+            for b in a + 1..68 {
+                assert_ne!(
+                    landmarks[a], landmarks[b],
+                    "landmarks {a} and {b} fall on one vertex"
+                );
+            }
+        }
 
         let neck_loop = (0..n).map(|c| index[rings - 1][c]).collect();
         let mut mouth_loop = vec![index[row_mouth][col(-(col_corner as isize))]];
@@ -322,8 +376,16 @@ fn nearest(values: &[f64], x: f64) -> usize {
 
 /// Half-width of the cell around `values[i]`: the smaller gap to a neighbour.
 fn cell(values: &[f64], i: usize) -> f64 {
-    let prev = if i > 0 { values[i] - values[i - 1] } else { f64::INFINITY };
-    let next = if i + 1 < values.len() { values[i + 1] - values[i] } else { f64::INFINITY };
+    let prev = if i > 0 {
+        values[i] - values[i - 1]
+    } else {
+        f64::INFINITY
+    };
+    let next = if i + 1 < values.len() {
+        values[i + 1] - values[i]
+    } else {
+        f64::INFINITY
+    };
     prev.abs().min(next.abs())
 }
 

@@ -36,11 +36,11 @@ impl Default for GridParams {
     fn default() -> Self {
         GridParams {
             columns: 72,
-            head_rows: 34,
-            neck_rows: 4,
-            center: DVec3::new(0.0, -2.0, 1.5),
+            head_rows: 32,
+            neck_rows: 6,
+            center: DVec3::new(0.0, -4.0, 1.5),
             neck_cut_y: -18.5,
-            phi_low: 150f64.to_radians(),
+            phi_low: 142f64.to_radians(),
             front_density: 0.6,
         }
     }
@@ -137,7 +137,9 @@ pub fn warp(count: usize, a: f64, b: f64, density: impl Fn(f64) -> f64) -> Vec<f
 
 /// Polar angle at which the neck surface reaches `cut_y` in azimuth θ.
 pub fn neck_cut_phi(center: DVec3, theta: f64, phi_low: f64, cut_y: f64) -> f64 {
-    let y_at = |phi: f64| cast_to_surface(center, direction(theta, phi)).map_or(f64::NEG_INFINITY, |p| p.y);
+    let y_at = |phi: f64| {
+        cast_to_surface(center, direction(theta, phi)).map_or(f64::NEG_INFINITY, |p| p.y)
+    };
     let (mut lo, mut hi) = (phi_low, std::f64::consts::PI - 1e-3);
     for _ in 0..60 {
         let mid = 0.5 * (lo + hi);
@@ -148,4 +150,40 @@ pub fn neck_cut_phi(center: DVec3, theta: f64, phi_low: f64, cut_y: f64) -> f64 
         }
     }
     lo
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn warp_is_increasing_ends_at_b_and_denser_where_asked() {
+        let v = warp(20, 0.0, 1.0, |x| if x < 0.5 { 3.0 } else { 1.0 });
+        assert_eq!(v.len(), 20);
+        assert!((v[19] - 1.0).abs() < 1e-9);
+        assert!(v.windows(2).all(|w| w[1] > w[0]));
+        // Three quarters of the mass lies below 0.5: 15 of 20 values.
+        assert_eq!(v.iter().filter(|&&x| x < 0.5 - 1e-9).count(), 14);
+        assert!((v[14] - 0.5).abs() < 1e-3);
+    }
+
+    #[test]
+    fn columns_are_mirror_symmetric_and_denser_at_the_front() {
+        let t = column_angles(72, 0.6);
+        assert_eq!(t[0], 0.0);
+        assert!((t[36].abs() - std::f64::consts::PI).abs() < 1e-12);
+        for c in 1..36 {
+            assert!((t[c] + t[72 - c]).abs() < 1e-12, "column {c}");
+        }
+        assert!(t[1] - t[0] < 0.5 * (t[36].abs() - t[35]));
+    }
+
+    #[test]
+    fn direction_and_angles_invert_each_other() {
+        let c = DVec3::new(0.3, -1.0, 2.0);
+        for (theta, phi) in [(0.2, 1.0), (-2.5, 0.3), (1.4, 2.9)] {
+            let n = angles_of(c, c + 3.0 * direction(theta, phi));
+            assert!((n.theta - theta).abs() < 1e-12 && (n.phi - phi).abs() < 1e-12);
+        }
+    }
 }

@@ -18,8 +18,13 @@ use super::{Prototype, RigOptions, rig_from_landmarks};
 /// options; the mesh is referred to as `prototype.obj`.
 pub fn builtin_prototype() -> Prototype {
     let head = builtin_head();
-    let rig = rig_from_landmarks(&head.mesh, &head.landmarks, &RigOptions::default(), "prototype.obj")
-        .expect("the built-in head rigs by construction");
+    let rig = rig_from_landmarks(
+        &head.mesh,
+        &head.landmarks,
+        &RigOptions::default(),
+        "prototype.obj",
+    )
+    .expect("the built-in head rigs by construction");
     Prototype {
         mesh: head.mesh.clone(),
         rig,

@@ -64,7 +64,11 @@ pub fn head_sdf(p: DVec3) -> f64 {
     d = smooth_union(d, ellipsoid(p, v(0.0, -3.6, 4.4), v(5.9, 4.4, 5.3)), 1.8);
     // Mandible: a rounded wedge from the jaw angles to the chin.
     d = smooth_union(d, ellipsoid(p, v(0.0, -7.2, 3.6), v(5.4, 3.7, 5.3)), 1.6);
-    d = smooth_union(d, round_cone(m, v(4.9, -5.6, 0.6), v(1.9, -9.9, 7.4), 1.35, 1.25), 1.4);
+    d = smooth_union(
+        d,
+        round_cone(m, v(4.9, -5.6, 0.6), v(1.9, -9.9, 7.4), 1.35, 1.25),
+        1.4,
+    );
     // Chin.
     d = smooth_union(d, ellipsoid(p, v(0.0, -9.7, 7.7), v(2.2, 1.6, 1.6)), 1.0);
     // Cheekbones.
@@ -81,10 +85,22 @@ pub fn head_sdf(p: DVec3) -> f64 {
     d = smooth_union(d, ellipsoid(m, v(3.2, 0.0, 7.85), v(1.3, 1.05, 1.2)), 0.25);
 
     // Nose: bridge, tip, wings (alae) and the base under the tip.
-    d = smooth_union(d, round_cone(p, v(0.0, 0.7, 8.7), v(0.0, -2.7, 10.95), 0.8, 0.85), 0.9);
-    d = smooth_union(d, ellipsoid(p, v(0.0, -2.95, 10.85), v(0.85, 0.85, 0.8)), 0.35);
+    d = smooth_union(
+        d,
+        round_cone(p, v(0.0, 0.7, 8.7), v(0.0, -2.7, 10.95), 0.8, 0.85),
+        0.9,
+    );
+    d = smooth_union(
+        d,
+        ellipsoid(p, v(0.0, -2.95, 10.85), v(0.85, 0.85, 0.8)),
+        0.35,
+    );
     d = smooth_union(d, ellipsoid(m, v(1.2, -3.75, 9.6), v(0.68, 0.66, 0.8)), 0.7);
-    d = smooth_union(d, ellipsoid(p, v(0.0, -3.95, 9.95), v(1.0, 0.45, 0.75)), 0.3);
+    d = smooth_union(
+        d,
+        ellipsoid(p, v(0.0, -3.95, 9.95), v(1.0, 0.45, 0.75)),
+        0.3,
+    );
 
     // Lips over the teeth: the muzzle, then upper and lower vermilion.
     d = smooth_union(d, ellipsoid(p, v(0.0, -6.4, 7.8), v(3.3, 2.4, 1.9)), 1.0);

@@ -1,0 +1,131 @@
+//! The real `facemorph` executable, run in its own temporary folder.
+
+use std::process::Command;
+
+use crate::support::ict_dir;
+
+fn facemorph(args: &[&str], dir: &std::path::Path) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_facemorph"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("run facemorph");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn prototype_then_inspect_reports_the_builtin_head() {
+    let dir = tempfile::tempdir().unwrap();
+    let (code, out, err) = facemorph(&["prototype", "--out", "p"], dir.path());
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("prototype.rig.json"), "{out}");
+    let (code, out, err) = facemorph(&["inspect", "p/prototype.obj"], dir.path());
+    assert_eq!(code, 0, "{err}");
+    let head = facemorph::rig::prototype::builtin_head();
+    assert!(
+        out.contains(&format!("vertices     {}", head.mesh.vertex_count())),
+        "{out}"
+    );
+    assert!(
+        out.contains(&format!("triangles    {}", head.mesh.triangle_count())),
+        "{out}"
+    );
+    assert!(out.contains("boundaries   2 loops"), "{out}");
+    assert!(out.contains("up +y, front +z"), "{out}");
+    // JSON output parses and agrees.
+    let (_, json, _) = facemorph(&["inspect", "p/prototype.obj", "--json"], dir.path());
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    assert_eq!(v["triangles"], head.mesh.triangle_count());
+    assert_eq!(v["boundary_loops"].as_array().unwrap().len(), 2);
+}
+
+#[test]
+fn exit_codes_are_zero_one_and_two() {
+    let dir = tempfile::tempdir().unwrap();
+    let (code, out, _) = facemorph(&["--help"], dir.path());
+    assert_eq!(code, 0);
+    assert!(out.contains("inspect") && out.contains("prototype") && out.contains("rig"));
+    let (code, out, _) = facemorph(&["rig", "--help"], dir.path());
+    assert_eq!(code, 0);
+    assert!(out.contains("--vertex-column") && out.contains("--landmarks"));
+    let (code, _, err) = facemorph(&["inspect"], dir.path());
+    assert_eq!(code, 2, "{err}");
+    let (code, _, err) = facemorph(&["frobnicate"], dir.path());
+    assert_eq!(code, 2, "{err}");
+    let (code, _, err) = facemorph(&["inspect", "missing.obj"], dir.path());
+    assert_eq!(code, 1);
+    assert!(
+        err.contains("missing.obj") && err.contains("No such file"),
+        "{err}"
+    );
+    let (code, _, err) = facemorph(&["inspect", "x.obj", "--up", "+q"], dir.path());
+    assert_eq!(code, 1);
+    assert!(err.contains("--up") && err.contains("'+q'"), "{err}");
+}
+
+#[test]
+fn a_z_up_scan_is_framed_with_the_up_and_front_flags() {
+    let dir = tempfile::tempdir().unwrap();
+    let obj = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 4\nf 1 2 4\nf 2 3 4\nf 3 1 4\nf 1 3 2\n";
+    std::fs::write(dir.path().join("t.obj"), obj).unwrap();
+    let (code, out, err) = facemorph(
+        &["inspect", "t.obj", "--up", "+z", "--front", "-y"],
+        dir.path(),
+    );
+    assert_eq!(code, 0, "{err}");
+    // Height along +z is 4, so the scale to the 25-unit frame is 6.25.
+    assert!(
+        out.contains("scale 6.250000 (height 4.0000 -> 25)"),
+        "{out}"
+    );
+    assert!(out.contains("boundaries   none"), "{out}");
+}
+
+#[test]
+fn rig_makes_a_sidecar_for_the_ict_prototype() {
+    let Some(ict) = ict_dir() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = ict.join("prototype_5k.obj");
+    let lm = ict.join("landmarks68.csv");
+    let (code, out, err) = facemorph(
+        &[
+            "rig",
+            "--mesh",
+            mesh.to_str().unwrap(),
+            "--landmarks",
+            lm.to_str().unwrap(),
+            "--vertex-column",
+            "prototype_vertex",
+            "--out",
+            "r/ict.rig.json",
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("6 detected"), "{out}");
+    // The sidecar names its mesh relative to itself, so it loads from anywhere.
+    let p = facemorph::rig::Prototype::load(&dir.path().join("r/ict.rig.json")).unwrap();
+    assert_eq!(p.mesh.vertex_count(), 2665);
+    // The default column name is wrong for this file: the error says which exist.
+    let (code, _, err) = facemorph(
+        &[
+            "rig",
+            "--mesh",
+            mesh.to_str().unwrap(),
+            "--landmarks",
+            lm.to_str().unwrap(),
+            "--out",
+            "x.json",
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, 1);
+    assert!(
+        err.contains("no column 'vertex'") && err.contains("prototype_vertex"),
+        "{err}"
+    );
+}

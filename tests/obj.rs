@@ -1,0 +1,191 @@
+//! OBJ reading and writing: round trips, triangulation, welding and every error.
+
+use std::path::Path;
+
+use facemorph::mesh::{LoadOptions, MeshError, TriMesh, load_obj, parse_obj, write_obj};
+use facemorph::rig::prototype::builtin_head;
+use glam::DVec3;
+
+use crate::support::{ict_dir, temp_file};
+
+fn parse(text: &str) -> Result<TriMesh, MeshError> {
+    parse_obj(text, Path::new("test.obj"), &LoadOptions::default()).map(|(m, _)| m)
+}
+
+fn round_trip(mesh: &TriMesh) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.obj");
+    write_obj(&path, mesh, &["round trip"]).unwrap();
+    let (back, report) = load_obj(&path, &LoadOptions::default()).unwrap();
+    assert_eq!(report.welded_vertices, 0);
+    assert_eq!(back.positions.len(), mesh.positions.len());
+    for (i, (a, b)) in mesh.positions.iter().zip(&back.positions).enumerate() {
+        assert_eq!(
+            a.to_array().map(f64::to_bits),
+            b.to_array().map(f64::to_bits),
+            "vertex {i} changed"
+        );
+    }
+    assert_eq!(back.triangles, mesh.triangles);
+}
+
+#[test]
+fn round_trip_keeps_positions_bits_and_order() {
+    round_trip(&builtin_head().mesh);
+}
+
+#[test]
+fn round_trip_of_the_ict_prototype_keeps_its_vertex_order() {
+    let Some(dir) = ict_dir() else { return };
+    let (mesh, _) = load_obj(&dir.join("prototype_5k.obj"), &LoadOptions::default()).unwrap();
+    // The landmark table's positions must sit on the vertices it names: that only
+    // holds if the file's vertex order survived loading.
+    let lm = std::fs::read_to_string(dir.join("landmarks68.csv")).unwrap();
+    for line in lm.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let v: usize = f[3].parse().unwrap();
+        let p = DVec3::new(
+            f[4].parse().unwrap(),
+            f[5].parse().unwrap(),
+            f[6].parse().unwrap(),
+        );
+        assert!(
+            mesh.positions[v].distance(p) < 0.03,
+            "landmark {} is not at vertex {v}",
+            f[0]
+        );
+    }
+    round_trip(&mesh);
+}
+
+#[test]
+fn vertex_order_is_the_files_even_when_faces_use_vertices_out_of_order() {
+    // tobj numbers vertices by first use; the file's own order must win.
+    let m = parse("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 4 3 2\nf 2 3 1\n").unwrap();
+    assert_eq!(m.positions[0], DVec3::ZERO);
+    assert_eq!(m.positions[3], DVec3::new(1.0, 1.0, 0.0));
+    assert_eq!(m.triangles, vec![[3, 2, 1], [1, 2, 0]]);
+}
+
+#[test]
+fn polygons_are_triangulated() {
+    // A quad and a pentagon sharing an edge, with texture and normal indices.
+    let text = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 2 0 0\nv 2 1 0\nv 1.5 2 0\n\
+                vt 0 0\nvn 0 0 1\n\
+                f 1/1/1 2/1/1 3/1/1 4/1/1\nf 2//1 5//1 6//1 7//1 3//1\n";
+    let (m, report) = parse_obj(text, Path::new("poly.obj"), &LoadOptions::default()).unwrap();
+    assert_eq!(m.triangle_count(), 2 + 3);
+    assert_eq!(report.polygons_triangulated, 2);
+    // Every triangle keeps the polygons' counter-clockwise winding (+z normal).
+    for t in 0..m.triangle_count() {
+        assert!(m.triangle_normal(t).z > 0.0, "triangle {t} flipped");
+    }
+    assert!((m.area() - (1.0 + 1.0 + 0.5)).abs() < 1e-12);
+}
+
+#[test]
+fn negative_indices_refer_back_from_the_current_vertex() {
+    let m = parse("v 0 0 0\nv 1 0 0\nv 0 1 0\nf -3 -2 -1\n").unwrap();
+    assert_eq!(m.triangles, vec![[0, 1, 2]]);
+}
+
+#[test]
+fn vertices_split_along_a_seam_are_welded_keeping_file_order() {
+    // Two triangles of a square; the exporter repeated vertices 3 and 1 (as 5 and 6)
+    // for the second triangle, as UV seams do.
+    let text = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 9 9 9\nv 1 1 0\nv 0 0 0\nv 0 1 0\nf 1 2 3\nf 6 5 7\n";
+    let (m, report) = parse_obj(text, Path::new("seam.obj"), &LoadOptions::default()).unwrap();
+    assert_eq!(report.welded_vertices, 2);
+    assert_eq!(m.vertex_count(), 5);
+    // File order of the survivors: (0,0,0), (1,0,0), (1,1,0), (9,9,9), (0,1,0).
+    assert_eq!(m.positions[3], DVec3::new(9.0, 9.0, 9.0));
+    assert_eq!(m.positions[4], DVec3::new(0.0, 1.0, 0.0));
+    assert_eq!(m.triangles, vec![[0, 1, 2], [0, 2, 4]]);
+    assert_eq!(report.unreferenced_vertices, 1);
+    // The two triangles now share an edge: the square is one piece.
+    let topo = m.check(Path::new("seam.obj")).unwrap();
+    assert_eq!(topo.components, 1);
+    assert_eq!(topo.boundary_loops.len(), 1);
+    assert_eq!(topo.boundary_loops[0].len(), 4);
+
+    // Without welding, indices stay the file's own.
+    let (raw, _) = parse_obj(text, Path::new("seam.obj"), &LoadOptions { weld: false }).unwrap();
+    assert_eq!(raw.vertex_count(), 7);
+}
+
+#[test]
+fn a_w_coordinate_divides_the_position() {
+    let m = parse("v 2 4 6 2\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    assert_eq!(m.positions[0], DVec3::new(1.0, 2.0, 3.0));
+}
+
+fn error_text(text: &str) -> String {
+    parse(text)
+        .expect_err("this input must be rejected")
+        .to_string()
+}
+
+#[test]
+fn a_missing_file_is_named() {
+    let e = load_obj(Path::new("/no/such/head.obj"), &LoadOptions::default()).unwrap_err();
+    assert!(matches!(e, MeshError::Io { .. }));
+    assert!(e.to_string().contains("/no/such/head.obj"), "{e}");
+}
+
+#[test]
+fn empty_and_faceless_files_are_rejected() {
+    let (_d, path) = temp_file("empty.obj", "");
+    let e = load_obj(&path, &LoadOptions::default()).unwrap_err();
+    assert!(matches!(e, MeshError::Empty { .. }), "{e}");
+    assert!(e.to_string().contains("empty.obj"));
+    let e = error_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n");
+    assert!(e.contains("3 vertices but no triangles"), "{e}");
+}
+
+#[test]
+fn non_finite_coordinates_are_named() {
+    let e = error_text("v 0 0 0\nv 1 nan 0\nv 0 1 0\nf 1 2 3\n");
+    assert!(e.contains("vertex 1") && e.contains("non-finite"), "{e}");
+    let e = error_text("v 0 0 0\nv 1 0 0\nv 0 inf 0\nf 1 2 3\n");
+    assert!(e.contains("vertex 2"), "{e}");
+}
+
+#[test]
+fn malformed_numbers_name_the_line() {
+    let e = error_text("v 0 0 0\nv 1 zero 0\nv 0 1 0\nf 1 2 3\n");
+    assert!(e.contains("line 2") && e.contains("'zero'"), "{e}");
+}
+
+#[test]
+fn out_of_range_indices_are_named() {
+    let e = error_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 7\n");
+    assert!(
+        e.contains("triangle 1") && e.contains("vertex 7") && e.contains("only 3 vertices"),
+        "{e}"
+    );
+}
+
+#[test]
+fn degenerate_triangles_are_named() {
+    let e = error_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 2\n");
+    assert!(e.contains("triangle 1 is degenerate"), "{e}");
+    // Welding can make one: say so.
+    let e = error_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 0 0\nf 1 2 4\nf 1 2 3\n");
+    assert!(e.contains("degenerate") && e.contains("welded"), "{e}");
+}
+
+#[test]
+fn non_manifold_edges_are_named() {
+    // Three triangles on the edge (1, 2) (0-based 0–1).
+    let e = error_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\nf 1 2 3\nf 2 1 4\nf 1 2 5\n");
+    assert!(
+        e.contains("edge (0, 1)") && e.contains("non-manifold") && e.contains("3 triangles"),
+        "{e}"
+    );
+}
+
+#[test]
+fn inconsistent_winding_is_named() {
+    let e = error_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 3 4\n");
+    assert!(e.contains("same direction") && e.contains("flipped"), "{e}");
+}

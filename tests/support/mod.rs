@@ -1,0 +1,54 @@
+//! Helpers shared by the integration tests.
+
+use std::path::{Path, PathBuf};
+
+use facemorph::gpu::{AdapterChoice, GpuContext, GpuOptions};
+
+/// `true` under CI (`CI=true`), where skipping is not allowed.
+pub fn in_ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| v == "true" || v == "1")
+}
+
+/// The ICT FaceKit data beside the checkout, or `None` (with a note) on a machine
+/// without `../shared`. Under CI the data must be there.
+pub fn ict_dir() -> Option<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/ict-facekit");
+    if dir.join("prototype_5k.obj").exists() {
+        Some(dir)
+    } else if in_ci() {
+        panic!(
+            "CI=true but the shared data is missing at {}",
+            dir.display()
+        );
+    } else {
+        eprintln!(
+            "skipped: this test needs ../shared/data/ict-facekit, which this machine does not have"
+        );
+        None
+    }
+}
+
+/// A fresh device, preferring the CPU adapter (lavapipe) so results match CI. Without
+/// an adapter the test is skipped with the reason, except under CI where it fails.
+pub fn gpu_or_skip() -> Option<GpuContext> {
+    let opts = GpuOptions {
+        adapter: AdapterChoice::PreferCpu,
+        ..GpuOptions::default()
+    };
+    match GpuContext::new(&opts) {
+        Ok(ctx) => Some(ctx),
+        Err(e) if in_ci() => panic!("CI=true and no GPU adapter: {e}"),
+        Err(e) => {
+            eprintln!("skipped: no GPU adapter on this machine ({e})");
+            None
+        }
+    }
+}
+
+/// Writes `text` to `name` in a fresh temporary folder; returns (folder, path).
+pub fn temp_file(name: &str, text: &str) -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join(name);
+    std::fs::write(&path, text).expect("write temp file");
+    (dir, path)
+}

@@ -1,0 +1,12 @@
+//! Integration tests: one binary, one module per area (ripgrep's layout).
+
+mod support;
+
+mod cli;
+mod frame;
+mod gpu;
+mod obj;
+mod prototype;
+mod rig;
+mod shaders;
+mod topology;
