@@ -6,10 +6,13 @@
 //! from pairs of feature points, a genetic algorithm finds the feature points that
 //! cannot be detected, and the prototype's muscles are carried to the morphed face.
 //!
-//! Modules by concept, dependencies pointing one way: [`mesh`] → [`rig`]; [`gpu`] beside
-//! them; [`cli`] on top.
+//! Modules by concept, dependencies pointing one way: [`mesh`] → [`detect`] → [`rig`];
+//! [`gpu`] beside them; [`cli`] on top.
 
 pub mod cli;
+pub mod detect;
 pub mod gpu;
 pub mod mesh;
+pub mod rbf;
 pub mod rig;
+pub mod sampling;

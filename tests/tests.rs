@@ -8,5 +8,6 @@ mod gpu;
 mod obj;
 mod prototype;
 mod rig;
+mod sampling;
 mod shaders;
 mod topology;

@@ -12,5 +12,5 @@ pub use error::MeshError;
 pub use frame::{Axis, AxisConvention, HeadFrame, REFERENCE_HEIGHT, Similarity};
 pub use obj::{LoadOptions, LoadReport, load_obj, parse_obj, write_obj, write_obj_to};
 pub use raycast::{RayHit, cast_ray};
-pub use topology::MeshTopology;
+pub use topology::{MeshTopology, NO_TRIANGLE};
 pub use trimesh::{Aabb, TriMesh};

@@ -13,6 +13,7 @@ use glam::DVec3;
 use super::format::{Detector, FeaturePoint, Pivot, Region, Rig, Tag, TagKind};
 use super::landmarks::LANDMARK_COUNT;
 use super::{RIG_FORMAT, RIG_VERSION, RigError};
+use crate::detect::{DETECTED, detect_head_points};
 use crate::mesh::{AxisConvention, Similarity, TriMesh, cast_ray};
 
 /// Options for [`rig_from_landmarks`].
@@ -22,14 +23,14 @@ pub struct RigOptions {
     pub convention: AxisConvention,
 }
 
-/// Landmarks that become feature points, with their names; 30 (nose tip) and 8 (chin)
-/// are detected on targets, the others are searched by the GA.
-const LANDMARK_FEATURES: [(usize, &str); 28] = [
+/// Landmarks that become feature points, with their names; the GA searches for them.
+/// The nose tip and the chin are not among them: they are found by the same detector
+/// on the prototype as on the target, so both sides of the pair mean the same point.
+const LANDMARK_FEATURES: [(usize, &str); 26] = [
     (0, "jaw_00"),
     (2, "jaw_02"),
     (4, "jaw_04"),
     (6, "jaw_06"),
-    (8, "chin"),
     (10, "jaw_10"),
     (12, "jaw_12"),
     (14, "jaw_14"),
@@ -41,7 +42,6 @@ const LANDMARK_FEATURES: [(usize, &str); 28] = [
     (24, "left_brow_mid"),
     (26, "left_brow_outer"),
     (27, "nasion"),
-    (30, "nose_tip"),
     (31, "right_nose_wing"),
     (33, "subnasale"),
     (35, "left_nose_wing"),
@@ -101,20 +101,6 @@ impl Measure<'_> {
             .map(|(i, p)| (i as u32, *p))
     }
 
-    /// The vertex maximising `key` among used vertices passing `filter`.
-    fn extreme(
-        &self,
-        what: &str,
-        filter: impl Fn(DVec3) -> bool,
-        key: impl Fn(DVec3) -> f64,
-    ) -> Result<u32, RigError> {
-        self.vertices()
-            .filter(|(_, p)| filter(*p))
-            .max_by(|a, b| key(a.1).total_cmp(&key(b.1)))
-            .map(|(i, _)| i)
-            .ok_or_else(|| RigError::Rule(format!("no vertex qualifies as {what}")))
-    }
-
     /// The vertex nearest where the ray from `origin` along `dir` first meets the mesh.
     fn ray(&self, what: &str, origin: DVec3, dir: DVec3) -> Result<u32, RigError> {
         cast_ray(&self.mesh, origin, dir)
@@ -124,6 +110,18 @@ impl Measure<'_> {
                     "the ray for {what} from {origin:.2} along {dir:.2} misses the mesh"
                 ))
             })
+    }
+}
+
+/// The feature point name of each detector.
+pub fn detector_name(d: Detector) -> &'static str {
+    match d {
+        Detector::TopOfHead => "top_of_head",
+        Detector::NoseTip => "nose_tip",
+        Detector::Chin => "chin",
+        Detector::LeftExtreme => "left_extreme",
+        Detector::RightExtreme => "right_extreme",
+        Detector::BackOfHead => "back_of_head",
     }
 }
 
@@ -194,10 +192,10 @@ pub fn rig_from_landmarks(
         / 6.0;
     m.eye_y = [36, 39, 42, 45].iter().map(|&i| m.p(i).y).sum::<f64>() / 4.0;
     m.brow_y = (17..=26).map(|i| m.p(i).y).sum::<f64>() / 10.0;
-    let top = m.extreme("top of head", |_| true, |p| p.y)?;
-    m.top_y = m.mesh.positions[top as usize].y;
-    let back = m.extreme("back of head", |p| p.y > m.eye_y, |p| -p.z)?;
-    let back_z = m.mesh.positions[back as usize].z;
+    let detected = detect_head_points(&m.mesh)
+        .map_err(|e| RigError::Rule(format!("the mesh is not a head in the stated frame: {e}")))?;
+    m.top_y = detected.top_of_head.y;
+    let back_z = detected.back_of_head.z;
     m.center = DVec3::new(m.mid_x, m.eye_y, 0.5 * (m.p(27).z + back_z));
 
     let mut points: Vec<FeaturePoint> = Vec::new();
@@ -208,26 +206,11 @@ pub fn rig_from_landmarks(
             detect,
         })
     };
-    push("top_of_head", top, Some(Detector::TopOfHead));
-    push("back_of_head", back, Some(Detector::BackOfHead));
-    let skull = |p: DVec3| p.y > m.brow_y;
-    push(
-        "left_extreme",
-        m.extreme("left extreme", skull, |p| p.x)?,
-        Some(Detector::LeftExtreme),
-    );
-    push(
-        "right_extreme",
-        m.extreme("right extreme", skull, |p| -p.x)?,
-        Some(Detector::RightExtreme),
-    );
+    for d in DETECTED {
+        push(detector_name(d), detected.vertex(d), Some(d));
+    }
     for (l, name) in LANDMARK_FEATURES {
-        let detect = match l {
-            30 => Some(Detector::NoseTip),
-            8 => Some(Detector::Chin),
-            _ => None,
-        };
-        push(name, landmarks[l], detect);
+        push(name, landmarks[l], None);
     }
     for (name, az, el) in HEAD_RAYS {
         push(name, m.ray(name, m.center, dir_deg(az, el))?, None);
@@ -273,7 +256,7 @@ pub fn rig_from_landmarks(
     let mut seen = std::collections::HashSet::new();
     points.retain(|f| seen.insert(f.vertex));
 
-    let (regions, tags) = place_regions_and_tags(&m, neck_y, back_z);
+    let (regions, tags) = place_regions_and_tags(&m, neck_y);
     let rig = Rig {
         format: RIG_FORMAT.into(),
         version: RIG_VERSION,
@@ -344,7 +327,7 @@ fn smoothstep(e0: f64, e1: f64, x: f64) -> f64 {
 
 /// Regions (lips, eyelids, nose, brows, face, ears, scalp, back of head, neck) and tags
 /// (jaw, eyelids), by the rules in the comments.
-fn place_regions_and_tags(m: &Measure, neck_y: f64, back_z: f64) -> (Vec<Region>, Vec<Tag>) {
+fn place_regions_and_tags(m: &Measure, neck_y: f64) -> (Vec<Region>, Vec<Tag>) {
     let s = m.s;
     let xy = |l: usize| (m.p(l).x, m.p(l).y);
     let normals = m.mesh.vertex_normals();
@@ -548,7 +531,6 @@ fn place_regions_and_tags(m: &Measure, neck_y: f64, back_z: f64) -> (Vec<Region>
         })
     };
     let back_of_head = select(&|_, p| p.z < ear_z - 2.0 * s && p.y > neck_y + 1.0 * s);
-    let _ = back_z;
     let scalp = select(&|_, p| p.y > forehead_y || (p.z < ear_z - 2.0 * s && p.y > m.eye_y));
     let neck = select(&|_, p| p.y < chin.y - 0.5 * s && p.z < chin.z - 3.0 * s);
 

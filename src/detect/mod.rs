@@ -1,0 +1,209 @@
+//! Finding the easy feature points on a head by geometric rules (paper §2): top of head,
+//! nose tip, chin, the left and right extremes of the skull and the back of the head.
+//!
+//! The rules work on a mesh in the head frame (+Y up, +Z front) and measure everything
+//! in units of the skull's breadth `B`, found from the top down, so they hold at any
+//! resolution, in any unit, with holes at the eyes and mouth, an open neck, or a bust
+//! and shoulders below the neck. A mesh that does not look like a head in the frame is
+//! refused with the reason.
+
+use glam::DVec3;
+
+use crate::mesh::TriMesh;
+
+/// Why a mesh was not accepted as a head.
+#[derive(Debug, thiserror::Error)]
+pub enum DetectError {
+    /// No protrusion at the front where a nose should be: the frame is probably wrong.
+    #[error(
+        "no nose found at the front: the point furthest forward at face height sticks out only {protrusion:.3} skull-breadths past the cheeks (a head has about 0.15); is the mesh's front axis right (--front), and its up axis (--up)?"
+    )]
+    NoNose { protrusion: f64 },
+    /// The top region is not dome-shaped the way a skull is.
+    #[error("the mesh does not look like a head with its top up: {0}; check --up")]
+    NotAHead(String),
+}
+
+/// The six detected points (frame coordinates) and the measurements behind them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeadPoints {
+    pub top_of_head: DVec3,
+    pub nose_tip: DVec3,
+    pub chin: DVec3,
+    pub left_extreme: DVec3,
+    pub right_extreme: DVec3,
+    pub back_of_head: DVec3,
+    /// Skull breadth B (frame units): the widest the head is near its top.
+    pub breadth: f64,
+    /// Vertex indices of the points, in the order above.
+    pub vertices: [u32; 6],
+}
+
+/// The order of [`HeadPoints::vertices`], as rig detector names.
+pub const DETECTED: [crate::rig::Detector; 6] = {
+    use crate::rig::Detector::*;
+    [
+        TopOfHead,
+        NoseTip,
+        Chin,
+        LeftExtreme,
+        RightExtreme,
+        BackOfHead,
+    ]
+};
+
+impl HeadPoints {
+    /// The point for a detector.
+    pub fn point(&self, d: crate::rig::Detector) -> DVec3 {
+        use crate::rig::Detector::*;
+        match d {
+            TopOfHead => self.top_of_head,
+            NoseTip => self.nose_tip,
+            Chin => self.chin,
+            LeftExtreme => self.left_extreme,
+            RightExtreme => self.right_extreme,
+            BackOfHead => self.back_of_head,
+        }
+    }
+
+    /// The vertex for a detector.
+    pub fn vertex(&self, d: crate::rig::Detector) -> u32 {
+        self.vertices[DETECTED
+            .iter()
+            .position(|x| *x == d)
+            .expect("every detector is listed")]
+    }
+}
+
+/// The used vertices of `mesh` with their indices.
+fn used_vertices(mesh: &TriMesh) -> Vec<(u32, DVec3)> {
+    let used = mesh.referenced_vertices();
+    mesh.positions
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| used[*i])
+        .map(|(i, p)| (i as u32, *p))
+        .collect()
+}
+
+/// Skull breadth: the widest horizontal x-extent of thin slices within one breadth of
+/// the top (a fixed point, started from the top 30% of the mesh), so shoulders and a
+/// bust far below do not count.
+fn skull_breadth(vs: &[(u32, DVec3)], top: f64, height: f64) -> f64 {
+    let width_between = |lo: f64| {
+        let slices = 60;
+        let step = (top - lo) / slices as f64;
+        (0..slices)
+            .map(|k| {
+                let (a, b) = (top - (k + 1) as f64 * step, top - k as f64 * step);
+                let (mut mn, mut mx) = (f64::INFINITY, f64::NEG_INFINITY);
+                for (_, p) in vs.iter().filter(|(_, p)| p.y >= a && p.y < b) {
+                    mn = mn.min(p.x);
+                    mx = mx.max(p.x);
+                }
+                if mx > mn { mx - mn } else { 0.0 }
+            })
+            .fold(0.0, f64::max)
+    };
+    let mut b = width_between(top - 0.3 * height);
+    for _ in 0..4 {
+        b = width_between(top - 0.8 * b);
+    }
+    b
+}
+
+/// Finds the six easy points on `mesh` (in the head frame).
+///
+/// # Errors
+/// [`DetectError`] when the mesh does not look like a head in the frame.
+pub fn detect_head_points(mesh: &TriMesh) -> Result<HeadPoints, DetectError> {
+    let vs = used_vertices(mesh);
+    let bbox = mesh.bbox();
+    let pick = |what: &str, filter: &dyn Fn(DVec3) -> bool, key: &dyn Fn(DVec3) -> f64| {
+        vs.iter()
+            .filter(|(_, p)| filter(*p))
+            .max_by(|a, b| key(a.1).total_cmp(&key(b.1)))
+            .copied()
+            .ok_or_else(|| DetectError::NotAHead(format!("no vertex where the {what} should be")))
+    };
+    let (top_i, top) = pick("top of the head", &|_| true, &|p| p.y)?;
+    let b = skull_breadth(&vs, top.y, bbox.size().y);
+    if b.is_nan() || b <= 0.05 * bbox.size().y {
+        return Err(DetectError::NotAHead(format!(
+            "the part near the top is only {b:.3} wide for a height of {:.3}",
+            bbox.size().y
+        )));
+    }
+    // The head's vertical axis, from the skull's extent half a breadth below the top.
+    let band: Vec<DVec3> = vs
+        .iter()
+        .map(|v| v.1)
+        .filter(|p| (p.y - (top.y - 0.45 * b)).abs() < 0.1 * b)
+        .collect();
+    let (x_mid, z_mid) = {
+        let (mut xa, mut xb, mut za, mut zb) = (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        );
+        for p in &band {
+            xa = xa.min(p.x);
+            xb = xb.max(p.x);
+            za = za.min(p.z);
+            zb = zb.max(p.z);
+        }
+        (0.5 * (xa + xb), 0.5 * (za + zb))
+    };
+    let (nose_i, nose) = pick(
+        "nose tip",
+        &|p| p.y < top.y - 0.45 * b && p.y > top.y - 1.25 * b && (p.x - x_mid).abs() < 0.2 * b,
+        &|p| p.z,
+    )?;
+    // A nose sticks out past the cheeks at its own height.
+    let cheeks = vs
+        .iter()
+        .map(|v| v.1)
+        .filter(|p| {
+            (p.y - nose.y).abs() < 0.04 * b && ((p.x - x_mid).abs() - 0.25 * b).abs() < 0.05 * b
+        })
+        .map(|p| p.z)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let protrusion = (nose.z - cheeks) / b;
+    if protrusion.is_nan() || protrusion <= 0.06 {
+        return Err(DetectError::NoNose {
+            protrusion: if protrusion.is_finite() {
+                protrusion
+            } else {
+                0.0
+            },
+        });
+    }
+    if nose.z < z_mid {
+        return Err(DetectError::NoNose { protrusion: 0.0 });
+    }
+    let (beta_s, beta_c) = 35f64.to_radians().sin_cos();
+    let (chin_i, chin) = pick(
+        "chin",
+        &|p| p.y < nose.y - 0.2 * b && p.y > nose.y - 0.75 * b && (p.x - x_mid).abs() < 0.12 * b,
+        &|p| p.z * beta_c - p.y * beta_s,
+    )?;
+    let skull = |p: DVec3| p.y < top.y - 0.1 * b && p.y > top.y - 0.55 * b;
+    let (left_i, left) = pick("left extreme", &skull, &|p| p.x)?;
+    let (right_i, right) = pick("right extreme", &skull, &|p| -p.x)?;
+    let (back_i, back) = pick(
+        "back of the head",
+        &|p| p.y < top.y - 0.2 * b && p.y > top.y - 0.7 * b && (p.x - x_mid).abs() < 0.25 * b,
+        &|p| -p.z,
+    )?;
+    Ok(HeadPoints {
+        top_of_head: top,
+        nose_tip: nose,
+        chin,
+        left_extreme: left,
+        right_extreme: right,
+        back_of_head: back,
+        breadth: b,
+        vertices: [top_i, nose_i, chin_i, left_i, right_i, back_i],
+    })
+}

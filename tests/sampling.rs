@@ -1,0 +1,157 @@
+//! The error function's samples: the paper's walk agrees with the per-triangle scatter,
+//! both give known radii on known shapes, E counts what it should, and cylindrical
+//! projection lands on the surface.
+
+use std::path::Path;
+
+use facemorph::detect::detect_head_points;
+use facemorph::mesh::{LoadOptions, TriMesh, load_obj};
+use facemorph::rig::prototype::builtin_head;
+use facemorph::sampling::{
+    MISSING, PlaneWalker, RangeImage, SampleGrid, SamplingParams, SamplingSetup, sample_error,
+};
+use glam::DVec3;
+
+use crate::support::ict_dir;
+
+/// A closed cylinder-like tube of radius `r` around the y axis from y0 to y1 (open at
+/// both ends), `n` sides.
+fn tube(r: f64, y0: f64, y1: f64, n: u32, rows: u32) -> TriMesh {
+    let mut p = Vec::new();
+    for j in 0..=rows {
+        let y = y0 + (y1 - y0) * j as f64 / rows as f64;
+        for i in 0..n {
+            let a = 2.0 * std::f64::consts::PI * i as f64 / n as f64;
+            p.push(DVec3::new(r * a.sin(), y, r * a.cos()));
+        }
+    }
+    let mut t = Vec::new();
+    for j in 0..rows {
+        for i in 0..n {
+            let (a, b) = (j * n + i, j * n + (i + 1) % n);
+            let (c, d) = (a + n, b + n);
+            t.push([a, b, d]);
+            t.push([a, d, c]);
+        }
+    }
+    TriMesh::new(p, t)
+}
+
+#[test]
+fn scatter_finds_the_radius_of_a_tube_and_nothing_beyond_it() {
+    let r = 5.0;
+    let m = tube(r, -3.0, 3.0, 256, 6);
+    let angles: Vec<f64> = (0..9).map(|i| -1.5 + 0.375 * i as f64).collect();
+    let grid = SampleGrid::new(
+        0.0,
+        0.0,
+        angles,
+        (0..12).map(|j| -4.05 + j as f64 * 0.7).collect(),
+    );
+    let s = grid.scatter(&m.positions, &m.triangles);
+    let inscribed = r * (std::f64::consts::PI / 256.0).cos();
+    for i in 0..9 {
+        for j in 0..12 {
+            let y = grid.heights[j];
+            let v = s[i * 12 + j];
+            if (-3.0..=3.0).contains(&y) {
+                assert!(
+                    v >= inscribed - 1e-9 && v <= r + 1e-9,
+                    "plane {i} height {y}: {v}"
+                );
+            } else {
+                assert_eq!(v, MISSING, "no surface at height {y}");
+            }
+        }
+    }
+}
+
+#[test]
+fn sample_error_sums_squares_and_penalties() {
+    let t = [1.0, 2.0, MISSING, 4.0, MISSING];
+    let m = [1.5, 2.0, 3.0, MISSING, MISSING];
+    assert_eq!(sample_error(&t, &m, 10.0), 0.25 + 0.0 + 10.0 + 10.0 + 0.0);
+    assert_eq!(sample_error(&t, &t, 10.0), 0.0);
+}
+
+fn setup_for(mesh: &TriMesh) -> (SamplingSetup, u32) {
+    let points = detect_head_points(mesh).unwrap();
+    let setup = SamplingSetup::new(&points, SamplingParams::default(), |g| {
+        g.scatter(&mesh.positions, &mesh.triangles)
+    });
+    (setup, points.vertices[0])
+}
+
+/// Fraction of samples where walk and scatter agree to 1e-9, and the worst gap.
+fn compare_walk_and_scatter(mesh: &TriMesh) -> (f64, f64) {
+    let topo = mesh.check(Path::new("m")).unwrap();
+    let (setup, top) = setup_for(mesh);
+    let walker = PlaneWalker::new(&mesh.triangles, &topo, mesh.vertex_count());
+    let walked = walker.walk(&setup.grid, &mesh.positions, top);
+    let agree = walked
+        .iter()
+        .zip(&setup.target)
+        .filter(|(a, b)| (*a - *b).abs() < 1e-9)
+        .count();
+    let worst = walked
+        .iter()
+        .zip(&setup.target)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    (agree as f64 / walked.len() as f64, worst)
+}
+
+#[test]
+fn the_walk_agrees_with_the_scatter_on_the_builtin_head() {
+    let head = builtin_head();
+    let (agree, worst) = compare_walk_and_scatter(&head.mesh);
+    assert_eq!(agree, 1.0, "worst difference {worst}");
+    // And the samples are real: most rays meet the face.
+    let (setup, _) = setup_for(&head.mesh);
+    let present = setup.target.iter().filter(|&&r| r > MISSING).count();
+    assert!(
+        present as f64 > 0.95 * setup.target.len() as f64,
+        "{present} of {}",
+        setup.target.len()
+    );
+}
+
+#[test]
+fn the_walk_crosses_the_holes_of_the_ict_heads_like_the_scatter() {
+    let Some(dir) = ict_dir() else { return };
+    for file in ["prototype_5k.obj", "targets/identity_03.obj"] {
+        let (mesh, _) = load_obj(&dir.join(file), &LoadOptions::default()).unwrap();
+        let (agree, worst) = compare_walk_and_scatter(&mesh);
+        eprintln!(
+            "{file}: walk = scatter on {:.1}% of samples, worst {worst}",
+            100.0 * agree
+        );
+        assert!(
+            agree == 1.0,
+            "{file}: walk and scatter agree on only {:.1}% (worst {worst})",
+            100.0 * agree
+        );
+    }
+}
+
+#[test]
+fn projection_lands_on_the_surface() {
+    let r = 5.0;
+    let m = tube(r, -3.0, 3.0, 360, 6);
+    let img = RangeImage::new(&m.positions, &m.triangles, 0.0, 0.0, (-3.0, 3.0), 720, 100);
+    for p in [
+        DVec3::new(1.0, 0.5, 1.0),
+        DVec3::new(-7.0, -2.0, 3.0),
+        DVec3::new(0.0, 2.9, -9.0),
+    ] {
+        let q = img.project(p);
+        let rq = (q.x * q.x + q.z * q.z).sqrt();
+        assert!((rq - r).abs() < 2e-3, "{p} -> {q} (radius {rq})");
+        assert_eq!(q.y, p.y);
+        // Same direction around the axis.
+        assert!((q.x.atan2(q.z) - p.x.atan2(p.z)).abs() < 1e-9);
+    }
+    // Above the tube there is nothing to project onto: the point stays.
+    let p = DVec3::new(1.0, 5.0, 1.0);
+    assert_eq!(img.project(p), p);
+}
