@@ -11,8 +11,13 @@
 
 pub mod cli;
 pub mod detect;
+pub mod eval;
+pub mod fit;
+pub mod ga;
 pub mod gpu;
 pub mod mesh;
 pub mod rbf;
 pub mod rig;
 pub mod sampling;
+pub mod score;
+pub mod synthetic;

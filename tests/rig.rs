@@ -182,8 +182,16 @@ fn check_sides(mesh: &TriMesh, rig: &Rig) {
         .collect();
     let front = zs.iter().max_by(|a, b| a.1.z.total_cmp(&b.1.z)).unwrap();
     assert_eq!(front.0, "nose_tip");
+    // The top of head is where the skull's vertical axis leaves it: at most a few
+    // percent of the height below the highest feature point.
     let top = zs.iter().max_by(|a, b| a.1.y.total_cmp(&b.1.y)).unwrap();
-    assert_eq!(top.0, "top_of_head");
+    assert!(
+        top.1.y - pos("top_of_head").y < 0.03 * height,
+        "top of head {} vs highest {} {}",
+        pos("top_of_head"),
+        top.0,
+        top.1
+    );
     let back = zs.iter().min_by(|a, b| a.1.z.total_cmp(&b.1.z)).unwrap();
     assert!(
         back.0 == "back_of_head" || back.0 == "occiput",

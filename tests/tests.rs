@@ -3,6 +3,8 @@
 mod support;
 
 mod cli;
+mod detect;
+mod fit;
 mod frame;
 mod gpu;
 mod obj;

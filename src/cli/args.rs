@@ -2,7 +2,42 @@
 
 use std::path::PathBuf;
 
-use clap::{Args, Parser, Subcommand};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+use crate::fit::FitParams;
+use crate::ga::GaParams;
+use crate::rbf::RbfOptions;
+use crate::sampling::SamplingParams;
+
+/// The RBF morph's variants, as a flag.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RbfVariant {
+    Positions,
+    Displacement,
+    Affine,
+    AffineDisplacement,
+}
+
+impl RbfVariant {
+    pub fn of(o: &RbfOptions) -> RbfVariant {
+        match (o.affine, o.displacement) {
+            (false, false) => RbfVariant::Positions,
+            (false, true) => RbfVariant::Displacement,
+            (true, false) => RbfVariant::Affine,
+            (true, true) => RbfVariant::AffineDisplacement,
+        }
+    }
+
+    /// (affine, displacement).
+    pub fn flags(self) -> (bool, bool) {
+        match self {
+            RbfVariant::Positions => (false, false),
+            RbfVariant::Displacement => (false, true),
+            RbfVariant::Affine => (true, false),
+            RbfVariant::AffineDisplacement => (true, true),
+        }
+    }
+}
 
 /// Fits a rigged prototype head onto any target head automatically, so facial
 /// animation made for the prototype works on the target (Bui et al., "Automatic face
@@ -23,8 +58,125 @@ pub enum Command {
     Prototype(PrototypeArgs),
     /// Make a rig for a prototype mesh from its 68 iBUG landmarks.
     Rig(RigArgs),
+    /// Fit the prototype onto a target head: detect the easy feature points, search
+    /// the others with the GA, morph, and write morphed.obj, feature_points.json,
+    /// rig.json, report.json and convergence.csv.
+    Fit(FitArgs),
+    /// Fit the built-in prototype onto a built-in synthetic target (the prototype
+    /// remeshed and warped by a known deformation) and print how close it got.
+    Demo(DemoArgs),
+    /// Score a morphed face against ground truth: correspondence error (face and
+    /// whole head, mean and 95th percentile), landmark error and surface distance.
+    Score(ScoreArgs),
     /// Report the GPU adapter and check a GPU kernel against the CPU.
     Gpu,
+}
+
+#[derive(Debug, Args)]
+pub struct ScoreArgs {
+    /// The morphed face (OBJ in the prototype's vertex order), e.g. DIR/morphed.obj.
+    #[arg(long)]
+    pub morphed: PathBuf,
+    /// The target it was fitted to (for the surface distance, and with
+    /// --correspondence for the ground truth).
+    #[arg(long)]
+    pub target: PathBuf,
+    /// Ground truth as an OBJ in the prototype's vertex order (where each vertex belongs).
+    #[arg(long, conflicts_with = "correspondence")]
+    pub ground_truth: Option<PathBuf>,
+    /// Ground truth as a correspondence CSV (ICT FaceKit style: prototype_vertex,
+    /// head_triangle, b0, b1, b2) over the triangles of --target.
+    #[arg(long)]
+    pub correspondence: Option<PathBuf>,
+    /// The prototype's rig: its `face` region and landmarks select what is scored.
+    /// The built-in head when omitted.
+    #[arg(long)]
+    pub prototype: Option<PathBuf>,
+    /// Multiply distances by this to get millimetres (10 for centimetres).
+    #[arg(long, default_value_t = 10.0)]
+    pub mm_per_unit: f64,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Options of the search, shared by `fit` and `demo`.
+#[derive(Debug, Clone, Args)]
+pub struct SearchArgs {
+    /// Candidates per generation.
+    #[arg(long, default_value_t = GaParams::default().population)]
+    pub population: usize,
+    /// Most generations.
+    #[arg(long, default_value_t = GaParams::default().generations)]
+    pub generations: usize,
+    /// Stop after this many generations without improvement.
+    #[arg(long, default_value_t = GaParams::default().stagnation)]
+    pub stagnation: usize,
+    /// Stop after this many seconds of search.
+    #[arg(long)]
+    pub time_limit: Option<f64>,
+    /// Bits per coordinate of a feature point (the paper finds 5–10 best).
+    #[arg(long, default_value_t = GaParams::default().bits)]
+    pub bits: usize,
+    /// Side of the search cube around each initial point, in skull breadths.
+    #[arg(long, default_value_t = GaParams::default().cube)]
+    pub cube: f64,
+    /// Parent selection.
+    #[arg(long, value_enum, default_value_t = GaParams::default().selection)]
+    pub selection: crate::ga::Selection,
+    /// Projection onto the target: replace solutions by their projections (fast, gets
+    /// stuck), use them only to evaluate (slower, better), or none.
+    #[arg(long, value_enum, default_value_t = GaParams::default().projection)]
+    pub projection: crate::ga::Projection,
+    /// Sampling planes over the front of the head.
+    #[arg(long, default_value_t = SamplingParams::default().planes)]
+    pub planes: usize,
+    /// Sample heights per plane.
+    #[arg(long, default_value_t = SamplingParams::default().heights)]
+    pub heights: usize,
+    /// After the GA, move morphed vertices onto the target where it has surface.
+    #[arg(long, value_enum, default_value_t = FitParams::default().refine)]
+    pub refine: crate::fit::Refine,
+    /// Ridge weight of the RBF morph (relative to the mean squared basis value).
+    #[arg(long, default_value_t = FitParams::default().rbf.lambda)]
+    pub lambda: f64,
+    /// RBF variant: the paper's (positions), displacements from the prototype (the
+    /// default: measured best), or either with an affine term.
+    #[arg(long, value_enum, default_value_t = RbfVariant::of(&FitParams::default().rbf))]
+    pub rbf: RbfVariant,
+    /// Pull of each searched point towards its initial guess (0 = the paper's E alone):
+    /// moving every point by d costs as much as a gap of ANCHOR·d on every sample.
+    #[arg(long, default_value_t = FitParams::default().anchor)]
+    pub anchor: f64,
+    /// Seed of every random choice; the report records it.
+    #[arg(long, default_value_t = GaParams::default().seed)]
+    pub seed: u64,
+}
+
+#[derive(Debug, Args)]
+pub struct FitArgs {
+    /// The target head (OBJ).
+    #[arg(long)]
+    pub target: PathBuf,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Prototype rig (JSON sidecar naming its mesh); the built-in head when omitted.
+    #[arg(long)]
+    pub prototype: Option<PathBuf>,
+    #[command(flatten)]
+    pub frame: FrameArgs,
+    #[command(flatten)]
+    pub search: SearchArgs,
+}
+
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    /// Output folder (the synthetic target is written there too, as target.obj).
+    #[arg(long)]
+    pub out: PathBuf,
+    #[command(flatten)]
+    pub search: SearchArgs,
 }
 
 /// How a mesh's axes are oriented; the head frame is +Y up, +Z out of the face.

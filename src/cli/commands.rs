@@ -5,17 +5,28 @@ use std::path::Path;
 use anyhow::{Context, Result, bail};
 use glam::DVec3;
 
-use super::args::{Cli, Command, FrameArgs, InspectArgs, PrototypeArgs, RigArgs};
+use super::args::{
+    Cli, Command, DemoArgs, FitArgs, FrameArgs, InspectArgs, PrototypeArgs, RigArgs, ScoreArgs,
+    SearchArgs,
+};
+use crate::fit::{FitParams, FitReport, FitResult, PreparedTarget, fit, write_outputs};
+use crate::ga::{GaParams, GenerationStats};
 use crate::gpu::{GpuContext, GpuOptions, transform_points};
 use crate::mesh::{Axis, AxisConvention, HeadFrame, LoadOptions, Similarity, load_obj};
+use crate::rbf::RbfOptions;
+use crate::rig::Prototype;
 use crate::rig::prototype::builtin_prototype;
 use crate::rig::{RigOptions, read_landmarks_csv, rig_from_landmarks};
+use crate::sampling::SamplingParams;
 
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Inspect(a) => inspect(&a),
         Command::Prototype(a) => prototype(&a),
         Command::Rig(a) => rig(&a),
+        Command::Fit(a) => fit_command(&a),
+        Command::Demo(a) => demo(&a),
+        Command::Score(a) => score_command(&a),
         Command::Gpu => gpu(),
     }
 }
@@ -235,6 +246,349 @@ fn gpu() -> Result<()> {
     );
     if worst > 1e-3 {
         bail!("the GPU result differs from the CPU by {worst}");
+    }
+    Ok(())
+}
+
+fn fit_params(s: &SearchArgs, convention: AxisConvention) -> FitParams {
+    let d = FitParams::default();
+    FitParams {
+        target_convention: convention,
+        rbf: RbfOptions {
+            lambda: s.lambda,
+            affine: s.rbf.flags().0,
+            displacement: s.rbf.flags().1,
+        },
+        sampling: SamplingParams {
+            planes: s.planes,
+            heights: s.heights,
+            ..d.sampling
+        },
+        ga: GaParams {
+            population: s.population,
+            generations: s.generations,
+            stagnation: s.stagnation,
+            time_limit: s.time_limit,
+            bits: s.bits,
+            cube: s.cube,
+            selection: s.selection,
+            projection: s.projection,
+            seed: s.seed,
+            ..d.ga
+        },
+        refine: s.refine,
+        anchor: s.anchor,
+        ..d
+    }
+}
+
+/// A progress bar on a terminal (generation, best E, mean E, elapsed); nothing when
+/// stdout is not one.
+fn progress(generations: usize) -> impl FnMut(&GenerationStats) {
+    use std::io::IsTerminal;
+    let bar = std::io::stdout().is_terminal().then(|| {
+        let b = indicatif::ProgressBar::new(generations as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template("{bar:30} gen {pos}/{len}  {msg}  [{elapsed}]")
+                .expect("a valid template"),
+        );
+        b
+    });
+    move |g: &GenerationStats| {
+        if let Some(b) = &bar {
+            b.set_position(g.generation as u64);
+            b.set_message(format!("best E {:.4}  mean E {:.4}", g.best, g.mean));
+            if g.generation as u64 >= b.length().unwrap_or(0) {
+                b.finish_and_clear();
+            }
+        }
+    }
+}
+
+fn report(
+    result: &FitResult,
+    tgt: &PreparedTarget,
+    params: &FitParams,
+    prototype: &str,
+    target: &str,
+) -> FitReport {
+    let back = tgt.frame.to_frame.inverse();
+    let p = &tgt.points;
+    let detected = [
+        ("top_of_head", p.top_of_head),
+        ("nose_tip", p.nose_tip),
+        ("chin", p.chin),
+        ("left_extreme", p.left_extreme),
+        ("right_extreme", p.right_extreme),
+        ("back_of_head", p.back_of_head),
+    ]
+    .into_iter()
+    .map(|(n, q)| (n.to_string(), back.apply(q).to_array()))
+    .collect();
+    FitReport {
+        facemorph_version: env!("CARGO_PKG_VERSION").into(),
+        prototype: prototype.into(),
+        target: target.into(),
+        seed: params.ga.seed,
+        params: *params,
+        evaluator: result.evaluator.clone(),
+        target_frame: tgt.frame,
+        detected,
+        skull_breadth_frame_units: p.breadth,
+        initial_error: result.ga.initial_error,
+        final_error: result.ga.best_error,
+        generations: result.ga.history.len().saturating_sub(1),
+        evaluations: result.ga.evaluations,
+        searched: result
+            .searched
+            .iter()
+            .map(|&k| result.rig.feature_points[k].name.clone())
+            .collect(),
+        stop: result.ga.stop,
+        timings_s: result.timings.iter().cloned().collect(),
+        history: result.ga.history.clone(),
+    }
+}
+
+fn load_prototype(path: Option<&Path>) -> Result<(Prototype, String)> {
+    Ok(match path {
+        Some(p) => (
+            Prototype::load(p).with_context(|| format!("loading prototype {}", p.display()))?,
+            p.display().to_string(),
+        ),
+        None => (builtin_prototype(), "built-in".to_string()),
+    })
+}
+
+fn fit_command(a: &FitArgs) -> Result<()> {
+    let start = std::time::Instant::now();
+    let conv = convention(&a.frame)?;
+    let (proto, proto_name) = load_prototype(a.prototype.as_deref())?;
+    let (target, _) = load_obj(&a.target, &LoadOptions::default())
+        .with_context(|| format!("reading target mesh {}", a.target.display()))?;
+    let params = fit_params(&a.search, conv);
+    let result = fit(
+        &proto,
+        &target,
+        &params,
+        &mut progress(params.ga.generations),
+    )
+    .with_context(|| format!("fitting {}", a.target.display()))?;
+    let tgt = PreparedTarget::new(&target, &params)?;
+    let mut rep = report(
+        &result,
+        &tgt,
+        &params,
+        &proto_name,
+        &a.target.display().to_string(),
+    );
+    rep.timings_s
+        .insert("total".into(), start.elapsed().as_secs_f64());
+    write_outputs(&a.out, &result, &rep)?;
+    println!(
+        "fitted {} in {:.1} s: E {:.4} -> {:.4} after {} generations ({} evaluations, stopped on {:?}); outputs in {}",
+        a.target.display(),
+        start.elapsed().as_secs_f64(),
+        result.ga.initial_error,
+        result.ga.best_error,
+        rep.generations,
+        result.ga.evaluations,
+        result.ga.stop,
+        a.out.display()
+    );
+    Ok(())
+}
+
+fn demo(a: &DemoArgs) -> Result<()> {
+    use crate::synthetic::{Warp, synthetic_target};
+    let start = std::time::Instant::now();
+    let proto = builtin_prototype();
+    let synth = synthetic_target(&proto.mesh, &Warp::default(), &Similarity::IDENTITY);
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    crate::mesh::write_obj(
+        &a.out.join("target.obj"),
+        &synth.mesh,
+        &["facemorph demo target: the built-in head remeshed and warped"],
+    )?;
+    let params = fit_params(&a.search, AxisConvention::default());
+    let result = fit(
+        &proto,
+        &synth.mesh,
+        &params,
+        &mut progress(params.ga.generations),
+    )?;
+    let tgt = PreparedTarget::new(&synth.mesh, &params)?;
+    let mut rep = report(
+        &result,
+        &tgt,
+        &params,
+        "built-in",
+        "demo target (built-in head remeshed and warped)",
+    );
+    rep.timings_s
+        .insert("total".into(), start.elapsed().as_secs_f64());
+    write_outputs(&a.out, &result, &rep)?;
+    let face: Vec<bool> = {
+        let mut f = vec![false; proto.mesh.vertex_count()];
+        for &v in &proto
+            .rig
+            .region("face")
+            .expect("the built-in rig has a face region")
+            .vertices
+        {
+            f[v as usize] = true;
+        }
+        f
+    };
+    let lm = proto.rig.landmarks68.clone();
+    let score = |m: &[DVec3]| {
+        crate::score::score(m, &synth.ground_truth, &face, lm.as_deref(), &synth.mesh)
+    };
+    // Baselines: the prototype as framed, and the RBF from the detected points only.
+    let unchanged = &result.placed_prototype;
+    let detected_only = &result.initial_morph;
+    println!(
+        "demo: the built-in head fitted onto a remeshed, warped copy of itself ({} vertices); outputs in {}",
+        synth.mesh.vertex_count(),
+        a.out.display()
+    );
+    println!(
+        "{:<28} {:>10} {:>10} {:>10} {:>10} {:>10}",
+        "correspondence error (mm)", "face mean", "face p95", "all mean", "landmarks", "surface"
+    );
+    for (name, m) in [
+        ("prototype unchanged", unchanged),
+        ("RBF, detected points only", detected_only),
+        ("GA fit", &result.morphed.positions),
+    ] {
+        let s = score(m);
+        println!(
+            "{:<28} {:>10.2} {:>10.2} {:>10.2} {:>10.2} {:>10.2}",
+            name,
+            10.0 * s.face_mean,
+            10.0 * s.face_p95,
+            10.0 * s.all_mean,
+            10.0 * s.landmark_mean.unwrap_or(f64::NAN),
+            10.0 * s.surface_mean
+        );
+    }
+    println!(
+        "E {:.4} -> {:.4} in {} generations; {:.1} s",
+        result.ga.initial_error,
+        result.ga.best_error,
+        rep.generations,
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// Ground truth from an ICT-style correspondence table: prototype vertex i belongs at
+/// b0·T[a] + b1·T[b] + b2·T[c] of target triangle t.
+fn truth_from_correspondence(
+    path: &Path,
+    target: &crate::mesh::TriMesh,
+    vertices: usize,
+) -> Result<Vec<DVec3>> {
+    let mut rdr =
+        csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut out = vec![DVec3::NAN; vertices];
+    for (row, rec) in rdr.records().enumerate() {
+        let rec = rec?;
+        let num = |i: usize| -> Result<f64> {
+            rec.get(i)
+                .and_then(|v| v.trim().parse().ok())
+                .with_context(|| {
+                    format!(
+                        "{}: line {}: column {i} is not a number",
+                        path.display(),
+                        row + 2
+                    )
+                })
+        };
+        let v = num(0)? as usize;
+        let t = num(1)? as usize;
+        if v >= vertices || t >= target.triangle_count() {
+            bail!(
+                "{}: line {}: vertex {v} or triangle {t} out of range",
+                path.display(),
+                row + 2
+            );
+        }
+        let [a, b, c] = target.corners(t);
+        out[v] = num(2)? * a + num(3)? * b + num(4)? * c;
+    }
+    if let Some(v) = out.iter().position(|p| p.is_nan()) {
+        bail!("{}: no row for prototype vertex {v}", path.display());
+    }
+    Ok(out)
+}
+
+fn score_command(a: &ScoreArgs) -> Result<()> {
+    let (proto, _) = load_prototype(a.prototype.as_deref())?;
+    let (morphed, _) = load_obj(&a.morphed, &LoadOptions { weld: false })
+        .with_context(|| format!("reading {}", a.morphed.display()))?;
+    let (target, _) = load_obj(&a.target, &LoadOptions::default())
+        .with_context(|| format!("reading {}", a.target.display()))?;
+    let n = proto.mesh.vertex_count();
+    if morphed.vertex_count() != n {
+        bail!(
+            "{} has {} vertices but the prototype has {n}: it is not a morph of this prototype",
+            a.morphed.display(),
+            morphed.vertex_count()
+        );
+    }
+    let truth = match (&a.ground_truth, &a.correspondence) {
+        (Some(g), None) => {
+            let (gt, _) = load_obj(g, &LoadOptions { weld: false })
+                .with_context(|| format!("reading {}", g.display()))?;
+            if gt.vertex_count() != n {
+                bail!(
+                    "{} has {} vertices, the prototype {n}",
+                    g.display(),
+                    gt.vertex_count()
+                );
+            }
+            gt.positions
+        }
+        (None, Some(c)) => truth_from_correspondence(c, &target, n)?,
+        _ => bail!("give the ground truth with --ground-truth OBJ or --correspondence CSV"),
+    };
+    let mut face = vec![false; n];
+    for &v in &proto
+        .rig
+        .region("face")
+        .context("the prototype rig has no face region")?
+        .vertices
+    {
+        face[v as usize] = true;
+    }
+    let s = crate::score::score(
+        &morphed.positions,
+        &truth,
+        &face,
+        proto.rig.landmarks68.as_deref(),
+        &target,
+    );
+    let mm = |x: f64| x * a.mm_per_unit;
+    if a.json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "face_mean_mm": mm(s.face_mean), "face_p95_mm": mm(s.face_p95),
+                "all_mean_mm": mm(s.all_mean), "all_p95_mm": mm(s.all_p95),
+                "landmark_mean_mm": s.landmark_mean.map(mm), "surface_mean_mm": mm(s.surface_mean),
+            })
+        );
+    } else {
+        println!(
+            "face mean {:.2} mm, face p95 {:.2} mm, all mean {:.2} mm, all p95 {:.2} mm, landmarks {:.2} mm, surface {:.2} mm",
+            mm(s.face_mean),
+            mm(s.face_p95),
+            mm(s.all_mean),
+            mm(s.all_p95),
+            s.landmark_mean.map_or(f64::NAN, mm),
+            mm(s.surface_mean)
+        );
     }
     Ok(())
 }

@@ -9,7 +9,7 @@
 
 use glam::DVec3;
 
-use crate::mesh::TriMesh;
+use crate::mesh::{TriMesh, cast_ray};
 
 /// Why a mesh was not accepted as a head.
 #[derive(Debug, thiserror::Error)]
@@ -24,7 +24,8 @@ pub enum DetectError {
     NotAHead(String),
 }
 
-/// The six detected points (frame coordinates) and the measurements behind them.
+/// The six detected points (frame coordinates, exact surface points) and the
+/// measurements behind them.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HeadPoints {
     pub top_of_head: DVec3,
@@ -35,7 +36,7 @@ pub struct HeadPoints {
     pub back_of_head: DVec3,
     /// Skull breadth B (frame units): the widest the head is near its top.
     pub breadth: f64,
-    /// Vertex indices of the points, in the order above.
+    /// The mesh vertex nearest each point, in the order above.
     pub vertices: [u32; 6],
 }
 
@@ -86,9 +87,9 @@ fn used_vertices(mesh: &TriMesh) -> Vec<(u32, DVec3)> {
         .collect()
 }
 
-/// Skull breadth: the widest horizontal x-extent of thin slices within one breadth of
-/// the top (a fixed point, started from the top 30% of the mesh), so shoulders and a
-/// bust far below do not count.
+/// Skull breadth: the widest horizontal x-extent of thin slices within 0.55 breadths of
+/// the top (a fixed point, started from the top quarter of the mesh): the parietal
+/// width, above the ears, so ears, shoulders and a bust below do not count.
 fn skull_breadth(vs: &[(u32, DVec3)], top: f64, height: f64) -> f64 {
     let width_between = |lo: f64| {
         let slices = 60;
@@ -105,9 +106,9 @@ fn skull_breadth(vs: &[(u32, DVec3)], top: f64, height: f64) -> f64 {
             })
             .fold(0.0, f64::max)
     };
-    let mut b = width_between(top - 0.3 * height);
+    let mut b = width_between(top - 0.25 * height);
     for _ in 0..4 {
-        b = width_between(top - 0.8 * b);
+        b = width_between(top - 0.55 * b);
     }
     b
 }
@@ -126,7 +127,7 @@ pub fn detect_head_points(mesh: &TriMesh) -> Result<HeadPoints, DetectError> {
             .copied()
             .ok_or_else(|| DetectError::NotAHead(format!("no vertex where the {what} should be")))
     };
-    let (top_i, top) = pick("top of the head", &|_| true, &|p| p.y)?;
+    let (_, top) = pick("top of the head", &|_| true, &|p| p.y)?;
     let b = skull_breadth(&vs, top.y, bbox.size().y);
     if b.is_nan() || b <= 0.05 * bbox.size().y {
         return Err(DetectError::NotAHead(format!(
@@ -170,7 +171,7 @@ pub fn detect_head_points(mesh: &TriMesh) -> Result<HeadPoints, DetectError> {
         .map(|p| p.z)
         .fold(f64::NEG_INFINITY, f64::max);
     let protrusion = (nose.z - cheeks) / b;
-    if protrusion.is_nan() || protrusion <= 0.06 {
+    if protrusion.is_nan() || protrusion <= 0.1 {
         return Err(DetectError::NoNose {
             protrusion: if protrusion.is_finite() {
                 protrusion
@@ -188,14 +189,42 @@ pub fn detect_head_points(mesh: &TriMesh) -> Result<HeadPoints, DetectError> {
         &|p| p.y < nose.y - 0.2 * b && p.y > nose.y - 0.75 * b && (p.x - x_mid).abs() < 0.12 * b,
         &|p| p.z * beta_c - p.y * beta_s,
     )?;
-    let skull = |p: DVec3| p.y < top.y - 0.1 * b && p.y > top.y - 0.55 * b;
-    let (left_i, left) = pick("left extreme", &skull, &|p| p.x)?;
-    let (right_i, right) = pick("right extreme", &skull, &|p| -p.x)?;
-    let (back_i, back) = pick(
-        "back of the head",
-        &|p| p.y < top.y - 0.2 * b && p.y > top.y - 0.7 * b && (p.x - x_mid).abs() < 0.25 * b,
-        &|p| -p.z,
-    )?;
+    // Flat parts of the skull have no extreme point worth the name (the highest vertex
+    // of a flat crown wanders by centimetres between heads), so the top, the sides and
+    // the back are where rays from the skull's centre meet the surface.
+    let center_y = top.y - 0.35 * b;
+    let slice: Vec<DVec3> = vs
+        .iter()
+        .map(|v| v.1)
+        .filter(|p| (p.y - center_y).abs() < 0.05 * b)
+        .collect();
+    let (mut xa, mut xb, mut za, mut zb) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for p in &slice {
+        xa = xa.min(p.x);
+        xb = xb.max(p.x);
+        za = za.min(p.z);
+        zb = zb.max(p.z);
+    }
+    let center = DVec3::new(0.5 * (xa + xb), center_y, 0.5 * (za + zb));
+    let ray = |what: &str, origin: DVec3, dir: DVec3| {
+        cast_ray(mesh, origin, dir)
+            .map(|h| (h.nearest_corner(mesh), h.point))
+            .ok_or_else(|| {
+                DetectError::NotAHead(format!(
+                    "a ray from the skull's centre {origin:.3} along {dir} finds no {what}"
+                ))
+            })
+    };
+    let (top_i, top) = ray("top of the head", center, DVec3::Y)?;
+    let (left_i, left) = ray("left side", center, DVec3::X)?;
+    let (right_i, right) = ray("right side", center, DVec3::NEG_X)?;
+    let back_origin = DVec3::new(center.x, top.y - 0.45 * b, center.z);
+    let (back_i, back) = ray("back of the head", back_origin, DVec3::NEG_Z)?;
     Ok(HeadPoints {
         top_of_head: top,
         nose_tip: nose,

@@ -29,8 +29,8 @@ pub struct SamplingParams {
 impl Default for SamplingParams {
     fn default() -> Self {
         SamplingParams {
-            planes: 24,
-            heights: 40,
+            planes: 36,
+            heights: 60,
             alpha_max_deg: 90.0,
             penalty: 0.2,
             top_margin: 0.05,

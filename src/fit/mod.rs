@@ -1,0 +1,295 @@
+//! The whole fit (DESIGN §2): frame both heads, detect the easy points on the target,
+//! guess the rest with an RBF trained on the detected pairs, search them with the GA,
+//! morph, optionally refine onto the surface, and carry the rig over.
+//!
+//! Everything the GA needs is computed once before its loop: the prototype's morph
+//! operator ([`PreparedPrototype`], reusable across targets), and the target's samples
+//! and range image ([`PreparedTarget`]).
+
+mod outputs;
+mod prepare;
+
+pub use outputs::{FitReport, write_outputs};
+pub use prepare::{PreparedPrototype, PreparedTarget};
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+use crate::detect::DetectError;
+use crate::eval::{CpuEvaluator, EvalError, Evaluator};
+use crate::ga::{GaParams, GaProblem, GaResult, GenerationStats, run_ga};
+use crate::mesh::{AxisConvention, MeshError, TriMesh};
+use crate::rbf::{RbfError, RbfNetwork, RbfOptions};
+use crate::rig::{Prototype, Rig};
+use crate::sampling::SamplingParams;
+
+/// Moving the morphed vertices onto the target after the GA (beyond the paper).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Refine {
+    /// The paper's result: the RBF morph as it is.
+    None,
+    /// Cylindrical projection of every vertex onto the target where it has surface and
+    /// the move is small (Noh and Neumann).
+    Cylindrical,
+}
+
+/// Everything a fit can be told; `Default` is `facemorph fit` without options.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FitParams {
+    /// The target's own axes.
+    pub target_convention: AxisConvention,
+    pub rbf: RbfOptions,
+    /// The network that makes the initial guess from the detected pairs.
+    pub initial_rbf: RbfOptions,
+    pub sampling: SamplingParams,
+    pub ga: GaParams,
+    pub refine: Refine,
+    /// Largest refinement move, skull breadths.
+    pub refine_max: f64,
+    /// Let the GA move every non-detected point, also those outside the sampled band
+    /// (which E cannot see).
+    pub search_all: bool,
+    /// Pull of each searched point towards its initial guess: moving every point by
+    /// a distance d costs as much as a radial gap of `anchor`·d on every sample.
+    pub anchor: f64,
+}
+
+impl Default for FitParams {
+    fn default() -> Self {
+        FitParams {
+            target_convention: AxisConvention::default(),
+            // Measured (examples/02_rbf_oracle on the ICT heads): with the true feature
+            // points, displacements give the smallest error, face and whole head.
+            rbf: RbfOptions {
+                displacement: true,
+                ..RbfOptions::default()
+            },
+            // Six detected points carry little shape; an affine term lets them carry
+            // the head's size and proportions.
+            initial_rbf: RbfOptions {
+                lambda: 1e-6,
+                affine: true,
+                displacement: false,
+            },
+            sampling: SamplingParams::default(),
+            ga: GaParams::default(),
+            refine: Refine::None,
+            refine_max: 0.03,
+            search_all: false,
+            anchor: 0.5,
+        }
+    }
+}
+
+/// Why a fit failed.
+#[derive(Debug, thiserror::Error)]
+pub enum FitError {
+    #[error(transparent)]
+    Mesh(#[from] MeshError),
+    #[error("the target: {0}")]
+    Detect(#[from] DetectError),
+    #[error("the prototype: {0}")]
+    PrototypeDetect(DetectError),
+    #[error(transparent)]
+    Rbf(#[from] RbfError),
+    #[error(transparent)]
+    Eval(#[from] EvalError),
+    #[error(
+        "the prototype's rig has no feature point with a detector; the fit needs the detected points (top of head, nose tip, …)"
+    )]
+    NoDetectedPoints,
+}
+
+/// The result of a fit, in the target's frame and in its own coordinates.
+#[derive(Debug, Clone)]
+pub struct FitResult {
+    /// Morphed prototype in the target's own coordinates and units, prototype order.
+    pub morphed: TriMesh,
+    /// Target feature points (#K, rig order), target's own coordinates.
+    pub feature_points: Vec<DVec3>,
+    /// The same in the target's frame.
+    pub feature_points_frame: Vec<DVec3>,
+    /// The initial guess (#K, target frame), before the GA.
+    pub initial_points_frame: Vec<DVec3>,
+    /// Feature points the GA searched (rig indices).
+    pub searched: Vec<usize>,
+    /// The RBF morph of the initial guess (target's own coordinates): the baseline
+    /// "RBF from the detected points only".
+    pub initial_morph: Vec<DVec3>,
+    /// The prototype as framed, placed in the target's coordinates: the baseline
+    /// "prototype unchanged".
+    pub placed_prototype: Vec<DVec3>,
+    pub ga: GaResult,
+    /// The transferred rig for the morphed face.
+    pub rig: Rig,
+    /// Wall time of each stage, seconds.
+    pub timings: Vec<(String, f64)>,
+    pub evaluator: String,
+}
+
+/// Fits `prototype` onto `target` with the CPU evaluator.
+///
+/// # Errors
+/// [`FitError`] when either mesh is unusable or not a head, or the RBF system fails.
+pub fn fit(
+    prototype: &Prototype,
+    target: &TriMesh,
+    params: &FitParams,
+    on_generation: &mut dyn FnMut(&GenerationStats),
+) -> Result<FitResult, FitError> {
+    let t0 = Instant::now();
+    let proto = PreparedPrototype::new(prototype, params.rbf)?;
+    let t_proto = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let tgt = PreparedTarget::new(target, params)?;
+    let t_target = t1.elapsed().as_secs_f64();
+    let mut result = fit_prepared(
+        &proto,
+        &tgt,
+        params,
+        &mut |morph, tris, setup| Box::new(CpuEvaluator::new(morph, tris, setup)),
+        on_generation,
+    )?;
+    result
+        .timings
+        .insert(0, ("prepare_target".into(), t_target));
+    result
+        .timings
+        .insert(0, ("prepare_prototype".into(), t_proto));
+    Ok(result)
+}
+
+/// Builds the evaluator for one fit from the reduced morph, the prototype's triangles
+/// and the sampling set-up.
+pub type EvaluatorFactory<'a> = dyn FnMut(
+        Arc<crate::rbf::ReducedMorph>,
+        Arc<Vec<[u32; 3]>>,
+        Arc<crate::sampling::SamplingSetup>,
+    ) -> Box<dyn Evaluator>
+    + 'a;
+
+/// The fit on prepared inputs (what batch runs reuse).
+///
+/// # Errors
+/// As [`fit`].
+pub fn fit_prepared(
+    proto: &PreparedPrototype,
+    tgt: &PreparedTarget,
+    params: &FitParams,
+    make_evaluator: &mut EvaluatorFactory,
+    on_generation: &mut dyn FnMut(&GenerationStats),
+) -> Result<FitResult, FitError> {
+    let t0 = Instant::now();
+    let rig = &proto.prototype.rig;
+    // Detected pairs.
+    let fixed: Vec<(usize, DVec3)> = rig
+        .feature_points
+        .iter()
+        .enumerate()
+        .filter_map(|(k, f)| f.detect.map(|d| (k, tgt.points.point(d))))
+        .collect();
+    if fixed.is_empty() {
+        return Err(FitError::NoDetectedPoints);
+    }
+    // Initial guess (paper §2): an RBF trained on the detected pairs sends the other
+    // prototype feature points to the target, then they are projected onto it.
+    let det_centers: Vec<DVec3> = fixed.iter().map(|&(k, _)| proto.centers[k]).collect();
+    let det_targets: Vec<DVec3> = fixed.iter().map(|&(_, y)| y).collect();
+    let initial_net = RbfNetwork::new(&det_centers, params.initial_rbf)?;
+    let mut initial = vec![DVec3::ZERO; proto.centers.len()];
+    for (k, c) in proto.centers.iter().enumerate() {
+        initial[k] = match fixed.iter().find(|f| f.0 == k) {
+            Some(&(_, y)) => y,
+            None => tgt.range.project(initial_net.map_point(*c, &det_targets)),
+        };
+    }
+    // The GA searches the points E can see (in the sampled band, in front of the axis);
+    // the others keep their projected initial guess, since E cannot tell where they
+    // belong and a search would only let them drift.
+    let grid = &tgt.setup.grid;
+    let (y_lo, y_hi) = (grid.heights[0], *grid.heights.last().expect("heights"));
+    let visible = |p: DVec3| p.y >= y_lo && p.y <= y_hi && p.z > grid.axis_z;
+    let mut fixed = fixed;
+    for (k, p) in initial.iter().enumerate() {
+        if rig.feature_points[k].detect.is_none() && !(params.search_all || visible(*p)) {
+            fixed.push((k, *p));
+        }
+    }
+    let reduced = Arc::new(proto.operator.reduce(&fixed));
+    let free_initial: Vec<DVec3> = reduced.free.iter().map(|&k| initial[k]).collect();
+    let t_setup = t0.elapsed().as_secs_f64();
+
+    let t1 = Instant::now();
+    let samples = tgt.setup.grid.len() as f64;
+    let searched = reduced.free.len().max(1) as f64;
+    let mut evaluator: Box<dyn Evaluator> = Box::new(crate::eval::Anchored {
+        inner: make_evaluator(reduced.clone(), proto.triangles.clone(), tgt.setup.clone()),
+        anchor: free_initial.clone(),
+        weight: params.anchor * params.anchor * samples / searched,
+    });
+    let project = |p: DVec3| tgt.range.project(p);
+    let problem = GaProblem {
+        initial: free_initial.clone(),
+        cube_side: params.ga.cube * tgt.points.breadth,
+        project: &project,
+    };
+    let ga = run_ga(&problem, &params.ga, evaluator.as_mut(), on_generation)?;
+    let t_ga = t1.elapsed().as_secs_f64();
+
+    let t2 = Instant::now();
+    let mut y = initial.clone();
+    for (j, &k) in reduced.free.iter().enumerate() {
+        y[k] = ga.best[j];
+    }
+    let mut morphed_frame = proto.operator.apply(&y);
+    if params.refine == Refine::Cylindrical {
+        let limit = params.refine_max * tgt.points.breadth;
+        for p in &mut morphed_frame {
+            let q = tgt.range.project(*p);
+            if q.distance(*p) <= limit {
+                *p = q;
+            }
+        }
+    }
+    let back = tgt.frame.to_frame.inverse();
+    let morphed = TriMesh::new(
+        morphed_frame.iter().map(|p| back.apply(*p)).collect(),
+        proto.prototype.mesh.triangles.clone(),
+    );
+    let feature_points = y.iter().map(|p| back.apply(*p)).collect();
+    let rig = outputs::transfer_rig(proto, tgt, &y, params);
+    let initial_morph = proto
+        .operator
+        .apply(&initial)
+        .iter()
+        .map(|p| back.apply(*p))
+        .collect();
+    let placed_prototype = proto
+        .framed
+        .positions
+        .iter()
+        .map(|p| back.apply(*p))
+        .collect();
+    let t_final = t2.elapsed().as_secs_f64();
+    Ok(FitResult {
+        morphed,
+        feature_points,
+        feature_points_frame: y,
+        initial_points_frame: initial,
+        searched: reduced.free.clone(),
+        initial_morph,
+        placed_prototype,
+        ga,
+        rig,
+        timings: vec![
+            ("setup".into(), t_setup),
+            ("ga".into(), t_ga),
+            ("finish".into(), t_final),
+        ],
+        evaluator: evaluator.describe(),
+    })
+}

@@ -1,0 +1,169 @@
+//! What a fit writes (DESIGN §5): `morphed.obj` (target's own coordinates, prototype
+//! vertex order), `feature_points.json`, `rig.json` (the rig carried to the morphed
+//! face), `report.json` and `convergence.csv`.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use glam::DVec3;
+use serde::Serialize;
+
+use super::{FitParams, FitResult, PreparedPrototype, PreparedTarget};
+use crate::ga::{GenerationStats, StopReason};
+use crate::mesh::{HeadFrame, write_obj};
+use crate::rig::{Muscle, Rig};
+
+/// Carries the prototype's rig to the morphed face: same vertices, feature points and
+/// regions; tag pivots and muscle points mapped through the fitted RBF networks into the
+/// target's own coordinates; distances scaled by the map's local scale.
+pub fn transfer_rig(
+    proto: &PreparedPrototype,
+    tgt: &PreparedTarget,
+    y: &[DVec3],
+    params: &FitParams,
+) -> Rig {
+    let to_proto_frame = proto.frame.to_frame;
+    let from_target_frame = tgt.frame.to_frame.inverse();
+    let map = |p: [f64; 3]| -> DVec3 {
+        let q = to_proto_frame.apply(DVec3::from_array(p));
+        from_target_frame.apply(proto.network.map_point(q, y))
+    };
+    // Local scale at a point: how much a small step in prototype units grows.
+    let eps = 1e-3;
+    let local_scale = |p: [f64; 3]| -> f64 {
+        let base = map(p);
+        [DVec3::X, DVec3::Y, DVec3::Z]
+            .iter()
+            .map(|d| {
+                let q = DVec3::from_array(p) + *d * eps;
+                map(q.to_array()).distance(base) / eps
+            })
+            .sum::<f64>()
+            / 3.0
+    };
+    let mut rig = proto.prototype.rig.clone();
+    rig.mesh = "morphed.obj".into();
+    rig.frame = params.target_convention;
+    for t in &mut rig.tags {
+        let o = map(t.pivot.origin);
+        let tip =
+            DVec3::from_array(t.pivot.origin) + DVec3::from_array(t.pivot.axis).normalize() * eps;
+        let axis = (map(tip.to_array()) - o).normalize();
+        t.pivot.origin = o.to_array();
+        t.pivot.axis = axis.to_array();
+    }
+    for m in &mut rig.muscles {
+        match m {
+            Muscle::Linear {
+                attachment,
+                insertion,
+                falloff_start,
+                falloff_end,
+                ..
+            } => {
+                let s = local_scale(*attachment);
+                *attachment = map(*attachment).to_array();
+                *insertion = map(*insertion).to_array();
+                *falloff_start *= s;
+                *falloff_end *= s;
+            }
+            Muscle::Sphincter {
+                center,
+                semi_axes,
+                depth,
+                ..
+            } => {
+                let s = local_scale(*center);
+                *center = map(*center).to_array();
+                semi_axes[0] *= s;
+                semi_axes[1] *= s;
+                *depth *= s;
+            }
+        }
+    }
+    rig
+}
+
+/// `report.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct FitReport {
+    pub facemorph_version: String,
+    pub prototype: String,
+    pub target: String,
+    pub seed: u64,
+    pub params: FitParams,
+    pub evaluator: String,
+    pub target_frame: HeadFrame,
+    /// Detected points on the target, its own coordinates.
+    pub detected: BTreeMap<String, [f64; 3]>,
+    pub skull_breadth_frame_units: f64,
+    pub initial_error: f64,
+    pub final_error: f64,
+    pub generations: usize,
+    pub evaluations: usize,
+    /// Names of the feature points the GA searched.
+    pub searched: Vec<String>,
+    pub stop: StopReason,
+    pub timings_s: BTreeMap<String, f64>,
+    pub history: Vec<GenerationStats>,
+}
+
+/// Writes the five outputs into `dir` (created if needed).
+///
+/// # Errors
+/// The I/O error, naming the file.
+pub fn write_outputs(dir: &Path, result: &FitResult, report: &FitReport) -> anyhow::Result<()> {
+    use anyhow::Context;
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    write_obj(
+        &dir.join("morphed.obj"),
+        &result.morphed,
+        &["facemorph: the prototype morphed onto the target, in the target's coordinates"],
+    )?;
+    let fp: BTreeMap<&str, [f64; 3]> = result
+        .rig
+        .feature_points
+        .iter()
+        .zip(&result.feature_points)
+        .map(|(f, p)| (f.name.as_str(), p.to_array()))
+        .collect();
+    let write = |name: &str, text: String| {
+        std::fs::write(dir.join(name), text)
+            .with_context(|| format!("writing {}", dir.join(name).display()))
+    };
+    write(
+        "feature_points.json",
+        serde_json::to_string_pretty(&fp)? + "\n",
+    )?;
+    result.rig.save(&dir.join("rig.json"))?;
+    write("report.json", serde_json::to_string_pretty(report)? + "\n")?;
+    let mut csv =
+        String::from("generation,best_error,mean_error,mutation_rate,evaluations,elapsed_s\n");
+    for g in &result.ga.history {
+        csv += &format!(
+            "{},{},{},{},{},{:.4}\n",
+            g.generation, g.best, g.mean, g.mutation_rate, g.evaluations, g.elapsed_s
+        );
+    }
+    write("convergence.csv", csv)?;
+    // The baseline the GA must beat, beside the answer.
+    let initial = crate::mesh::TriMesh::new(
+        result.initial_morph.clone(),
+        result.morphed.triangles.clone(),
+    );
+    write_obj(
+        &dir.join("initial_morph.obj"),
+        &initial,
+        &["facemorph: the RBF morph from the detected points only (the GA's starting point)"],
+    )?;
+    let placed = crate::mesh::TriMesh::new(
+        result.placed_prototype.clone(),
+        result.morphed.triangles.clone(),
+    );
+    write_obj(
+        &dir.join("placed_prototype.obj"),
+        &placed,
+        &["facemorph: the prototype unchanged, placed by the head frames only"],
+    )?;
+    Ok(())
+}

@@ -1,0 +1,149 @@
+//! Scoring a fit against ground truth (DESIGN §6): per-vertex correspondence error
+//! (mean and 95th percentile, face part and whole head), landmark error, and the
+//! surface distance from the morphed face to the target.
+
+use glam::DVec3;
+use serde::Serialize;
+
+use crate::mesh::TriMesh;
+
+/// Scores of one morphed face, in the target's units (multiply by `unit_to_mm`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Score {
+    pub face_mean: f64,
+    pub face_p95: f64,
+    pub all_mean: f64,
+    pub all_p95: f64,
+    pub landmark_mean: Option<f64>,
+    /// Mean distance from each morphed vertex to the nearest point of the target.
+    pub surface_mean: f64,
+}
+
+fn mean_p95(mut v: Vec<f64>) -> (f64, f64) {
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    v.sort_by(f64::total_cmp);
+    let mean = v.iter().sum::<f64>() / v.len() as f64;
+    (mean, v[((v.len() - 1) as f64 * 0.95).round() as usize])
+}
+
+/// Scores `morphed` (prototype order) against `truth` (where each vertex belongs);
+/// `face` marks the face part; `landmarks` are vertices for the landmark error;
+/// `target` gives the surface distance.
+pub fn score(
+    morphed: &[DVec3],
+    truth: &[DVec3],
+    face: &[bool],
+    landmarks: Option<&[u32]>,
+    target: &TriMesh,
+) -> Score {
+    let err: Vec<f64> = morphed
+        .iter()
+        .zip(truth)
+        .map(|(a, b)| a.distance(*b))
+        .collect();
+    let (face_mean, face_p95) = mean_p95(
+        err.iter()
+            .zip(face)
+            .filter(|(_, f)| **f)
+            .map(|(e, _)| *e)
+            .collect(),
+    );
+    let (all_mean, all_p95) = mean_p95(err.clone());
+    let landmark_mean =
+        landmarks.map(|l| l.iter().map(|&v| err[v as usize]).sum::<f64>() / l.len() as f64);
+    let surface_mean = morphed
+        .iter()
+        .map(|p| distance_to_mesh(*p, target))
+        .sum::<f64>()
+        / morphed.len() as f64;
+    Score {
+        face_mean,
+        face_p95,
+        all_mean,
+        all_p95,
+        landmark_mean,
+        surface_mean,
+    }
+}
+
+/// Distance from `p` to the nearest point of `mesh` (brute force over triangles with a
+/// bounding-sphere cut).
+pub fn distance_to_mesh(p: DVec3, mesh: &TriMesh) -> f64 {
+    let mut best = f64::INFINITY;
+    for t in 0..mesh.triangle_count() {
+        let [a, b, c] = mesh.corners(t);
+        let center = (a + b + c) / 3.0;
+        let radius = center
+            .distance(a)
+            .max(center.distance(b))
+            .max(center.distance(c));
+        if p.distance(center) - radius >= best {
+            continue;
+        }
+        best = best.min(point_triangle_distance(p, a, b, c));
+    }
+    best
+}
+
+/// Distance from `p` to triangle (a, b, c) (Ericson, Real-Time Collision Detection 5.1.5).
+pub fn point_triangle_distance(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> f64 {
+    let (ab, ac, ap) = (b - a, c - a, p - a);
+    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return p.distance(a);
+    }
+    let bp = p - b;
+    let (d3, d4) = (ab.dot(bp), ac.dot(bp));
+    if d3 >= 0.0 && d4 <= d3 {
+        return p.distance(b);
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        let v = d1 / (d1 - d3);
+        return p.distance(a + v * ab);
+    }
+    let cp = p - c;
+    let (d5, d6) = (ab.dot(cp), ac.dot(cp));
+    if d6 >= 0.0 && d5 <= d6 {
+        return p.distance(c);
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        let w = d2 / (d2 - d6);
+        return p.distance(a + w * ac);
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        return p.distance(b + w * (c - b));
+    }
+    let denom = 1.0 / (va + vb + vc);
+    let (v, w) = (vb * denom, vc * denom);
+    p.distance(a + ab * v + ac * w)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn point_triangle_distance_in_every_region() {
+        let (a, b, c) = (DVec3::ZERO, DVec3::X, DVec3::Y);
+        assert_eq!(
+            point_triangle_distance(DVec3::new(0.2, 0.2, 3.0), a, b, c),
+            3.0
+        );
+        assert!(
+            (point_triangle_distance(DVec3::new(-1.0, -1.0, 0.0), a, b, c) - 2f64.sqrt()).abs()
+                < 1e-12
+        );
+        assert!((point_triangle_distance(DVec3::new(0.5, -2.0, 0.0), a, b, c) - 2.0).abs() < 1e-12);
+        assert!(
+            (point_triangle_distance(DVec3::new(1.0, 1.0, 0.0), a, b, c) - 0.5f64.sqrt()).abs()
+                < 1e-12
+        );
+        assert!((point_triangle_distance(DVec3::new(3.0, 0.0, 0.0), a, b, c) - 2.0).abs() < 1e-12);
+    }
+}

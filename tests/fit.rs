@@ -1,0 +1,218 @@
+//! The fitter end to end on synthetic targets with known ground truth: it beats its
+//! own starting point, is reproducible from its seed, survives a change of frame and
+//! units, and writes its outputs.
+
+use std::sync::OnceLock;
+
+use facemorph::fit::{FitParams, FitResult, fit, write_outputs};
+use facemorph::ga::{GaParams, Projection};
+use facemorph::mesh::{Axis, AxisConvention, Similarity};
+use facemorph::rig::Prototype;
+use facemorph::rig::prototype::builtin_prototype;
+use facemorph::sampling::SamplingParams;
+use facemorph::score::score;
+use facemorph::synthetic::{SyntheticTarget, Warp, synthetic_target};
+use glam::DVec3;
+
+/// A small budget so the suite stays quick; the defaults are measured in README.
+fn quick(seed: u64) -> FitParams {
+    let d = FitParams::default();
+    FitParams {
+        sampling: SamplingParams {
+            planes: 24,
+            heights: 36,
+            ..d.sampling
+        },
+        ga: GaParams {
+            population: 48,
+            generations: 40,
+            seed,
+            ..d.ga
+        },
+        ..d
+    }
+}
+
+fn case() -> &'static (Prototype, SyntheticTarget) {
+    static CASE: OnceLock<(Prototype, SyntheticTarget)> = OnceLock::new();
+    CASE.get_or_init(|| {
+        let p = builtin_prototype();
+        let t = synthetic_target(&p.mesh, &Warp::default(), &Similarity::IDENTITY);
+        (p, t)
+    })
+}
+
+fn face_mask(p: &Prototype) -> Vec<bool> {
+    let mut f = vec![false; p.mesh.vertex_count()];
+    for &v in &p.rig.region("face").unwrap().vertices {
+        f[v as usize] = true;
+    }
+    f
+}
+
+fn run(params: &FitParams) -> FitResult {
+    let (p, t) = case();
+    fit(p, &t.mesh, params, &mut |_| {}).unwrap()
+}
+
+#[test]
+fn the_ga_beats_its_starting_point_and_the_unchanged_prototype() {
+    let (p, t) = case();
+    let r = run(&quick(7));
+    let face = face_mask(p);
+    let s = |m: &[DVec3]| score(m, &t.ground_truth, &face, None, &t.mesh);
+    let (ga, init, unchanged) = (
+        s(&r.morphed.positions),
+        s(&r.initial_morph),
+        s(&r.placed_prototype),
+    );
+    eprintln!(
+        "face mean: GA {:.3} cm, detected-only RBF {:.3}, unchanged {:.3}",
+        ga.face_mean, init.face_mean, unchanged.face_mean
+    );
+    assert!(
+        r.ga.best_error < 0.85 * r.ga.initial_error,
+        "E {} -> {}",
+        r.ga.initial_error,
+        r.ga.best_error
+    );
+    assert!(
+        ga.face_mean < init.face_mean,
+        "GA {} vs initial {}",
+        ga.face_mean,
+        init.face_mean
+    );
+    assert!(
+        ga.face_mean < 0.7 * unchanged.face_mean,
+        "GA {} vs unchanged {}",
+        ga.face_mean,
+        unchanged.face_mean
+    );
+    // E never gets worse from one generation to the next (elitism).
+    assert!(r.ga.history.windows(2).all(|w| w[1].best <= w[0].best));
+    // The mutation rate stays in the paper's range.
+    assert!(
+        r.ga.history
+            .iter()
+            .all(|g| (0.3..=0.5).contains(&g.mutation_rate))
+    );
+}
+
+#[test]
+fn the_same_seed_gives_the_same_fit_and_another_seed_another() {
+    let a = run(&quick(11));
+    let b = run(&quick(11));
+    assert_eq!(a.ga.best_error.to_bits(), b.ga.best_error.to_bits());
+    assert_eq!(a.morphed.positions, b.morphed.positions);
+    let c = run(&quick(12));
+    assert_ne!(a.ga.best_error.to_bits(), c.ga.best_error.to_bits());
+}
+
+#[test]
+fn a_z_up_millimetre_target_fits_as_well_and_comes_back_in_its_own_units() {
+    let (p, t) = case();
+    let plain = run(&quick(5));
+    let conv = AxisConvention::new(Axis::PosZ, Axis::NegY).unwrap();
+    let place = Similarity {
+        rotation: conv.rotation().transpose() * glam::DMat3::from_rotation_y(0.0),
+        scale: 10.0,
+        translation: DVec3::new(300.0, -120.0, 900.0),
+    };
+    let moved = t.mesh.transformed(&place);
+    let params = FitParams {
+        target_convention: conv,
+        ..quick(5)
+    };
+    let r = fit(p, &moved, &params, &mut |_| {}).unwrap();
+    let face = face_mask(p);
+    let truth_moved: Vec<DVec3> = t.ground_truth.iter().map(|q| place.apply(*q)).collect();
+    let s_plain = score(
+        &plain.morphed.positions,
+        &t.ground_truth,
+        &face,
+        None,
+        &t.mesh,
+    );
+    let s_moved = score(&r.morphed.positions, &truth_moved, &face, None, &moved);
+    let ratio = (s_moved.face_mean / 10.0) / s_plain.face_mean;
+    assert!(
+        (ratio - 1.0).abs() < 0.05,
+        "face error {} mm vs {} mm (ratio {ratio})",
+        s_moved.face_mean,
+        10.0 * s_plain.face_mean
+    );
+}
+
+#[test]
+fn both_projection_modes_and_no_projection_run_and_improve() {
+    for projection in [Projection::Replace, Projection::Evaluate, Projection::None] {
+        let mut params = quick(3);
+        params.ga.projection = projection;
+        params.ga.generations = 15;
+        let r = run(&params);
+        assert!(
+            r.ga.best_error < r.ga.initial_error,
+            "{projection:?}: E {} -> {}",
+            r.ga.initial_error,
+            r.ga.best_error
+        );
+    }
+}
+
+#[test]
+fn outputs_are_written_and_the_rig_loads_with_the_morphed_face() {
+    let (_, t) = case();
+    let mut params = quick(2);
+    params.ga.generations = 5;
+    let r = run(&params);
+    let dir = tempfile::tempdir().unwrap();
+    let tgt = facemorph::fit::PreparedTarget::new(&t.mesh, &params).unwrap();
+    let report = facemorph::fit::FitReport {
+        facemorph_version: "test".into(),
+        prototype: "built-in".into(),
+        target: "synthetic".into(),
+        seed: 2,
+        params,
+        evaluator: r.evaluator.clone(),
+        target_frame: tgt.frame,
+        detected: Default::default(),
+        skull_breadth_frame_units: tgt.points.breadth,
+        initial_error: r.ga.initial_error,
+        final_error: r.ga.best_error,
+        generations: r.ga.history.len() - 1,
+        evaluations: r.ga.evaluations,
+        searched: vec![],
+        stop: r.ga.stop,
+        timings_s: Default::default(),
+        history: r.ga.history.clone(),
+    };
+    write_outputs(dir.path(), &r, &report).unwrap();
+    for f in [
+        "morphed.obj",
+        "feature_points.json",
+        "rig.json",
+        "report.json",
+        "convergence.csv",
+        "initial_morph.obj",
+        "placed_prototype.obj",
+    ] {
+        assert!(dir.path().join(f).exists(), "{f} missing");
+    }
+    let rig = Prototype::load(&dir.path().join("rig.json")).unwrap();
+    assert_eq!(rig.mesh.positions.len(), r.morphed.positions.len());
+    let csv = std::fs::read_to_string(dir.path().join("convergence.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + r.ga.history.len());
+    let fp: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("feature_points.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(fp.as_object().unwrap().len(), rig.rig.feature_points.len());
+    // The jaw pivot was carried into the target: between the ears, behind the face.
+    let jaw = rig.rig.tags.iter().find(|t| t.name == "jaw").unwrap();
+    let o = DVec3::from_array(jaw.pivot.origin);
+    let b = t.mesh.bbox();
+    assert!(
+        o.x.abs() < 0.5 && o.y > b.min.y && o.y < b.max.y && o.z < 9.0,
+        "jaw pivot at {o}"
+    );
+}
