@@ -129,3 +129,64 @@ fn rig_makes_a_sidecar_for_the_ict_prototype() {
         "{err}"
     );
 }
+
+#[test]
+fn fit_writes_its_outputs_and_refuses_a_mesh_that_is_no_head() {
+    use facemorph::mesh::{Similarity, write_obj};
+    use facemorph::rig::prototype::builtin_prototype;
+    use facemorph::synthetic::{Warp, synthetic_target};
+    let dir = tempfile::tempdir().unwrap();
+    let t = synthetic_target(
+        &builtin_prototype().mesh,
+        &Warp::default(),
+        &Similarity::IDENTITY,
+    );
+    write_obj(&dir.path().join("t.obj"), &t.mesh, &[]).unwrap();
+    let (code, out, err) = facemorph(
+        &[
+            "fit",
+            "--target",
+            "t.obj",
+            "--out",
+            "o",
+            "--population",
+            "16",
+            "--generations",
+            "3",
+            "--planes",
+            "12",
+            "--heights",
+            "12",
+            "--seed",
+            "9",
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("fitted t.obj"), "{out}");
+    for f in [
+        "morphed.obj",
+        "feature_points.json",
+        "rig.json",
+        "report.json",
+        "convergence.csv",
+    ] {
+        assert!(dir.path().join("o").join(f).exists(), "{f} missing");
+    }
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("o/report.json")).unwrap())
+            .unwrap();
+    assert_eq!(report["seed"], 9);
+    assert_eq!(report["params"]["ga"]["population"], 16);
+    assert_eq!(report["history"].as_array().unwrap().len(), 4);
+
+    std::fs::write(
+        dir.path().join("box.obj"),
+        "v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\nv -1 -1 1\nv 1 -1 1\nv 1 1 1\nv -1 1 1\n\
+         f 1 3 2\nf 1 4 3\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\nf 3 4 8\nf 3 8 7\nf 2 3 7\nf 2 7 6\nf 1 5 8\nf 1 8 4\n",
+    )
+    .unwrap();
+    let (code, _, err) = facemorph(&["fit", "--target", "box.obj", "--out", "b"], dir.path());
+    assert_eq!(code, 1);
+    assert!(err.contains("box.obj") && err.contains("head"), "{err}");
+}
