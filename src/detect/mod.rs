@@ -9,7 +9,7 @@
 
 use glam::DVec3;
 
-use crate::mesh::{TriMesh, cast_ray};
+use crate::mesh::{Aabb, TriMesh, cast_ray};
 
 /// Why a mesh was not accepted as a head.
 #[derive(Debug, thiserror::Error)]
@@ -113,6 +113,19 @@ fn skull_breadth(vs: &[(u32, DVec3)], top: f64, height: f64) -> f64 {
     b
 }
 
+/// Centre (x, z) of the bounding box of the vertices within `half` of height `y`.
+fn slice_center(vs: &[(u32, DVec3)], y: f64, half: f64) -> (f64, f64) {
+    let slice: Vec<DVec3> = vs
+        .iter()
+        .map(|v| v.1)
+        .filter(|p| (p.y - y).abs() < half)
+        .collect();
+    match Aabb::from_points(&slice) {
+        Some(b) => (b.center().x, b.center().z),
+        None => (0.0, 0.0),
+    }
+}
+
 /// Finds the six easy points on `mesh` (in the head frame).
 ///
 /// # Errors
@@ -136,26 +149,7 @@ pub fn detect_head_points(mesh: &TriMesh) -> Result<HeadPoints, DetectError> {
         )));
     }
     // The head's vertical axis, from the skull's extent half a breadth below the top.
-    let band: Vec<DVec3> = vs
-        .iter()
-        .map(|v| v.1)
-        .filter(|p| (p.y - (top.y - 0.45 * b)).abs() < 0.1 * b)
-        .collect();
-    let (x_mid, z_mid) = {
-        let (mut xa, mut xb, mut za, mut zb) = (
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-        );
-        for p in &band {
-            xa = xa.min(p.x);
-            xb = xb.max(p.x);
-            za = za.min(p.z);
-            zb = zb.max(p.z);
-        }
-        (0.5 * (xa + xb), 0.5 * (za + zb))
-    };
+    let (x_mid, z_mid) = slice_center(&vs, top.y - 0.45 * b, 0.1 * b);
     let (nose_i, nose) = pick(
         "nose tip",
         &|p| p.y < top.y - 0.45 * b && p.y > top.y - 1.25 * b && (p.x - x_mid).abs() < 0.2 * b,
@@ -193,24 +187,8 @@ pub fn detect_head_points(mesh: &TriMesh) -> Result<HeadPoints, DetectError> {
     // of a flat crown wanders by centimetres between heads), so the top, the sides and
     // the back are where rays from the skull's centre meet the surface.
     let center_y = top.y - 0.35 * b;
-    let slice: Vec<DVec3> = vs
-        .iter()
-        .map(|v| v.1)
-        .filter(|p| (p.y - center_y).abs() < 0.05 * b)
-        .collect();
-    let (mut xa, mut xb, mut za, mut zb) = (
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-    );
-    for p in &slice {
-        xa = xa.min(p.x);
-        xb = xb.max(p.x);
-        za = za.min(p.z);
-        zb = zb.max(p.z);
-    }
-    let center = DVec3::new(0.5 * (xa + xb), center_y, 0.5 * (za + zb));
+    let (cx, cz) = slice_center(&vs, center_y, 0.05 * b);
+    let center = DVec3::new(cx, center_y, cz);
     let ray = |what: &str, origin: DVec3, dir: DVec3| {
         cast_ray(mesh, origin, dir)
             .map(|h| (h.nearest_corner(mesh), h.point))
