@@ -29,7 +29,8 @@ fn main() -> anyhow::Result<()> {
         truth[f(0) as usize] = f(2) * a + f(3) * b + f(4) * c;
     }
     let params = FitParams::default();
-    let tgt = PreparedTarget::new(&target, &params)?;
+    let prepared = PreparedPrototype::new(&proto, params.rbf)?;
+    let tgt = PreparedTarget::new(&target, &params, &prepared.framed, &prepared.points)?;
     let to_frame = tgt.frame.to_frame;
     let back = to_frame.inverse();
     let face: Vec<bool> = {

@@ -68,10 +68,37 @@ pub fn score(
     }
 }
 
-/// Distance from `p` to the nearest point of `mesh` (brute force over triangles with a
-/// bounding-sphere cut).
+/// Mean correspondence error per rig region (face, scalp, back of head, neck, ears, …):
+/// where on the head the error is.
+pub fn region_errors(
+    morphed: &[DVec3],
+    truth: &[DVec3],
+    rig: &crate::rig::Rig,
+) -> Vec<(String, f64)> {
+    rig.regions
+        .iter()
+        .filter(|r| !r.vertices.is_empty())
+        .map(|r| {
+            let sum: f64 = r
+                .vertices
+                .iter()
+                .map(|&v| morphed[v as usize].distance(truth[v as usize]))
+                .sum();
+            (r.name.clone(), sum / r.vertices.len() as f64)
+        })
+        .collect()
+}
+
+/// Distance from `p` to the nearest point of `mesh`.
 pub fn distance_to_mesh(p: DVec3, mesh: &TriMesh) -> f64 {
+    p.distance(closest_point_on_mesh(p, mesh))
+}
+
+/// The nearest point of `mesh` to `p` (brute force over triangles with a
+/// bounding-sphere cut).
+pub fn closest_point_on_mesh(p: DVec3, mesh: &TriMesh) -> DVec3 {
     let mut best = f64::INFINITY;
+    let mut best_q = p;
     for t in 0..mesh.triangle_count() {
         let [a, b, c] = mesh.corners(t);
         let center = (a + b + c) / 3.0;
@@ -82,46 +109,57 @@ pub fn distance_to_mesh(p: DVec3, mesh: &TriMesh) -> f64 {
         if p.distance(center) - radius >= best {
             continue;
         }
-        best = best.min(point_triangle_distance(p, a, b, c));
+        let q = closest_point_on_triangle(p, a, b, c);
+        let d = p.distance(q);
+        if d < best {
+            best = d;
+            best_q = q;
+        }
     }
-    best
+    best_q
 }
 
-/// Distance from `p` to triangle (a, b, c) (Ericson, Real-Time Collision Detection 5.1.5).
+/// Distance from `p` to triangle (a, b, c).
 pub fn point_triangle_distance(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> f64 {
+    p.distance(closest_point_on_triangle(p, a, b, c))
+}
+
+/// The point of triangle (a, b, c) nearest `p` (Ericson, Real-Time Collision Detection
+/// 5.1.5).
+pub fn closest_point_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
     let (ab, ac, ap) = (b - a, c - a, p - a);
     let (d1, d2) = (ab.dot(ap), ac.dot(ap));
     if d1 <= 0.0 && d2 <= 0.0 {
-        return p.distance(a);
+        return a;
     }
     let bp = p - b;
     let (d3, d4) = (ab.dot(bp), ac.dot(bp));
     if d3 >= 0.0 && d4 <= d3 {
-        return p.distance(b);
+        return b;
     }
     let vc = d1 * d4 - d3 * d2;
     if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
         let v = d1 / (d1 - d3);
-        return p.distance(a + v * ab);
+        return a + v * ab;
     }
     let cp = p - c;
     let (d5, d6) = (ab.dot(cp), ac.dot(cp));
     if d6 >= 0.0 && d5 <= d6 {
-        return p.distance(c);
+        return c;
     }
     let vb = d5 * d2 - d1 * d6;
     if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
         let w = d2 / (d2 - d6);
-        return p.distance(a + w * ac);
+        return a + w * ac;
     }
     let va = d3 * d6 - d5 * d4;
     if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
         let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-        return p.distance(b + w * (c - b));
+        return b + w * (c - b);
     }
     let denom = 1.0 / (va + vb + vc);
     let (v, w) = (vb * denom, vc * denom);
-    p.distance(a + ab * v + ac * w)
+    a + ab * v + ac * w
 }
 
 #[cfg(test)]

@@ -166,7 +166,6 @@ fn outputs_are_written_and_the_rig_loads_with_the_morphed_face() {
     params.ga.generations = 5;
     let r = run(&params);
     let dir = tempfile::tempdir().unwrap();
-    let tgt = facemorph::fit::PreparedTarget::new(&t.mesh, &params).unwrap();
     let report = facemorph::fit::FitReport {
         facemorph_version: "test".into(),
         prototype: "built-in".into(),
@@ -174,11 +173,13 @@ fn outputs_are_written_and_the_rig_loads_with_the_morphed_face() {
         seed: 2,
         params,
         evaluator: r.evaluator.clone(),
-        target_frame: tgt.frame,
+        target_frame: r.target_frame,
         detected: Default::default(),
-        skull_breadth_frame_units: tgt.points.breadth,
-        initial_error: r.ga.initial_error,
-        final_error: r.ga.best_error,
+        skull_breadth_frame_units: r.target_points.breadth,
+        initial_e: r.error_e.0,
+        final_e: r.error_e.1,
+        initial_objective: r.ga.initial_error,
+        final_objective: r.ga.best_error,
         generations: r.ga.history.len() - 1,
         evaluations: r.ga.evaluations,
         searched: vec![],

@@ -131,6 +131,10 @@ pub struct SearchArgs {
     /// Sampling planes over the front of the head.
     #[arg(long, default_value_t = SamplingParams::default().planes)]
     pub planes: usize,
+    /// The planes span ±this many degrees from the face's midline (90: the front half,
+    /// as in the paper; 180: all round the head).
+    #[arg(long, default_value_t = SamplingParams::default().alpha_max_deg)]
+    pub alpha_max: f64,
     /// Sample heights per plane.
     #[arg(long, default_value_t = SamplingParams::default().heights)]
     pub heights: usize,

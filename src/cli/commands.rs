@@ -9,7 +9,7 @@ use super::args::{
     Cli, Command, DemoArgs, FitArgs, FrameArgs, InspectArgs, PrototypeArgs, RigArgs, ScoreArgs,
     SearchArgs,
 };
-use crate::fit::{FitParams, FitReport, FitResult, PreparedTarget, fit, write_outputs};
+use crate::fit::{FitParams, FitReport, FitResult, fit, write_outputs};
 use crate::ga::{GaParams, GenerationStats};
 use crate::gpu::{GpuContext, GpuOptions, transform_points};
 use crate::mesh::{Axis, AxisConvention, HeadFrame, LoadOptions, Similarity, load_obj};
@@ -262,6 +262,7 @@ fn fit_params(s: &SearchArgs, convention: AxisConvention) -> FitParams {
         sampling: SamplingParams {
             planes: s.planes,
             heights: s.heights,
+            alpha_max_deg: s.alpha_max,
             ..d.sampling
         },
         ga: GaParams {
@@ -305,15 +306,9 @@ fn progress(generations: usize) -> impl FnMut(&GenerationStats) {
     }
 }
 
-fn report(
-    result: &FitResult,
-    tgt: &PreparedTarget,
-    params: &FitParams,
-    prototype: &str,
-    target: &str,
-) -> FitReport {
-    let back = tgt.frame.to_frame.inverse();
-    let p = &tgt.points;
+fn report(result: &FitResult, params: &FitParams, prototype: &str, target: &str) -> FitReport {
+    let back = result.target_frame.to_frame.inverse();
+    let p = &result.target_points;
     let detected = [
         ("top_of_head", p.top_of_head),
         ("nose_tip", p.nose_tip),
@@ -332,11 +327,13 @@ fn report(
         seed: params.ga.seed,
         params: *params,
         evaluator: result.evaluator.clone(),
-        target_frame: tgt.frame,
+        target_frame: result.target_frame,
         detected,
         skull_breadth_frame_units: p.breadth,
-        initial_error: result.ga.initial_error,
-        final_error: result.ga.best_error,
+        initial_e: result.error_e.0,
+        final_e: result.error_e.1,
+        initial_objective: result.ga.initial_error,
+        final_objective: result.ga.best_error,
         generations: result.ga.history.len().saturating_sub(1),
         evaluations: result.ga.evaluations,
         searched: result
@@ -374,10 +371,8 @@ fn fit_command(a: &FitArgs) -> Result<()> {
         &mut progress(params.ga.generations),
     )
     .with_context(|| format!("fitting {}", a.target.display()))?;
-    let tgt = PreparedTarget::new(&target, &params)?;
     let mut rep = report(
         &result,
-        &tgt,
         &params,
         &proto_name,
         &a.target.display().to_string(),
@@ -389,8 +384,8 @@ fn fit_command(a: &FitArgs) -> Result<()> {
         "fitted {} in {:.1} s: E {:.4} -> {:.4} after {} generations ({} evaluations, stopped on {:?}); outputs in {}",
         a.target.display(),
         start.elapsed().as_secs_f64(),
-        result.ga.initial_error,
-        result.ga.best_error,
+        result.error_e.0,
+        result.error_e.1,
         rep.generations,
         result.ga.evaluations,
         result.ga.stop,
@@ -417,10 +412,8 @@ fn demo(a: &DemoArgs) -> Result<()> {
         &params,
         &mut progress(params.ga.generations),
     )?;
-    let tgt = PreparedTarget::new(&synth.mesh, &params)?;
     let mut rep = report(
         &result,
-        &tgt,
         &params,
         "built-in",
         "demo target (built-in head remeshed and warped)",
@@ -474,8 +467,8 @@ fn demo(a: &DemoArgs) -> Result<()> {
     }
     println!(
         "E {:.4} -> {:.4} in {} generations; {:.1} s",
-        result.ga.initial_error,
-        result.ga.best_error,
+        result.error_e.0,
+        result.error_e.1,
         rep.generations,
         start.elapsed().as_secs_f64()
     );
@@ -569,6 +562,7 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
         proto.rig.landmarks68.as_deref(),
         &target,
     );
+    let regions = crate::score::region_errors(&morphed.positions, &truth, &proto.rig);
     let mm = |x: f64| x * a.mm_per_unit;
     if a.json {
         println!(
@@ -577,6 +571,7 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
                 "face_mean_mm": mm(s.face_mean), "face_p95_mm": mm(s.face_p95),
                 "all_mean_mm": mm(s.all_mean), "all_p95_mm": mm(s.all_p95),
                 "landmark_mean_mm": s.landmark_mean.map(mm), "surface_mean_mm": mm(s.surface_mean),
+                "region_mean_mm": regions.iter().map(|(n, e)| (n.clone(), serde_json::json!(mm(*e)))).collect::<serde_json::Map<_, _>>(),
             })
         );
     } else {
@@ -589,6 +584,11 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
             s.landmark_mean.map_or(f64::NAN, mm),
             mm(s.surface_mean)
         );
+        let parts: Vec<String> = regions
+            .iter()
+            .map(|(n, e)| format!("{n} {:.2}", mm(*e)))
+            .collect();
+        println!("by region (mean mm): {}", parts.join(", "));
     }
     Ok(())
 }

@@ -156,14 +156,19 @@ pub fn detect_head_points(mesh: &TriMesh) -> Result<HeadPoints, DetectError> {
         &|p| p.z,
     )?;
     // A nose sticks out past the cheeks at its own height.
-    let cheeks = vs
-        .iter()
-        .map(|v| v.1)
-        .filter(|p| {
-            (p.y - nose.y).abs() < 0.04 * b && ((p.x - x_mid).abs() - 0.25 * b).abs() < 0.05 * b
-        })
-        .map(|p| p.z)
-        .fold(f64::NEG_INFINITY, f64::max);
+    // Each cheek's front-most point a quarter breadth to the side; their mean, so a
+    // turned head (one cheek forward, one back) still measures its nose.
+    let cheek = |side: f64| {
+        vs.iter()
+            .map(|v| v.1)
+            .filter(|p| {
+                (p.y - nose.y).abs() < 0.04 * b
+                    && (side * (p.x - nose.x) - 0.25 * b).abs() < 0.05 * b
+            })
+            .map(|p| p.z)
+            .fold(f64::NEG_INFINITY, f64::max)
+    };
+    let cheeks = 0.5 * (cheek(1.0) + cheek(-1.0));
     let protrusion = (nose.z - cheeks) / b;
     if protrusion.is_nan() || protrusion <= 0.1 {
         return Err(DetectError::NoNose {

@@ -90,10 +90,10 @@ impl Default for FitParams {
 pub enum FitError {
     #[error(transparent)]
     Mesh(#[from] MeshError),
-    #[error("the target: {0}")]
+    #[error("the target is not a head in the stated frame")]
     Detect(#[from] DetectError),
-    #[error("the prototype: {0}")]
-    PrototypeDetect(DetectError),
+    #[error("the prototype is not a head in its rig's frame")]
+    PrototypeDetect(#[source] DetectError),
     #[error(transparent)]
     Rbf(#[from] RbfError),
     #[error(transparent)]
@@ -123,7 +123,15 @@ pub struct FitResult {
     /// The prototype as framed, placed in the target's coordinates: the baseline
     /// "prototype unchanged".
     pub placed_prototype: Vec<DVec3>,
+    /// The prototype moved by the similarity that best maps its detected points onto
+    /// the target's: the baseline "similarity from detected points only".
+    pub similarity_prototype: Vec<DVec3>,
     pub ga: GaResult,
+    /// The paper's E (without the anchor) of the initial guess and of the answer.
+    pub error_e: (f64, f64),
+    /// How the target was framed, and the points detected on it (frame coordinates).
+    pub target_frame: crate::mesh::HeadFrame,
+    pub target_points: crate::detect::HeadPoints,
     /// The transferred rig for the morphed face.
     pub rig: Rig,
     /// Wall time of each stage, seconds.
@@ -145,7 +153,7 @@ pub fn fit(
     let proto = PreparedPrototype::new(prototype, params.rbf)?;
     let t_proto = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
-    let tgt = PreparedTarget::new(target, params)?;
+    let tgt = PreparedTarget::new(target, params, &proto.framed, &proto.points)?;
     let t_target = t1.elapsed().as_secs_f64();
     let mut result = fit_prepared(
         &proto,
@@ -212,7 +220,10 @@ pub fn fit_prepared(
     // belong and a search would only let them drift.
     let grid = &tgt.setup.grid;
     let (y_lo, y_hi) = (grid.heights[0], *grid.heights.last().expect("heights"));
-    let visible = |p: DVec3| p.y >= y_lo && p.y <= y_hi && p.z > grid.axis_z;
+    let amax = params.sampling.alpha_max_deg.to_radians() + 1e-9;
+    let visible = |p: DVec3| {
+        p.y >= y_lo && p.y <= y_hi && (p.x - grid.axis_x).atan2(p.z - grid.axis_z).abs() <= amax
+    };
     let mut fixed = fixed;
     for (k, p) in initial.iter().enumerate() {
         if rig.feature_points[k].detect.is_none() && !(params.search_all || visible(*p)) {
@@ -239,6 +250,10 @@ pub fn fit_prepared(
     };
     let ga = run_ga(&problem, &params.ga, evaluator.as_mut(), on_generation)?;
     let t_ga = t1.elapsed().as_secs_f64();
+    // The paper's E alone (the GA's objective adds the anchor), of the start and the end.
+    let pure = CpuEvaluator::new(reduced.clone(), proto.triangles.clone(), tgt.setup.clone())
+        .evaluate(&[free_initial.clone(), ga.best.clone()])?;
+    let error_e = (pure[0], pure[1]);
 
     let t2 = Instant::now();
     let mut y = initial.clone();
@@ -274,6 +289,14 @@ pub fn fit_prepared(
         .iter()
         .map(|p| back.apply(*p))
         .collect();
+    let sim = crate::mesh::Similarity::fit_pairs(&det_centers, &det_targets)
+        .unwrap_or(crate::mesh::Similarity::IDENTITY);
+    let similarity_prototype = proto
+        .framed
+        .positions
+        .iter()
+        .map(|p| back.apply(sim.apply(*p)))
+        .collect();
     let t_final = t2.elapsed().as_secs_f64();
     Ok(FitResult {
         morphed,
@@ -283,7 +306,11 @@ pub fn fit_prepared(
         searched: reduced.free.clone(),
         initial_morph,
         placed_prototype,
+        similarity_prototype,
         ga,
+        error_e,
+        target_frame: tgt.frame,
+        target_points: tgt.points,
         rig,
         timings: vec![
             ("setup".into(), t_setup),

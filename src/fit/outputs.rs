@@ -97,8 +97,12 @@ pub struct FitReport {
     /// Detected points on the target, its own coordinates.
     pub detected: BTreeMap<String, [f64; 3]>,
     pub skull_breadth_frame_units: f64,
-    pub initial_error: f64,
-    pub final_error: f64,
+    /// The paper's E of the initial guess and of the answer.
+    pub initial_e: f64,
+    pub final_e: f64,
+    /// The GA's objective (E plus the anchor term) at the start and the end.
+    pub initial_objective: f64,
+    pub final_objective: f64,
     pub generations: usize,
     pub evaluations: usize,
     /// Names of the feature points the GA searched.

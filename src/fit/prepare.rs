@@ -7,7 +7,7 @@ use glam::DVec3;
 
 use super::{FitError, FitParams};
 use crate::detect::{HeadPoints, detect_head_points};
-use crate::mesh::{HeadFrame, TriMesh};
+use crate::mesh::{HeadFrame, Similarity, TriMesh};
 use crate::rbf::{MorphOperator, RbfNetwork, RbfOptions};
 use crate::rig::Prototype;
 use crate::sampling::{RangeImage, SamplingSetup};
@@ -23,6 +23,8 @@ pub struct PreparedPrototype {
     pub network: RbfNetwork,
     pub operator: MorphOperator,
     pub triangles: Arc<Vec<[u32; 3]>>,
+    /// The detector's points on the prototype (its frame): targets are turned to match.
+    pub points: HeadPoints,
 }
 
 impl PreparedPrototype {
@@ -47,6 +49,7 @@ impl PreparedPrototype {
         let network = RbfNetwork::new(&centers, rbf)?;
         let operator = MorphOperator::new(&network, &framed.positions);
         Ok(PreparedPrototype {
+            points: detected,
             prototype: prototype.clone(),
             frame,
             triangles: Arc::new(framed.triangles.clone()),
@@ -70,13 +73,50 @@ pub struct PreparedTarget {
 }
 
 impl PreparedTarget {
+    /// Frames the target, then turns the frame so the target lines up with the framed
+    /// prototype (`reference_mesh`, its detected points `reference`): a head scanned
+    /// tilted or turned by some degrees is sampled the way the prototype is.
+    ///
     /// # Errors
     /// [`FitError::Mesh`] for an unusable mesh, [`FitError::Detect`] when it does not
     /// look like a head in the stated frame.
-    pub fn new(target: &TriMesh, params: &FitParams) -> Result<PreparedTarget, FitError> {
+    pub fn new(
+        target: &TriMesh,
+        params: &FitParams,
+        reference_mesh: &TriMesh,
+        reference: &HeadPoints,
+    ) -> Result<PreparedTarget, FitError> {
         target.check(Path::new("target"))?;
-        let frame = HeadFrame::fit(target, params.target_convention, Path::new("target"))?;
-        let framed = frame.to_frame_mesh(target);
+        let mut frame = HeadFrame::fit(target, params.target_convention, Path::new("target"))?;
+        let mut framed = frame.to_frame_mesh(target);
+        // Turn a tilted scan upright: a trimmed similarity ICP of the prototype's head
+        // band onto the target says how the target is turned relative to the prototype.
+        for round in 0..4 {
+            let turn = align_to_prototype(&framed, reference_mesh, reference);
+            let angle =
+                ((turn.rotation.x_axis.x + turn.rotation.y_axis.y + turn.rotation.z_axis.z - 1.0)
+                    / 2.0)
+                    .clamp(-1.0, 1.0)
+                    .acos();
+            // Heads differ by a few degrees in how they are held; turn only a clear
+            // tilt, then go on until it settles (each round recovers part of it).
+            let least = if round == 0 {
+                3f64.to_radians()
+            } else {
+                0.5f64.to_radians()
+            };
+            if angle < least || angle > 45f64.to_radians() {
+                break;
+            }
+            let c = framed.bbox().center();
+            let undo = Similarity {
+                rotation: turn.rotation.transpose(),
+                scale: 1.0,
+                translation: c - turn.rotation.transpose() * c,
+            };
+            frame.to_frame = undo.after(&frame.to_frame);
+            framed = frame.to_frame_mesh(target);
+        }
         let points = detect_head_points(&framed)?;
         let setup = SamplingSetup::new(&points, params.sampling, |g| {
             g.scatter(&framed.positions, &framed.triangles)
@@ -99,4 +139,40 @@ impl PreparedTarget {
             range,
         })
     }
+}
+
+/// The similarity taking the prototype's head band (between its chin and top) onto the
+/// target, by trimmed ICP from the identity: 12 rounds, each matching 600 prototype
+/// vertices to their nearest target points and dropping the worst fifth.
+fn align_to_prototype(target: &TriMesh, proto: &TriMesh, points: &HeadPoints) -> Similarity {
+    let b = points.breadth;
+    let band: Vec<DVec3> = proto
+        .positions
+        .iter()
+        .copied()
+        .filter(|p| p.y > points.chin.y - 0.05 * b && p.y < points.top_of_head.y - 0.05 * b)
+        .collect();
+    let step = (band.len() / 600).max(1);
+    let sample: Vec<DVec3> = band.into_iter().step_by(step).collect();
+    let mut s = Similarity::IDENTITY;
+    for _ in 0..12 {
+        let moved: Vec<DVec3> = sample.iter().map(|p| s.apply(*p)).collect();
+        let mut pairs: Vec<(f64, DVec3, DVec3)> = moved
+            .iter()
+            .zip(&sample)
+            .map(|(m, p)| {
+                let q = crate::score::closest_point_on_mesh(*m, target);
+                (m.distance(q), *p, q)
+            })
+            .collect();
+        pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+        pairs.truncate(pairs.len() * 4 / 5);
+        let from: Vec<DVec3> = pairs.iter().map(|x| x.1).collect();
+        let to: Vec<DVec3> = pairs.iter().map(|x| x.2).collect();
+        match Similarity::fit_pairs(&from, &to) {
+            Some(next) => s = next,
+            None => break,
+        }
+    }
+    s
 }

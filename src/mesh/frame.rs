@@ -158,6 +158,49 @@ impl Similarity {
         }
     }
 
+    /// The similarity that best maps `from` onto `to` in least squares (Umeyama 1991);
+    /// `None` for fewer than three pairs or points that are all on one line.
+    pub fn fit_pairs(from: &[DVec3], to: &[DVec3]) -> Option<Similarity> {
+        let n = from.len().min(to.len());
+        if n < 3 {
+            return None;
+        }
+        let mf = from[..n].iter().sum::<DVec3>() / n as f64;
+        let mt = to[..n].iter().sum::<DVec3>() / n as f64;
+        let mut cov = nalgebra::Matrix3::<f64>::zeros();
+        let mut var = 0.0;
+        for (a, b) in from[..n].iter().zip(&to[..n]) {
+            let (da, db) = (*a - mf, *b - mt);
+            var += da.length_squared();
+            cov += nalgebra::Vector3::new(db.x, db.y, db.z)
+                * nalgebra::Vector3::new(da.x, da.y, da.z).transpose();
+        }
+        cov /= n as f64;
+        var /= n as f64;
+        let svd = cov.svd(true, true);
+        let (u, vt) = (svd.u?, svd.v_t?);
+        let mut d = nalgebra::Matrix3::<f64>::identity();
+        if (u * vt).determinant() < 0.0 {
+            d[(2, 2)] = -1.0;
+        }
+        let sv = svd.singular_values;
+        if sv[1] <= 1e-12 * sv[0].max(1e-300) || var <= 0.0 {
+            return None;
+        }
+        let r = u * d * vt;
+        let scale = (sv[0] * d[(0, 0)] + sv[1] * d[(1, 1)] + sv[2] * d[(2, 2)]) / var;
+        let rotation = DMat3::from_cols(
+            DVec3::new(r[(0, 0)], r[(1, 0)], r[(2, 0)]),
+            DVec3::new(r[(0, 1)], r[(1, 1)], r[(2, 1)]),
+            DVec3::new(r[(0, 2)], r[(1, 2)], r[(2, 2)]),
+        );
+        Some(Similarity {
+            rotation,
+            scale,
+            translation: mt - scale * (rotation * mf),
+        })
+    }
+
     /// Row-major 3×4 matrix [s·R | t] as f32, the layout the GPU kernels take.
     pub fn to_rows_f32(&self) -> [[f32; 4]; 3] {
         let m = self.rotation.transpose(); // columns of the transpose are rows
@@ -275,6 +318,29 @@ mod tests {
             let v = r[0] as f64 * p.x + r[1] as f64 * p.y + r[2] as f64 * p.z + r[3] as f64;
             assert!((v - q[i]).abs() < 1e-5);
         }
+    }
+
+    #[test]
+    fn fit_pairs_recovers_a_known_similarity() {
+        let truth = Similarity {
+            rotation: DMat3::from_rotation_y(0.4) * DMat3::from_rotation_x(-0.2),
+            scale: 1.7,
+            translation: DVec3::new(3.0, -1.0, 0.5),
+        };
+        let from = [
+            DVec3::ZERO,
+            DVec3::X,
+            DVec3::new(0.0, 2.0, 0.0),
+            DVec3::new(0.3, 0.1, 1.5),
+            DVec3::new(-1.0, 1.0, 1.0),
+        ];
+        let to: Vec<DVec3> = from.iter().map(|p| truth.apply(*p)).collect();
+        let fit = Similarity::fit_pairs(&from, &to).unwrap();
+        assert!((fit.scale - truth.scale).abs() < 1e-9);
+        for p in from {
+            assert!((fit.apply(p) - truth.apply(p)).length() < 1e-9);
+        }
+        assert!(Similarity::fit_pairs(&from[..2], &to[..2]).is_none());
     }
 
     #[test]
