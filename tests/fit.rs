@@ -76,6 +76,13 @@ fn the_ga_beats_its_starting_point_and_the_unchanged_prototype() {
         r.ga.initial_error,
         r.ga.best_error
     );
+    // The paper's E alone falls further than the objective (which adds the anchor).
+    assert!(
+        r.error_e.1 < 0.7 * r.error_e.0,
+        "E {} -> {}",
+        r.error_e.0,
+        r.error_e.1
+    );
     assert!(
         ga.face_mean < init.face_mean,
         "GA {} vs initial {}",
@@ -196,6 +203,7 @@ fn outputs_are_written_and_the_rig_loads_with_the_morphed_face() {
         "convergence.csv",
         "initial_morph.obj",
         "placed_prototype.obj",
+        "similarity_prototype.obj",
     ] {
         assert!(dir.path().join(f).exists(), "{f} missing");
     }

@@ -169,5 +169,14 @@ pub fn write_outputs(dir: &Path, result: &FitResult, report: &FitReport) -> anyh
         &placed,
         &["facemorph: the prototype unchanged, placed by the head frames only"],
     )?;
+    let similar = crate::mesh::TriMesh::new(
+        result.similarity_prototype.clone(),
+        result.morphed.triangles.clone(),
+    );
+    write_obj(
+        &dir.join("similarity_prototype.obj"),
+        &similar,
+        &["facemorph: the prototype moved by the similarity fitted to the detected points"],
+    )?;
     Ok(())
 }

@@ -74,8 +74,8 @@ pub struct PreparedTarget {
 
 impl PreparedTarget {
     /// Frames the target, then turns the frame so the target lines up with the framed
-    /// prototype (`reference_mesh`, its detected points `reference`): a head scanned
-    /// tilted or turned by some degrees is sampled the way the prototype is.
+    /// prototype (`reference_mesh`, its detected points `reference`): every head, tilted
+    /// or not, is sampled the way the prototype is.
     ///
     /// # Errors
     /// [`FitError::Mesh`] for an unusable mesh, [`FitError::Detect`] when it does not
@@ -89,23 +89,20 @@ impl PreparedTarget {
         target.check(Path::new("target"))?;
         let mut frame = HeadFrame::fit(target, params.target_convention, Path::new("target"))?;
         let mut framed = frame.to_frame_mesh(target);
-        // Turn a tilted scan upright: a trimmed similarity ICP of the prototype's head
-        // band onto the target says how the target is turned relative to the prototype.
-        for round in 0..4 {
+        // Line the target up with the prototype: a trimmed similarity ICP of the
+        // prototype's head band onto the target says how the target is turned.
+        for _ in 0..4 {
             let turn = align_to_prototype(&framed, reference_mesh, reference);
             let angle =
                 ((turn.rotation.x_axis.x + turn.rotation.y_axis.y + turn.rotation.z_axis.z - 1.0)
                     / 2.0)
                     .clamp(-1.0, 1.0)
                     .acos();
-            // Heads differ by a few degrees in how they are held; turn only a clear
-            // tilt, then go on until it settles (each round recovers part of it).
-            let least = if round == 0 {
-                3f64.to_radians()
-            } else {
-                0.5f64.to_radians()
-            };
-            if angle < least || angle > 45f64.to_radians() {
+            // Go on until it settles (each round recovers part of a large turn); a turn
+            // of more than 45° means the frame flags are wrong, not a tilt. Lining up
+            // helps untilted heads too: on the ICT targets a 10° tilted copy first fitted
+            // better than the original, because only the copy was turned.
+            if angle < 0.2f64.to_radians() || angle > 45f64.to_radians() {
                 break;
             }
             let c = framed.bbox().center();

@@ -7,14 +7,14 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum MeshError {
     /// The file could not be opened or read: check the path and permissions.
-    #[error("cannot read mesh {path}: {source}")]
+    #[error("cannot read mesh {path}")]
     Io {
         path: PathBuf,
         #[source]
         source: std::io::Error,
     },
     /// The file could not be written: check that the folder exists and is writable.
-    #[error("cannot write mesh {path}: {source}")]
+    #[error("cannot write mesh {path}")]
     Write {
         path: PathBuf,
         #[source]

@@ -8,13 +8,13 @@ use crate::mesh::MeshError;
 /// (as a JSON path like `feature_points[3].vertex`) and the bad value.
 #[derive(Debug, thiserror::Error)]
 pub enum RigError {
-    #[error("cannot read rig {path}: {source}")]
+    #[error("cannot read rig {path}")]
     Io {
         path: PathBuf,
         #[source]
         source: std::io::Error,
     },
-    #[error("cannot write {path}: {source}")]
+    #[error("cannot write {path}")]
     Write {
         path: PathBuf,
         #[source]
@@ -32,7 +32,7 @@ pub enum RigError {
         problem: String,
     },
     /// The rig's mesh could not be loaded.
-    #[error("rig {rig}: its mesh: {source}")]
+    #[error("rig {rig}: its mesh")]
     Mesh {
         rig: PathBuf,
         #[source]
