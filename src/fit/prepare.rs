@@ -7,7 +7,7 @@ use glam::DVec3;
 
 use super::{FitError, FitParams};
 use crate::detect::{HeadPoints, detect_head_points};
-use crate::mesh::{HeadFrame, Similarity, TriMesh};
+use crate::mesh::{HeadFrame, PointGrid, Similarity, TriMesh};
 use crate::rbf::{MorphOperator, RbfNetwork, RbfOptions};
 use crate::rig::Prototype;
 use crate::sampling::{RangeImage, SamplingSetup};
@@ -139,8 +139,9 @@ impl PreparedTarget {
 }
 
 /// The similarity taking the prototype's head band (between its chin and top) onto the
-/// target, by trimmed ICP from the identity: 12 rounds, each matching 600 prototype
-/// vertices to their nearest target points and dropping the worst fifth.
+/// target, by trimmed ICP from the identity: up to 60 rounds, each matching 800
+/// prototype vertices to their nearest target surface samples and dropping the worst
+/// fifth, until no point moves by more than 1e-5 breadths.
 fn align_to_prototype(target: &TriMesh, proto: &TriMesh, points: &HeadPoints) -> Similarity {
     let b = points.breadth;
     let band: Vec<DVec3> = proto
@@ -149,26 +150,38 @@ fn align_to_prototype(target: &TriMesh, proto: &TriMesh, points: &HeadPoints) ->
         .copied()
         .filter(|p| p.y > points.chin.y - 0.05 * b && p.y < points.top_of_head.y - 0.05 * b)
         .collect();
-    let step = (band.len() / 600).max(1);
+    let step = (band.len() / 800).max(1);
     let sample: Vec<DVec3> = band.into_iter().step_by(step).collect();
+    // The target's surface as its vertices and triangle centroids.
+    let mut surface = target.positions.clone();
+    surface.extend((0..target.triangle_count()).map(|t| {
+        let [a, bb, c] = target.corners(t);
+        (a + bb + c) / 3.0
+    }));
+    let grid = PointGrid::new(surface, 0.05 * b);
     let mut s = Similarity::IDENTITY;
-    for _ in 0..12 {
-        let moved: Vec<DVec3> = sample.iter().map(|p| s.apply(*p)).collect();
-        let mut pairs: Vec<(f64, DVec3, DVec3)> = moved
+    for _ in 0..60 {
+        let mut pairs: Vec<(f64, DVec3, DVec3)> = sample
             .iter()
-            .zip(&sample)
-            .map(|(m, p)| {
-                let q = crate::score::closest_point_on_mesh(*m, target);
-                (m.distance(q), *p, q)
+            .filter_map(|p| {
+                let m = s.apply(*p);
+                grid.nearest(m).map(|q| (m.distance(q), *p, q))
             })
             .collect();
         pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
         pairs.truncate(pairs.len() * 4 / 5);
         let from: Vec<DVec3> = pairs.iter().map(|x| x.1).collect();
         let to: Vec<DVec3> = pairs.iter().map(|x| x.2).collect();
-        match Similarity::fit_pairs(&from, &to) {
-            Some(next) => s = next,
-            None => break,
+        let Some(next) = Similarity::fit_pairs(&from, &to) else {
+            break;
+        };
+        let moved = sample
+            .iter()
+            .map(|p| next.apply(*p).distance(s.apply(*p)))
+            .fold(0.0, f64::max);
+        s = next;
+        if moved < 1e-5 * b {
+            break;
         }
     }
     s

@@ -3,6 +3,7 @@
 
 mod error;
 mod frame;
+mod nearest;
 mod obj;
 mod raycast;
 mod topology;
@@ -10,6 +11,7 @@ mod trimesh;
 
 pub use error::MeshError;
 pub use frame::{Axis, AxisConvention, HeadFrame, REFERENCE_HEIGHT, Similarity};
+pub use nearest::PointGrid;
 pub use obj::{LoadOptions, LoadReport, load_obj, parse_obj, write_obj, write_obj_to};
 pub use raycast::{RayHit, cast_ray};
 pub use topology::{MeshTopology, NO_TRIANGLE};

@@ -1,0 +1,105 @@
+//! Nearest-point queries against a fixed point set (a uniform hash grid): what ICP-style
+//! alignment needs many times per fit, where a search over all triangles per query
+//! would dominate.
+
+use std::collections::HashMap;
+
+use glam::DVec3;
+
+/// Points bucketed in cubic cells of side `cell`.
+#[derive(Debug, Clone)]
+pub struct PointGrid {
+    points: Vec<DVec3>,
+    cell: f64,
+    cells: HashMap<(i64, i64, i64), Vec<u32>>,
+}
+
+impl PointGrid {
+    /// Buckets `points` in cells of side `cell` (> 0).
+    pub fn new(points: Vec<DVec3>, cell: f64) -> PointGrid {
+        let mut cells: HashMap<(i64, i64, i64), Vec<u32>> = HashMap::new();
+        for (i, p) in points.iter().enumerate() {
+            cells.entry(key(*p, cell)).or_default().push(i as u32);
+        }
+        PointGrid {
+            points,
+            cell,
+            cells,
+        }
+    }
+
+    /// The nearest point to `q`, searching shells of cells outwards; `None` when empty.
+    pub fn nearest(&self, q: DVec3) -> Option<DVec3> {
+        if self.points.is_empty() {
+            return None;
+        }
+        let (ci, cj, ck) = key(q, self.cell);
+        let mut best: Option<(f64, DVec3)> = None;
+        for r in 0i64.. {
+            // Every point in shell r is at least (r − 1)·cell away.
+            if let Some((d, _)) = best
+                && d < ((r - 1).max(0) as f64 * self.cell).powi(2)
+            {
+                break;
+            }
+            if r > 4096 {
+                break;
+            }
+            for i in -r..=r {
+                for j in -r..=r {
+                    for k in -r..=r {
+                        if i.abs().max(j.abs()).max(k.abs()) != r {
+                            continue;
+                        }
+                        if let Some(ids) = self.cells.get(&(ci + i, cj + j, ck + k)) {
+                            for &id in ids {
+                                let p = self.points[id as usize];
+                                let d = p.distance_squared(q);
+                                if best.is_none_or(|b| d < b.0) {
+                                    best = Some((d, p));
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        best.map(|b| b.1)
+    }
+}
+
+fn key(p: DVec3, cell: f64) -> (i64, i64, i64) {
+    (
+        (p.x / cell).floor() as i64,
+        (p.y / cell).floor() as i64,
+        (p.z / cell).floor() as i64,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nearest_agrees_with_brute_force() {
+        let pts: Vec<DVec3> = (0..500)
+            .map(|i| {
+                let t = i as f64 * 0.37;
+                DVec3::new(t.sin() * 5.0, (t * 1.3).cos() * 3.0, (t * 0.7).sin() * 4.0)
+            })
+            .collect();
+        let grid = PointGrid::new(pts.clone(), 0.5);
+        for q in [
+            DVec3::ZERO,
+            DVec3::new(9.0, -7.0, 2.0),
+            DVec3::new(1.1, 0.2, -3.3),
+        ] {
+            let brute = pts
+                .iter()
+                .copied()
+                .min_by(|a, b| a.distance(q).total_cmp(&b.distance(q)))
+                .unwrap();
+            assert_eq!(grid.nearest(q).unwrap(), brute);
+        }
+    }
+}
