@@ -225,3 +225,41 @@ fn outputs_are_written_and_the_rig_loads_with_the_morphed_face() {
         "jaw pivot at {o}"
     );
 }
+
+#[test]
+fn a_target_tilted_by_ten_degrees_is_turned_upright_and_fits_about_as_well() {
+    let (p, t) = case();
+    let plain = run(&quick(4));
+    let tilt = Similarity {
+        rotation: glam::DMat3::from_axis_angle(
+            DVec3::new(1.0, 1.0, 0.3).normalize(),
+            10f64.to_radians(),
+        ),
+        scale: 1.0,
+        translation: DVec3::ZERO,
+    };
+    let tilted = t.mesh.transformed(&tilt);
+    let r = fit(p, &tilted, &quick(4), &mut |_| {}).unwrap();
+    // The frame undid the tilt: its rotation is about 10° from the identity.
+    let m = r.target_frame.to_frame.rotation * tilt.rotation;
+    let residual = ((m.x_axis.x + m.y_axis.y + m.z_axis.z - 1.0) / 2.0)
+        .clamp(-1.0, 1.0)
+        .acos()
+        .to_degrees();
+    assert!(
+        residual < 3.0,
+        "the tilt was undone to within {residual:.2}°"
+    );
+    let face = face_mask(p);
+    let truth: Vec<DVec3> = t.ground_truth.iter().map(|q| tilt.apply(*q)).collect();
+    let a = score(
+        &plain.morphed.positions,
+        &t.ground_truth,
+        &face,
+        None,
+        &t.mesh,
+    )
+    .face_mean;
+    let b = score(&r.morphed.positions, &truth, &face, None, &tilted).face_mean;
+    assert!((b / a - 1.0).abs() < 0.15, "tilted {b} vs plain {a}");
+}
