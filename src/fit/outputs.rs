@@ -150,33 +150,26 @@ pub fn write_outputs(dir: &Path, result: &FitResult, report: &FitReport) -> anyh
         );
     }
     write("convergence.csv", csv)?;
-    // The baseline the GA must beat, beside the answer.
-    let initial = crate::mesh::TriMesh::new(
-        result.initial_morph.clone(),
-        result.morphed.triangles.clone(),
-    );
-    write_obj(
-        &dir.join("initial_morph.obj"),
-        &initial,
-        &["facemorph: the RBF morph from the detected points only (the GA's starting point)"],
-    )?;
-    let placed = crate::mesh::TriMesh::new(
-        result.placed_prototype.clone(),
-        result.morphed.triangles.clone(),
-    );
-    write_obj(
-        &dir.join("placed_prototype.obj"),
-        &placed,
-        &["facemorph: the prototype unchanged, placed by the head frames only"],
-    )?;
-    let similar = crate::mesh::TriMesh::new(
-        result.similarity_prototype.clone(),
-        result.morphed.triangles.clone(),
-    );
-    write_obj(
-        &dir.join("similarity_prototype.obj"),
-        &similar,
-        &["facemorph: the prototype moved by the similarity fitted to the detected points"],
-    )?;
+    // The baselines the GA must beat, beside the answer.
+    for (file, positions, what) in [
+        (
+            "initial_morph.obj",
+            &result.initial_morph,
+            "the RBF morph from the detected points only (the GA's starting point)",
+        ),
+        (
+            "placed_prototype.obj",
+            &result.placed_prototype,
+            "the prototype unchanged, placed by the head frames only",
+        ),
+        (
+            "similarity_prototype.obj",
+            &result.similarity_prototype,
+            "the prototype moved by the similarity fitted to the detected points",
+        ),
+    ] {
+        let mesh = crate::mesh::TriMesh::new(positions.clone(), result.morphed.triangles.clone());
+        write_obj(&dir.join(file), &mesh, &[&format!("facemorph: {what}")])?;
+    }
     Ok(())
 }
