@@ -33,14 +33,8 @@ fn main() -> anyhow::Result<()> {
     let tgt = PreparedTarget::new(&target, &params, &prepared.framed, &prepared.points)?;
     let to_frame = tgt.frame.to_frame;
     let back = to_frame.inverse();
-    let face: Vec<bool> = {
-        let mut f = vec![false; truth.len()];
-        for &v in &proto.rig.region("face").unwrap().vertices {
-            f[v as usize] = true;
-        }
-        f
-    };
-    let unchanged: Vec<DVec3> = PreparedPrototype::new(&proto, params.rbf)?
+    let face = proto.rig.region_mask("face").unwrap();
+    let unchanged: Vec<DVec3> = prepared
         .framed
         .positions
         .iter()

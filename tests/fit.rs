@@ -43,11 +43,7 @@ fn case() -> &'static (Prototype, SyntheticTarget) {
 }
 
 fn face_mask(p: &Prototype) -> Vec<bool> {
-    let mut f = vec![false; p.mesh.vertex_count()];
-    for &v in &p.rig.region("face").unwrap().vertices {
-        f[v as usize] = true;
-    }
-    f
+    p.rig.region_mask("face").unwrap()
 }
 
 fn run(params: &FitParams) -> FitResult {

@@ -16,7 +16,7 @@ use crate::mesh::{Axis, AxisConvention, HeadFrame, LoadOptions, Similarity, load
 use crate::rbf::RbfOptions;
 use crate::rig::Prototype;
 use crate::rig::prototype::builtin_prototype;
-use crate::rig::{RigOptions, read_landmarks_csv, rig_from_landmarks};
+use crate::rig::{RigOptions, detector_name, read_landmarks_csv, rig_from_landmarks};
 use crate::sampling::SamplingParams;
 
 pub fn run(cli: Cli) -> Result<()> {
@@ -309,17 +309,15 @@ fn progress(generations: usize) -> impl FnMut(&GenerationStats) {
 fn report(result: &FitResult, params: &FitParams, prototype: &str, target: &str) -> FitReport {
     let back = result.target_frame.to_frame.inverse();
     let p = &result.target_points;
-    let detected = [
-        ("top_of_head", p.top_of_head),
-        ("nose_tip", p.nose_tip),
-        ("chin", p.chin),
-        ("left_extreme", p.left_extreme),
-        ("right_extreme", p.right_extreme),
-        ("back_of_head", p.back_of_head),
-    ]
-    .into_iter()
-    .map(|(n, q)| (n.to_string(), back.apply(q).to_array()))
-    .collect();
+    let detected = crate::detect::DETECTED
+        .iter()
+        .map(|&d| {
+            (
+                detector_name(d).to_string(),
+                back.apply(p.point(d)).to_array(),
+            )
+        })
+        .collect();
     FitReport {
         facemorph_version: env!("CARGO_PKG_VERSION").into(),
         prototype: prototype.into(),
@@ -421,18 +419,10 @@ fn demo(a: &DemoArgs) -> Result<()> {
     rep.timings_s
         .insert("total".into(), start.elapsed().as_secs_f64());
     write_outputs(&a.out, &result, &rep)?;
-    let face: Vec<bool> = {
-        let mut f = vec![false; proto.mesh.vertex_count()];
-        for &v in &proto
-            .rig
-            .region("face")
-            .expect("the built-in rig has a face region")
-            .vertices
-        {
-            f[v as usize] = true;
-        }
-        f
-    };
+    let face = proto
+        .rig
+        .region_mask("face")
+        .expect("the built-in rig has a face region");
     let lm = proto.rig.landmarks68.clone();
     let score = |m: &[DVec3]| {
         crate::score::score(m, &synth.ground_truth, &face, lm.as_deref(), &synth.mesh)
@@ -546,15 +536,10 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
         (None, Some(c)) => truth_from_correspondence(c, &target, n)?,
         _ => bail!("give the ground truth with --ground-truth OBJ or --correspondence CSV"),
     };
-    let mut face = vec![false; n];
-    for &v in &proto
+    let face = proto
         .rig
-        .region("face")
-        .context("the prototype rig has no face region")?
-        .vertices
-    {
-        face[v as usize] = true;
-    }
+        .region_mask("face")
+        .context("the prototype rig has no face region")?;
     let s = crate::score::score(
         &morphed.positions,
         &truth,

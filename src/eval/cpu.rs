@@ -41,15 +41,6 @@ impl CpuEvaluator {
             .scatter_into(positions, &self.triangles, samples);
         self.setup.error(samples)
     }
-
-    /// The morphed samples of one candidate (for reports and tests).
-    pub fn samples_of(&self, free: &[DVec3]) -> Vec<f64> {
-        let mut pos = vec![DVec3::ZERO; self.morph.vertices];
-        let mut s = vec![0.0; self.setup.grid.len()];
-        self.morph.apply_into(free, &mut pos);
-        self.setup.grid.scatter_into(&pos, &self.triangles, &mut s);
-        s
-    }
 }
 
 impl Evaluator for CpuEvaluator {

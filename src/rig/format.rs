@@ -264,6 +264,15 @@ impl Rig {
         self.regions.iter().find(|r| r.name == name)
     }
 
+    /// `true` for each of the mesh's vertices in region `name`; `None` without it.
+    pub fn region_mask(&self, name: &str) -> Option<Vec<bool>> {
+        let mut mask = vec![false; self.vertex_count];
+        for &v in &self.region(name)?.vertices {
+            mask[v as usize] = true;
+        }
+        Some(mask)
+    }
+
     /// Checks every field that does not need the mesh.
     ///
     /// # Errors
