@@ -67,6 +67,38 @@ fn scatter_finds_the_radius_of_a_tube_and_nothing_beyond_it() {
 }
 
 #[test]
+fn culling_planes_by_angle_changes_no_sample() {
+    // A grid whose angles do not ascend tries every plane for every triangle: the
+    // reference for the culled scatter, on a full turn (wrapping at the back) and on
+    // the front half of the built-in head.
+    let head = builtin_head();
+    let top = detect_head_points(&head.mesh).unwrap().top_of_head;
+    let heights: Vec<f64> = (0..80).map(|j| -12.0 + 0.33 * j as f64).collect();
+    for (m, span) in [
+        (72usize, std::f64::consts::PI),
+        (36, 0.5 * std::f64::consts::PI),
+    ] {
+        let angles: Vec<f64> = (0..m)
+            .map(|i| -span + 2.0 * span * i as f64 / m as f64)
+            .collect();
+        // Reversed order: same planes, no ascending order, so no cull.
+        let reversed: Vec<f64> = angles.iter().rev().copied().collect();
+        let culled = SampleGrid::new(top.x, top.z, angles, heights.clone());
+        let full = SampleGrid::new(top.x, top.z, reversed, heights.clone());
+        let a = culled.scatter(&head.mesh.positions, &head.mesh.triangles);
+        let b = full.scatter(&head.mesh.positions, &head.mesh.triangles);
+        let n = heights.len();
+        let present = a.iter().filter(|&&r| r > MISSING).count();
+        assert!(present > a.len() / 2, "{present} of {}", a.len());
+        for i in 0..m {
+            for j in 0..n {
+                assert_eq!(a[i * n + j], b[(m - 1 - i) * n + j], "plane {i} height {j}");
+            }
+        }
+    }
+}
+
+#[test]
 fn sample_error_sums_squares_and_penalties() {
     let t = [1.0, 2.0, MISSING, 4.0, MISSING];
     let m = [1.5, 2.0, 3.0, MISSING, MISSING];

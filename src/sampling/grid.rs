@@ -7,7 +7,8 @@
 //!
 //! [`SampleGrid::scatter`] is the per-triangle algorithm of the GPU path: every triangle
 //! a plane cuts adds the crossings of its cut segment with the sample heights, keeping
-//! the largest radius per sample.
+//! the largest radius per sample. Only the planes inside the triangle's angular wedge
+//! are tried ([`SampleGrid::planes_meeting`]), one or two of the 36 on a head.
 
 use glam::DVec3;
 
@@ -25,6 +26,8 @@ pub struct SampleGrid {
     pub heights: Vec<f64>,
     /// (sin, cos) of each angle.
     sin_cos: Vec<(f64, f64)>,
+    /// Whether `angles` ascend, so the planes a triangle can meet form one index range.
+    ascending: bool,
 }
 
 impl SampleGrid {
@@ -32,12 +35,14 @@ impl SampleGrid {
     /// vertical line at (`axis_x`, `axis_z`), sampled at evenly spaced `heights`.
     pub fn new(axis_x: f64, axis_z: f64, angles: Vec<f64>, heights: Vec<f64>) -> SampleGrid {
         let sin_cos = angles.iter().map(|a| a.sin_cos()).collect();
+        let ascending = angles.windows(2).all(|w| w[0] < w[1]);
         SampleGrid {
             axis_x,
             axis_z,
             angles,
             heights,
             sin_cos,
+            ascending,
         }
     }
 
@@ -119,6 +124,30 @@ impl SampleGrid {
         Some((ends[0], ends[1]))
     }
 
+    /// The planes whose front half can meet triangle `tri`: those with an angle inside
+    /// the wedge from the axis that holds the triangle. When the corners' angles span at
+    /// most π that wedge is convex and holds the whole triangle, so a plane outside it
+    /// can only cut the triangle behind the axis (r < 0, never kept); otherwise (the
+    /// triangle straddles the back, θ = ±π, or surrounds the axis) every plane is tried.
+    /// Only a cull: [`SampleGrid::cut`] still decides.
+    pub fn planes_meeting(&self, tri: [DVec3; 3]) -> std::ops::Range<usize> {
+        let all = 0..self.angles.len();
+        if !self.ascending {
+            return all;
+        }
+        let theta = tri.map(|p| fast_atan2(p.x - self.axis_x, p.z - self.axis_z));
+        let lo = theta[0].min(theta[1]).min(theta[2]);
+        let hi = theta[0].max(theta[1]).max(theta[2]);
+        if hi - lo > std::f64::consts::PI {
+            return all;
+        }
+        // A margin far above the error of `fast_atan2`, far below any plane spacing.
+        let eps = 1e-4;
+        let start = self.angles.partition_point(|&a| a < lo - eps);
+        let end = self.angles.partition_point(|&a| a <= hi + eps);
+        start..end
+    }
+
     /// Samples of the surface (`positions`, `triangles`) by the per-triangle scatter:
     /// #planes × #heights radii, [`MISSING`] where a ray meets no surface in front of
     /// the line.
@@ -142,11 +171,54 @@ impl SampleGrid {
             if ymax < y_lo || ymin > y_hi {
                 continue;
             }
-            for i in 0..self.angles.len() {
+            for i in self.planes_meeting(tri) {
                 if let Some((q0, q1)) = self.cut(i, tri) {
                     self.add_segment(i, q0, q1, out);
                 }
             }
         }
+    }
+}
+
+/// atan2(y, x) within 2e-5 rad (Abramowitz and Stegun 4.4.49 on [0, 1], folded to the
+/// full circle): the scatter's cull calls it three times per triangle, where libm's
+/// exact atan2 cost as much as the rest of the scatter.
+pub fn fast_atan2(y: f64, x: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    let (num, den) = if ay <= ax { (ay, ax) } else { (ax, ay) };
+    if den == 0.0 {
+        return 0.0;
+    }
+    let t = num / den;
+    let t2 = t * t;
+    let mut a = t
+        * (0.999_866_0
+            + t2 * (-0.330_299_5 + t2 * (0.180_141_0 + t2 * (-0.085_133_0 + t2 * 0.020_835_1))));
+    if ay > ax {
+        a = FRAC_PI_2 - a;
+    }
+    if x < 0.0 {
+        a = PI - a;
+    }
+    if y < 0.0 { -a } else { a }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fast_atan2_is_within_its_stated_error_all_round() {
+        let mut worst: f64 = 0.0;
+        for i in 0..100_000 {
+            let a = -std::f64::consts::PI + 2.0 * std::f64::consts::PI * i as f64 / 100_000.0;
+            for r in [1e-3, 1.0, 37.0] {
+                let (y, x) = (r * a.sin(), r * a.cos());
+                worst = worst.max((fast_atan2(y, x) - y.atan2(x)).abs());
+            }
+        }
+        assert!(worst < 2e-5, "worst error {worst}");
+        assert_eq!(fast_atan2(0.0, 0.0), 0.0);
     }
 }
