@@ -74,4 +74,9 @@ fn pod_mirrors_match_the_wgsl_layouts() {
         std::mem::size_of::<layout::TransformParams>()
     );
     assert_eq!(std::mem::size_of::<layout::PaddedPoint>(), 16);
+    let m = validate(shaders::POPULATION).unwrap();
+    assert_eq!(
+        struct_size(&m, "Params") as usize,
+        std::mem::size_of::<layout::PopulationParams>()
+    );
 }

@@ -4,6 +4,7 @@ mod support;
 
 mod cli;
 mod detect;
+mod evaluator;
 mod fit;
 mod frame;
 mod gpu;

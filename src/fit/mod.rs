@@ -180,6 +180,84 @@ pub type EvaluatorFactory<'a> = dyn FnMut(
     ) -> Box<dyn Evaluator>
     + 'a;
 
+/// What the GA searches on one (prototype, target): the feature points held fixed (the
+/// detected pairs, then the points E cannot see), the initial guess of every feature
+/// point, and the morph as a function of the free points.
+#[derive(Debug, Clone)]
+pub struct SearchSpace {
+    /// (feature point, position in the target frame); the first `detected` are the
+    /// detected pairs.
+    pub fixed: Vec<(usize, DVec3)>,
+    pub detected: usize,
+    /// Initial guess of every feature point (paper §2), target frame.
+    pub initial: Vec<DVec3>,
+    pub reduced: Arc<crate::rbf::ReducedMorph>,
+    /// Initial guess of the free points, in `reduced.free` order.
+    pub free_initial: Vec<DVec3>,
+}
+
+impl SearchSpace {
+    /// The search of `proto` onto `tgt` under `params`.
+    ///
+    /// # Errors
+    /// [`FitError::NoDetectedPoints`] when the rig has no detected points, and RBF
+    /// errors.
+    pub fn new(
+        proto: &PreparedPrototype,
+        tgt: &PreparedTarget,
+        params: &FitParams,
+    ) -> Result<SearchSpace, FitError> {
+        let rig = &proto.prototype.rig;
+        // Detected pairs.
+        let fixed: Vec<(usize, DVec3)> = rig
+            .feature_points
+            .iter()
+            .enumerate()
+            .filter_map(|(k, f)| f.detect.map(|d| (k, tgt.points.point(d))))
+            .collect();
+        if fixed.is_empty() {
+            return Err(FitError::NoDetectedPoints);
+        }
+        let detected = fixed.len();
+        // Initial guess (paper §2): an RBF trained on the detected pairs sends the other
+        // prototype feature points to the target, then they are projected onto it.
+        let det_centers: Vec<DVec3> = fixed.iter().map(|&(k, _)| proto.centers[k]).collect();
+        let det_targets: Vec<DVec3> = fixed.iter().map(|&(_, y)| y).collect();
+        let initial_net = RbfNetwork::new(&det_centers, params.initial_rbf)?;
+        let mut initial = vec![DVec3::ZERO; proto.centers.len()];
+        for (k, c) in proto.centers.iter().enumerate() {
+            initial[k] = match fixed.iter().find(|f| f.0 == k) {
+                Some(&(_, y)) => y,
+                None => tgt.range.project(initial_net.map_point(*c, &det_targets)),
+            };
+        }
+        // The GA searches the points E can see (in the sampled band, in front of the
+        // axis); the others keep their projected initial guess, since E cannot tell
+        // where they belong and a search would only let them drift.
+        let grid = &tgt.setup.grid;
+        let (y_lo, y_hi) = (grid.heights[0], *grid.heights.last().expect("heights"));
+        let amax = params.sampling.alpha_max_deg.to_radians() + 1e-9;
+        let visible = |p: DVec3| {
+            p.y >= y_lo && p.y <= y_hi && (p.x - grid.axis_x).atan2(p.z - grid.axis_z).abs() <= amax
+        };
+        let mut fixed = fixed;
+        for (k, p) in initial.iter().enumerate() {
+            if rig.feature_points[k].detect.is_none() && !(params.search_all || visible(*p)) {
+                fixed.push((k, *p));
+            }
+        }
+        let reduced = Arc::new(proto.operator.reduce(&fixed));
+        let free_initial = reduced.free.iter().map(|&k| initial[k]).collect();
+        Ok(SearchSpace {
+            fixed,
+            detected,
+            initial,
+            reduced,
+            free_initial,
+        })
+    }
+}
+
 /// The fit on prepared inputs (what batch runs reuse).
 ///
 /// # Errors
@@ -192,46 +270,19 @@ pub fn fit_prepared(
     on_generation: &mut dyn FnMut(&GenerationStats),
 ) -> Result<FitResult, FitError> {
     let t0 = Instant::now();
-    let rig = &proto.prototype.rig;
-    // Detected pairs.
-    let fixed: Vec<(usize, DVec3)> = rig
-        .feature_points
+    let space = SearchSpace::new(proto, tgt, params)?;
+    let SearchSpace {
+        fixed,
+        detected,
+        initial,
+        reduced,
+        free_initial,
+    } = space;
+    let det_centers: Vec<DVec3> = fixed[..detected]
         .iter()
-        .enumerate()
-        .filter_map(|(k, f)| f.detect.map(|d| (k, tgt.points.point(d))))
+        .map(|&(k, _)| proto.centers[k])
         .collect();
-    if fixed.is_empty() {
-        return Err(FitError::NoDetectedPoints);
-    }
-    // Initial guess (paper §2): an RBF trained on the detected pairs sends the other
-    // prototype feature points to the target, then they are projected onto it.
-    let det_centers: Vec<DVec3> = fixed.iter().map(|&(k, _)| proto.centers[k]).collect();
-    let det_targets: Vec<DVec3> = fixed.iter().map(|&(_, y)| y).collect();
-    let initial_net = RbfNetwork::new(&det_centers, params.initial_rbf)?;
-    let mut initial = vec![DVec3::ZERO; proto.centers.len()];
-    for (k, c) in proto.centers.iter().enumerate() {
-        initial[k] = match fixed.iter().find(|f| f.0 == k) {
-            Some(&(_, y)) => y,
-            None => tgt.range.project(initial_net.map_point(*c, &det_targets)),
-        };
-    }
-    // The GA searches the points E can see (in the sampled band, in front of the axis);
-    // the others keep their projected initial guess, since E cannot tell where they
-    // belong and a search would only let them drift.
-    let grid = &tgt.setup.grid;
-    let (y_lo, y_hi) = (grid.heights[0], *grid.heights.last().expect("heights"));
-    let amax = params.sampling.alpha_max_deg.to_radians() + 1e-9;
-    let visible = |p: DVec3| {
-        p.y >= y_lo && p.y <= y_hi && (p.x - grid.axis_x).atan2(p.z - grid.axis_z).abs() <= amax
-    };
-    let mut fixed = fixed;
-    for (k, p) in initial.iter().enumerate() {
-        if rig.feature_points[k].detect.is_none() && !(params.search_all || visible(*p)) {
-            fixed.push((k, *p));
-        }
-    }
-    let reduced = Arc::new(proto.operator.reduce(&fixed));
-    let free_initial: Vec<DVec3> = reduced.free.iter().map(|&k| initial[k]).collect();
+    let det_targets: Vec<DVec3> = fixed[..detected].iter().map(|&(_, y)| y).collect();
     let t_setup = t0.elapsed().as_secs_f64();
 
     let t1 = Instant::now();

@@ -113,7 +113,9 @@ impl GpuContext {
         let info = adapter.get_info();
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("facemorph"),
-            required_features: wgpu::Features::empty(),
+            // Timestamps let `bench` split a dispatch into its kernels; nothing else
+            // needs a feature.
+            required_features: adapter.features() & wgpu::Features::TIMESTAMP_QUERY,
             required_limits: adapter.limits(),
             experimental_features: wgpu::ExperimentalFeatures::disabled(),
             memory_hints: wgpu::MemoryHints::Performance,
@@ -147,13 +149,26 @@ impl GpuContext {
         )
     }
 
+    /// Whether compute passes can write timestamps.
+    pub fn has_timestamps(&self) -> bool {
+        self.device
+            .features()
+            .contains(wgpu::Features::TIMESTAMP_QUERY)
+    }
+
+    /// Why the device was lost, once it has been.
+    pub fn lost_reason(&self) -> Option<String> {
+        self.lost.lock().expect("lost flag").clone()
+    }
+
     /// Largest storage buffer one binding may hold, bytes.
     pub fn max_storage_binding(&self) -> u64 {
         self.device.limits().max_storage_buffer_binding_size
     }
 
-    /// Runs `f` inside a validation error scope and turns a captured error into
-    /// [`GpuError::Validation`] naming `context`.
+    /// Runs `f` inside validation and out-of-memory error scopes and turns a captured
+    /// error into [`GpuError::Validation`] or [`GpuError::OutOfMemory`] naming
+    /// `context` ([`GpuError::DeviceLost`] when the device is gone).
     ///
     /// # Errors
     /// The validation error, if any, or the one `f` returns.
@@ -162,9 +177,22 @@ impl GpuContext {
         context: &str,
         f: impl FnOnce() -> Result<T, GpuError>,
     ) -> Result<T, GpuError> {
-        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let validation = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let memory = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let out = f();
-        if let Some(e) = pollster::block_on(scope.pop()) {
+        let oom = pollster::block_on(memory.pop());
+        let invalid = pollster::block_on(validation.pop());
+        // A lost device fails every call after it: name the cause, not the symptom.
+        if let Some(reason) = self.lost_reason() {
+            return Err(GpuError::DeviceLost(reason));
+        }
+        if let Some(e) = oom {
+            return Err(GpuError::OutOfMemory {
+                context: context.to_string(),
+                message: e.to_string(),
+            });
+        }
+        if let Some(e) = invalid {
             return Err(GpuError::Validation {
                 context: context.to_string(),
                 message: e.to_string(),
@@ -182,7 +210,7 @@ impl GpuContext {
             submission_index: Some(submission),
             timeout: Some(self.timeout),
         });
-        if let Some(reason) = self.lost.lock().expect("lost flag").clone() {
+        if let Some(reason) = self.lost_reason() {
             return Err(GpuError::DeviceLost(reason));
         }
         match r {

@@ -24,6 +24,11 @@ pub enum GpuError {
         requested: u64,
         limit: u64,
     },
+    /// The device ran out of memory for a buffer.
+    #[error(
+        "the GPU ran out of memory in {context}: {message}; try a smaller population or the CPU backend"
+    )]
+    OutOfMemory { context: String, message: String },
     /// The device was lost (driver reset, out of memory, or a hung kernel).
     #[error("the GPU device was lost: {0}")]
     DeviceLost(String),

@@ -17,3 +17,25 @@ pub struct PaddedPoint {
     pub xyz: [f32; 3],
     pub pad: f32,
 }
+
+/// Mirror of `Params` in `population.wgsl`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable, PartialEq)]
+pub struct PopulationParams {
+    pub vertices: u32,
+    pub free: u32,
+    pub candidates: u32,
+    pub triangles: u32,
+    pub planes: u32,
+    pub heights: u32,
+    pub cull: u32,
+    pub pad0: u32,
+    pub axis_x: f32,
+    pub axis_z: f32,
+    pub y0: f32,
+    pub dy: f32,
+    pub alpha0: f32,
+    pub alpha_step: f32,
+    pub penalty: f32,
+    pub pad1: f32,
+}

@@ -5,9 +5,13 @@
 mod context;
 mod error;
 pub mod layout;
+mod population;
 pub mod shaders;
 mod transform;
 
 pub use context::{AdapterChoice, GpuContext, GpuOptions};
 pub use error::GpuError;
+pub use population::{
+    GpuEvaluator, GpuEvaluatorOptions, GpuVariant, PopulationKernels, StageTimes,
+};
 pub use transform::transform_points;

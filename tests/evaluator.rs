@@ -1,0 +1,220 @@
+//! The GPU population evaluator against the CPU one, on lavapipe in CI: populations
+//! drawn fresh each run (the seed is printed), outputs poisoned before each dispatch,
+//! P = 1, 63, 64, 1000 and a P that is split into chunks, both variants; oversize
+//! requests and a lost device are reported clearly.
+
+use std::sync::{Arc, OnceLock};
+
+use facemorph::eval::{CpuEvaluator, Evaluator};
+use facemorph::fit::{FitParams, PreparedPrototype, PreparedTarget, SearchSpace};
+use facemorph::gpu::{
+    GpuContext, GpuError, GpuEvaluator, GpuEvaluatorOptions, GpuVariant, PopulationKernels,
+};
+use facemorph::mesh::Similarity;
+use facemorph::rig::prototype::builtin_prototype;
+use facemorph::synthetic::{Warp, synthetic_target};
+use glam::DVec3;
+use rand::{Rng, SeedableRng};
+
+use crate::support::gpu_or_skip;
+
+/// The built-in prototype set up on a synthetic target, as `fit` sets it up.
+pub struct Case {
+    pub proto: PreparedPrototype,
+    pub target: PreparedTarget,
+    pub space: SearchSpace,
+}
+
+pub fn case() -> &'static Case {
+    static CASE: OnceLock<Case> = OnceLock::new();
+    CASE.get_or_init(|| {
+        let p = builtin_prototype();
+        let t = synthetic_target(&p.mesh, &Warp::default(), &Similarity::IDENTITY);
+        let params = FitParams::default();
+        let proto = PreparedPrototype::new(&p, params.rbf).unwrap();
+        let target = PreparedTarget::new(&t.mesh, &params, &proto.framed, &proto.points).unwrap();
+        let space = SearchSpace::new(&proto, &target, &params).unwrap();
+        Case {
+            proto,
+            target,
+            space,
+        }
+    })
+}
+
+/// `n` candidates as the GA makes them: each free point somewhere in its cube around
+/// the initial guess, projected onto the target.
+pub fn population(rng: &mut impl Rng, n: usize) -> Vec<Vec<DVec3>> {
+    let c = case();
+    let side = 0.05 * c.target.points.breadth;
+    (0..n)
+        .map(|_| {
+            c.space
+                .free_initial
+                .iter()
+                .map(|p| {
+                    let d = DVec3::new(
+                        rng.random_range(-0.5..0.5),
+                        rng.random_range(-0.5..0.5),
+                        rng.random_range(-0.5..0.5),
+                    );
+                    c.target.range.project(*p + side * d)
+                })
+                .collect()
+        })
+        .collect()
+}
+
+fn cpu() -> CpuEvaluator {
+    let c = case();
+    CpuEvaluator::new(
+        c.space.reduced.clone(),
+        c.proto.triangles.clone(),
+        c.target.setup.clone(),
+    )
+}
+
+pub fn gpu(ctx: &Arc<GpuContext>, options: GpuEvaluatorOptions) -> Result<GpuEvaluator, GpuError> {
+    let c = case();
+    let kernels = Arc::new(PopulationKernels::new(ctx)?);
+    GpuEvaluator::new(
+        ctx.clone(),
+        kernels,
+        &c.space.reduced,
+        &c.proto.triangles,
+        &c.target.setup,
+        options,
+    )
+}
+
+/// Largest relative difference, asserted below `tol` on every candidate.
+fn assert_agree(gpu: &[f64], cpu: &[f64], tol: f64, what: &str) -> f64 {
+    assert_eq!(gpu.len(), cpu.len(), "{what}");
+    let mut worst: f64 = 0.0;
+    for (i, (g, c)) in gpu.iter().zip(cpu).enumerate() {
+        let rel = (g - c).abs() / c.abs().max(1e-12);
+        assert!(
+            rel <= tol,
+            "{what}: candidate {i}: GPU {g} CPU {c} (relative {rel:.2e})"
+        );
+        worst = worst.max(rel);
+    }
+    worst
+}
+
+fn seeded() -> (u64, rand::rngs::StdRng) {
+    let seed: u64 = rand::random();
+    eprintln!("seed {seed}");
+    (seed, rand::rngs::StdRng::seed_from_u64(seed))
+}
+
+#[test]
+fn gpu_errors_equal_cpu_errors_on_fresh_populations() {
+    let Some(ctx) = gpu_or_skip() else { return };
+    let ctx = Arc::new(ctx);
+    let (seed, mut rng) = seeded();
+    let mut cpu = cpu();
+    for variant in [GpuVariant::Separate, GpuVariant::Fused] {
+        let mut ev = gpu(
+            &ctx,
+            GpuEvaluatorOptions {
+                variant,
+                poison: true,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        // Sizes in a changing order, so buffers made for one size serve the next.
+        for n in [63usize, 1, 1000, 64] {
+            let pop = population(&mut rng, n);
+            let g = ev.evaluate(&pop).unwrap();
+            let c = cpu.evaluate(&pop).unwrap();
+            let worst = assert_agree(&g, &c, 1e-4, &format!("{variant} P={n} seed {seed}"));
+            eprintln!("{variant} P={n}: worst relative difference {worst:.2e}");
+            // The errors are real: candidates differ, and none is a penalty-only E.
+            let spread = c.iter().cloned().fold(f64::MIN, f64::max)
+                - c.iter().cloned().fold(f64::MAX, f64::min);
+            assert!(n == 1 || spread > 0.0, "{variant} P={n}: all E equal");
+        }
+    }
+}
+
+#[test]
+fn a_population_larger_than_one_binding_is_evaluated_in_chunks() {
+    let Some(ctx) = gpu_or_skip() else { return };
+    let ctx = Arc::new(ctx);
+    let (seed, mut rng) = seeded();
+    let c = case();
+    // Room for 96 candidates' morphed vertices per binding.
+    let limit = 96 * c.proto.framed.positions.len() as u64 * 16;
+    let mut ev = gpu(
+        &ctx,
+        GpuEvaluatorOptions {
+            binding_limit: Some(limit),
+            poison: true,
+            profile: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(ev.max_chunk(), 96);
+    let pop = population(&mut rng, 250);
+    let g = ev.evaluate(&pop).unwrap();
+    assert_eq!(ev.last_profile().unwrap().chunks, 3);
+    let cpu = cpu().evaluate(&pop).unwrap();
+    assert_agree(&g, &cpu, 1e-4, &format!("chunked, seed {seed}"));
+}
+
+#[test]
+fn one_candidate_larger_than_a_binding_is_refused_clearly() {
+    let Some(ctx) = gpu_or_skip() else { return };
+    let ctx = Arc::new(ctx);
+    let e = gpu(
+        &ctx,
+        GpuEvaluatorOptions {
+            binding_limit: Some(1024),
+            ..Default::default()
+        },
+    )
+    .err()
+    .expect("refused");
+    assert!(matches!(e, GpuError::TooLarge { .. }), "{e}");
+    let msg = e.to_string();
+    assert!(
+        msg.contains("one candidate") && msg.contains("1024"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn a_lost_device_is_reported_as_lost() {
+    let Some(ctx) = gpu_or_skip() else { return };
+    let ctx = Arc::new(ctx);
+    let (_, mut rng) = seeded();
+    let mut ev = gpu(&ctx, GpuEvaluatorOptions::default()).unwrap();
+    let pop = population(&mut rng, 8);
+    assert_eq!(ev.evaluate(&pop).unwrap().len(), 8);
+    ctx.device.destroy();
+    let e = ev.evaluate(&pop).unwrap_err();
+    let msg = e.to_string();
+    assert!(msg.contains("lost"), "{msg}");
+}
+
+#[test]
+fn profiling_splits_the_time_into_stages() {
+    let Some(ctx) = gpu_or_skip() else { return };
+    let ctx = Arc::new(ctx);
+    let (_, mut rng) = seeded();
+    let mut ev = gpu(
+        &ctx,
+        GpuEvaluatorOptions {
+            profile: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    ev.evaluate(&population(&mut rng, 64)).unwrap();
+    let t = ev.last_profile().unwrap();
+    assert!(t.morph > 0.0 && t.scatter > 0.0 && t.reduce > 0.0, "{t:?}");
+    assert!(t.kernels() + t.upload <= t.total * 1.05, "{t:?}");
+}
