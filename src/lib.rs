@@ -9,6 +9,7 @@
 //! Modules by concept, dependencies pointing one way: [`mesh`] → [`detect`] → [`rig`];
 //! [`gpu`] beside them; [`cli`] on top.
 
+pub mod bench;
 pub mod cli;
 pub mod detect;
 pub mod eval;

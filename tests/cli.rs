@@ -190,3 +190,81 @@ fn fit_writes_its_outputs_and_refuses_a_mesh_that_is_no_head() {
     assert_eq!(code, 1);
     assert!(err.contains("box.obj") && err.contains("head"), "{err}");
 }
+
+#[test]
+fn backend_gpu_and_cpu_are_recorded_in_the_report() {
+    if crate::support::gpu_or_skip().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let run = |backend: &str| {
+        let out = format!("o_{backend}");
+        let (code, _, err) = facemorph(
+            &[
+                "demo",
+                "--out",
+                &out,
+                "--backend",
+                backend,
+                "--population",
+                "16",
+                "--generations",
+                "3",
+                "--planes",
+                "12",
+                "--heights",
+                "12",
+            ],
+            dir.path(),
+        );
+        assert_eq!(code, 0, "{err}");
+        let report: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.path().join(&out).join("report.json")).unwrap(),
+        )
+        .unwrap();
+        report["evaluator"].as_str().unwrap().to_string()
+    };
+    let gpu = run("gpu");
+    assert!(gpu.starts_with("gpu, ") && gpu.contains("driver"), "{gpu}");
+    let cpu = run("cpu");
+    assert!(cpu.starts_with("cpu, "), "{cpu}");
+}
+
+#[test]
+fn bench_prints_every_backend_and_population_asked_for() {
+    if crate::support::gpu_or_skip().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (code, out, err) = facemorph(
+        &[
+            "bench",
+            "--populations",
+            "8,40",
+            "--repeats",
+            "1",
+            "--ga-population",
+            "16",
+            "--ga-generations",
+            "2",
+            "--json",
+            "b.json",
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, 0, "{err}");
+    for backend in ["cpu", "gpu separate", "gpu fused"] {
+        for p in [8, 40] {
+            let row = format!("{backend:<14} {p:>6}");
+            assert!(out.contains(&row), "no row '{row}' in\n{out}");
+        }
+    }
+    assert!(
+        out.contains("GFLOP/s") && out.contains("outside GPU work"),
+        "{out}"
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("b.json")).unwrap()).unwrap();
+    assert_eq!(report["rows"].as_array().unwrap().len(), 6);
+    assert!(report["fma_flops_per_s"].as_f64().unwrap() > 1e8);
+}

@@ -218,3 +218,61 @@ fn profiling_splits_the_time_into_stages() {
     assert!(t.morph > 0.0 && t.scatter > 0.0 && t.reduce > 0.0, "{t:?}");
     assert!(t.kernels() + t.upload <= t.total * 1.05, "{t:?}");
 }
+
+#[test]
+fn gpu_and_cpu_fits_with_one_seed_end_at_the_same_solution() {
+    use facemorph::eval::Backend;
+    use facemorph::fit::fit;
+    use facemorph::ga::GaParams;
+    use facemorph::sampling::SamplingParams;
+    let Some(ctx) = gpu_or_skip() else { return };
+    let ctx = Arc::new(ctx);
+    let p = builtin_prototype();
+    let t = synthetic_target(&p.mesh, &Warp::default(), &Similarity::IDENTITY);
+    let d = FitParams::default();
+    let params = FitParams {
+        sampling: SamplingParams {
+            planes: 24,
+            heights: 36,
+            ..d.sampling
+        },
+        ga: GaParams {
+            population: 48,
+            generations: 40,
+            seed: 11,
+            ..d.ga
+        },
+        ..d
+    };
+    let gpu = Backend::Gpu {
+        kernels: Arc::new(PopulationKernels::new(&ctx).unwrap()),
+        ctx,
+        options: GpuEvaluatorOptions::default(),
+    };
+    let a = fit(&p, &t.mesh, &params, &Backend::Cpu, &mut |_| {}).unwrap();
+    let b = fit(&p, &t.mesh, &params, &gpu, &mut |_| {}).unwrap();
+    assert!(b.evaluator.starts_with("gpu"), "{}", b.evaluator);
+    let same_points = a.ga.best == b.ga.best;
+    let gap = (a.error_e.1 - b.error_e.1).abs() / a.error_e.1;
+    eprintln!(
+        "cpu E {} gpu E {} (relative gap {gap:.2e}); same best points: {same_points}; generations {} / {}",
+        a.error_e.1,
+        b.error_e.1,
+        a.ga.history.len(),
+        b.ga.history.len()
+    );
+    let worst =
+        a.ga.best
+            .iter()
+            .zip(&b.ga.best)
+            .map(|(x, y)| x.distance(*y))
+            .fold(0.0, f64::max);
+    eprintln!("largest difference of a best point: {worst}");
+    // On lavapipe the f32 errors rank every tournament as the f64 ones do, so both
+    // fits take the same path; where float order differs (another adapter) the bound
+    // is 1% of E.
+    assert!(
+        same_points || gap < 0.01,
+        "cpu and gpu fits ended apart: E gap {gap:.2e}, best points {worst} apart"
+    );
+}

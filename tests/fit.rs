@@ -4,6 +4,7 @@
 
 use std::sync::OnceLock;
 
+use facemorph::eval::Backend;
 use facemorph::fit::{FitParams, FitResult, fit, write_outputs};
 use facemorph::ga::{GaParams, Projection};
 use facemorph::mesh::{Axis, AxisConvention, Similarity};
@@ -48,7 +49,7 @@ fn face_mask(p: &Prototype) -> Vec<bool> {
 
 fn run(params: &FitParams) -> FitResult {
     let (p, t) = case();
-    fit(p, &t.mesh, params, &mut |_| {}).unwrap()
+    fit(p, &t.mesh, params, &Backend::Cpu, &mut |_| {}).unwrap()
 }
 
 #[test]
@@ -126,7 +127,7 @@ fn a_z_up_millimetre_target_fits_as_well_and_comes_back_in_its_own_units() {
         target_convention: conv,
         ..quick(5)
     };
-    let r = fit(p, &moved, &params, &mut |_| {}).unwrap();
+    let r = fit(p, &moved, &params, &Backend::Cpu, &mut |_| {}).unwrap();
     let face = face_mask(p);
     let truth_moved: Vec<DVec3> = t.ground_truth.iter().map(|q| place.apply(*q)).collect();
     let s_plain = score(
@@ -235,7 +236,7 @@ fn a_target_tilted_by_ten_degrees_is_turned_upright_and_fits_about_as_well() {
         translation: DVec3::ZERO,
     };
     let tilted = t.mesh.transformed(&tilt);
-    let r = fit(p, &tilted, &quick(4), &mut |_| {}).unwrap();
+    let r = fit(p, &tilted, &quick(4), &Backend::Cpu, &mut |_| {}).unwrap();
     // The frame undid the tilt: its rotation is about 10° from the identity.
     let m = r.target_frame.to_frame.rotation * tilt.rotation;
     let residual = ((m.x_axis.x + m.y_axis.y + m.z_axis.z - 1.0) / 2.0)

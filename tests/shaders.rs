@@ -79,4 +79,6 @@ fn pod_mirrors_match_the_wgsl_layouts() {
         struct_size(&m, "Params") as usize,
         std::mem::size_of::<layout::PopulationParams>()
     );
+    assert_eq!(struct_size(&m, "Block"), 16);
+    assert_eq!(std::mem::size_of::<layout::PopulationBlock>(), 256);
 }

@@ -70,6 +70,63 @@ pub enum Command {
     Score(ScoreArgs),
     /// Report the GPU adapter and check a GPU kernel against the CPU.
     Gpu,
+    /// Measure evaluation speed: candidates per second for several population sizes
+    /// on the CPU and GPU evaluators in one run, each GPU evaluation split into its
+    /// stages, against each kernel's floor at the device's measured FMA rate; and the
+    /// share of a GA generation spent outside GPU work. Medians over --repeats.
+    Bench(BenchArgs),
+}
+
+/// Which evaluators `bench` measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum BenchBackends {
+    Both,
+    Cpu,
+    Gpu,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Prototype rig; the built-in head when omitted.
+    #[arg(long)]
+    pub prototype: Option<PathBuf>,
+    /// Target head (OBJ); the demo's synthetic target when omitted.
+    #[arg(long)]
+    pub target: Option<PathBuf>,
+    #[command(flatten)]
+    pub frame: FrameArgs,
+    /// Population sizes, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "16,64,256,1024,4096,16384"
+    )]
+    pub populations: Vec<usize>,
+    /// Timed evaluations per size (after one warm-up); the median is reported.
+    #[arg(long, default_value_t = 5)]
+    pub repeats: usize,
+    /// Seed of the random populations.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    #[arg(long, value_enum, default_value_t = BenchBackends::Both)]
+    pub backend: BenchBackends,
+    /// GPU variants to measure, comma-separated (the first also runs the GA).
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_value = "separate,fused"
+    )]
+    pub variants: Vec<crate::gpu::GpuVariant>,
+    /// Population of the GA run whose time outside GPU work is reported (0: skip).
+    #[arg(long, default_value_t = 1024)]
+    pub ga_population: usize,
+    /// Generations of that GA run.
+    #[arg(long, default_value_t = 10)]
+    pub ga_generations: usize,
+    /// Also write the full report as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -155,6 +212,16 @@ pub struct SearchArgs {
     /// Seed of every random choice; the report records it.
     #[arg(long, default_value_t = GaParams::default().seed)]
     pub seed: u64,
+    /// What evaluates each generation: the GPU (WGSL compute shaders; any Vulkan,
+    /// Metal or DX12 adapter, lavapipe included), the CPU (all cores), or auto: a
+    /// hardware GPU when one opens, else the CPU with a note saying why.
+    /// FACEMORPH_ADAPTER picks the adapter (cpu, or part of its name).
+    #[arg(long, value_enum, default_value_t = crate::eval::BackendChoice::Auto)]
+    pub backend: crate::eval::BackendChoice,
+    /// GPU kernels: a morph kernel then the scatter, or the scatter morphing each
+    /// triangle's corners itself (see `facemorph bench`).
+    #[arg(long, value_enum, default_value_t = crate::gpu::GpuVariant::default())]
+    pub gpu_variant: crate::gpu::GpuVariant,
 }
 
 #[derive(Debug, Args)]

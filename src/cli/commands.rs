@@ -9,9 +9,10 @@ use super::args::{
     Cli, Command, DemoArgs, FitArgs, FrameArgs, InspectArgs, PrototypeArgs, RigArgs, ScoreArgs,
     SearchArgs,
 };
+use crate::eval::Backend;
 use crate::fit::{FitParams, FitReport, FitResult, fit, write_outputs};
 use crate::ga::{GaParams, GenerationStats};
-use crate::gpu::{GpuContext, GpuOptions, transform_points};
+use crate::gpu::{GpuContext, GpuEvaluatorOptions, GpuOptions, transform_points};
 use crate::mesh::{Axis, AxisConvention, HeadFrame, LoadOptions, Similarity, load_obj};
 use crate::rbf::RbfOptions;
 use crate::rig::Prototype;
@@ -28,10 +29,11 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Demo(a) => demo(&a),
         Command::Score(a) => score_command(&a),
         Command::Gpu => gpu(),
+        Command::Bench(a) => super::bench::bench(&a),
     }
 }
 
-fn convention(f: &FrameArgs) -> Result<AxisConvention> {
+pub(super) fn convention(f: &FrameArgs) -> Result<AxisConvention> {
     let up: Axis = f.up.parse().context("--up")?;
     let front: Axis = f.front.parse().context("--front")?;
     Ok(AxisConvention::new(up, front)?)
@@ -250,6 +252,20 @@ fn gpu() -> Result<()> {
     Ok(())
 }
 
+/// The evaluator backend `s` asks for; a fall-back to the CPU is said on stderr.
+fn open_backend(s: &SearchArgs) -> Result<Backend> {
+    let options = GpuEvaluatorOptions {
+        variant: s.gpu_variant,
+        ..Default::default()
+    };
+    let (backend, note) = Backend::open(s.backend, &GpuOptions::default(), options)
+        .context("opening the GPU backend (--backend cpu evaluates on the CPU)")?;
+    if let Some(note) = note {
+        eprintln!("{note}");
+    }
+    Ok(backend)
+}
+
 fn fit_params(s: &SearchArgs, convention: AxisConvention) -> FitParams {
     let d = FitParams::default();
     FitParams {
@@ -345,7 +361,7 @@ fn report(result: &FitResult, params: &FitParams, prototype: &str, target: &str)
     }
 }
 
-fn load_prototype(path: Option<&Path>) -> Result<(Prototype, String)> {
+pub(super) fn load_prototype(path: Option<&Path>) -> Result<(Prototype, String)> {
     Ok(match path {
         Some(p) => (
             Prototype::load(p).with_context(|| format!("loading prototype {}", p.display()))?,
@@ -362,10 +378,12 @@ fn fit_command(a: &FitArgs) -> Result<()> {
     let (target, _) = load_obj(&a.target, &LoadOptions::default())
         .with_context(|| format!("reading target mesh {}", a.target.display()))?;
     let params = fit_params(&a.search, conv);
+    let backend = open_backend(&a.search)?;
     let result = fit(
         &proto,
         &target,
         &params,
+        &backend,
         &mut progress(params.ga.generations),
     )
     .with_context(|| format!("fitting {}", a.target.display()))?;
@@ -404,10 +422,12 @@ fn demo(a: &DemoArgs) -> Result<()> {
         &["facemorph demo target: the built-in head remeshed and warped"],
     )?;
     let params = fit_params(&a.search, AxisConvention::default());
+    let backend = open_backend(&a.search)?;
     let result = fit(
         &proto,
         &synth.mesh,
         &params,
+        &backend,
         &mut progress(params.ga.generations),
     )?;
     let mut rep = report(

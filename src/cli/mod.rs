@@ -3,6 +3,7 @@
 //! 1 error (the whole error chain printed once), 2 usage.
 
 mod args;
+mod bench;
 mod commands;
 
 use clap::Parser;

@@ -3,9 +3,11 @@
 //! multi-threaded CPU implementation. The GPU one implements the same trait.
 
 mod anchored;
+mod backend;
 mod cpu;
 
 pub use anchored::Anchored;
+pub use backend::{Backend, BackendChoice};
 pub use cpu::CpuEvaluator;
 
 use glam::DVec3;

@@ -19,7 +19,7 @@ use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use crate::detect::DetectError;
-use crate::eval::{CpuEvaluator, EvalError, Evaluator};
+use crate::eval::{Backend, CpuEvaluator, EvalError, Evaluator};
 use crate::ga::{GaParams, GaProblem, GaResult, GenerationStats, run_ga};
 use crate::mesh::{AxisConvention, MeshError, TriMesh};
 use crate::rbf::{RbfError, RbfNetwork, RbfOptions};
@@ -147,6 +147,7 @@ pub fn fit(
     prototype: &Prototype,
     target: &TriMesh,
     params: &FitParams,
+    backend: &Backend,
     on_generation: &mut dyn FnMut(&GenerationStats),
 ) -> Result<FitResult, FitError> {
     let t0 = Instant::now();
@@ -155,13 +156,7 @@ pub fn fit(
     let t1 = Instant::now();
     let tgt = PreparedTarget::new(target, params, &proto.framed, &proto.points)?;
     let t_target = t1.elapsed().as_secs_f64();
-    let mut result = fit_prepared(
-        &proto,
-        &tgt,
-        params,
-        &mut |morph, tris, setup| Box::new(CpuEvaluator::new(morph, tris, setup)),
-        on_generation,
-    )?;
+    let mut result = fit_prepared(&proto, &tgt, params, backend, on_generation)?;
     result
         .timings
         .insert(0, ("prepare_target".into(), t_target));
@@ -170,15 +165,6 @@ pub fn fit(
         .insert(0, ("prepare_prototype".into(), t_proto));
     Ok(result)
 }
-
-/// Builds the evaluator for one fit from the reduced morph, the prototype's triangles
-/// and the sampling set-up.
-pub type EvaluatorFactory<'a> = dyn FnMut(
-        Arc<crate::rbf::ReducedMorph>,
-        Arc<Vec<[u32; 3]>>,
-        Arc<crate::sampling::SamplingSetup>,
-    ) -> Box<dyn Evaluator>
-    + 'a;
 
 /// What the GA searches on one (prototype, target): the feature points held fixed (the
 /// detected pairs, then the points E cannot see), the initial guess of every feature
@@ -266,7 +252,7 @@ pub fn fit_prepared(
     proto: &PreparedPrototype,
     tgt: &PreparedTarget,
     params: &FitParams,
-    make_evaluator: &mut EvaluatorFactory,
+    backend: &Backend,
     on_generation: &mut dyn FnMut(&GenerationStats),
 ) -> Result<FitResult, FitError> {
     let t0 = Instant::now();
@@ -289,7 +275,7 @@ pub fn fit_prepared(
     let samples = tgt.setup.grid.len() as f64;
     let searched = reduced.free.len().max(1) as f64;
     let mut evaluator: Box<dyn Evaluator> = Box::new(crate::eval::Anchored {
-        inner: make_evaluator(reduced.clone(), proto.triangles.clone(), tgt.setup.clone()),
+        inner: backend.evaluator(reduced.clone(), proto.triangles.clone(), tgt.setup.clone())?,
         anchor: free_initial.clone(),
         weight: params.anchor * params.anchor * samples / searched,
     });

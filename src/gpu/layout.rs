@@ -29,7 +29,7 @@ pub struct PopulationParams {
     pub planes: u32,
     pub heights: u32,
     pub cull: u32,
-    pub pad0: u32,
+    pub free4: u32,
     pub axis_x: f32,
     pub axis_z: f32,
     pub y0: f32,
@@ -37,5 +37,15 @@ pub struct PopulationParams {
     pub alpha0: f32,
     pub alpha_step: f32,
     pub penalty: f32,
-    pub pad1: f32,
+    pub pad: f32,
+}
+
+/// Mirror of `Block` in `population.wgsl`, padded to the 256-byte offset alignment of
+/// uniform bindings so one buffer holds every block's entry.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable, PartialEq)]
+pub struct PopulationBlock {
+    pub first: u32,
+    pub count: u32,
+    pub pad: [u32; 62],
 }

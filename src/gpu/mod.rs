@@ -6,6 +6,7 @@ mod context;
 mod error;
 pub mod layout;
 mod population;
+mod probe;
 pub mod shaders;
 mod transform;
 
@@ -14,4 +15,5 @@ pub use error::GpuError;
 pub use population::{
     GpuEvaluator, GpuEvaluatorOptions, GpuVariant, PopulationKernels, StageTimes,
 };
+pub use probe::measure_fma_rate;
 pub use transform::transform_points;

@@ -13,14 +13,14 @@ use glam::DVec3;
 use serde::{Deserialize, Serialize};
 use wgpu::util::DeviceExt;
 
-use super::layout::PopulationParams;
+use super::layout::{PopulationBlock, PopulationParams};
 use super::{GpuContext, GpuError, shaders};
 use crate::eval::{EvalError, Evaluator, check_population};
 use crate::rbf::ReducedMorph;
 use crate::sampling::SamplingSetup;
 
 /// How the morph reaches the scatter.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum GpuVariant {
     /// A morph kernel writes every morphed vertex; the scatter reads its corners back.
@@ -37,17 +37,6 @@ impl std::fmt::Display for GpuVariant {
             GpuVariant::Separate => "separate",
             GpuVariant::Fused => "fused",
         })
-    }
-}
-
-impl std::str::FromStr for GpuVariant {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "separate" => Ok(GpuVariant::Separate),
-            "fused" => Ok(GpuVariant::Fused),
-            _ => Err(format!("unknown GPU variant '{s}' (separate or fused)")),
-        }
     }
 }
 
@@ -90,9 +79,9 @@ impl StageTimes {
     }
 }
 
-/// The compiled kernels of `population.wgsl` and their bind group layout.
+/// The compiled kernels of `population.wgsl`, each with the layout wgpu derives from
+/// what it uses.
 pub struct PopulationKernels {
-    layout: wgpu::BindGroupLayout,
     morph: wgpu::ComputePipeline,
     scatter: wgpu::ComputePipeline,
     scatter_fused: wgpu::ComputePipeline,
@@ -101,6 +90,10 @@ pub struct PopulationKernels {
 
 const WORKGROUP: u32 = 64;
 const MORPH_BLOCK: u32 = 4;
+/// Texels per row of every texture (`TEXTURE_WIDTH` in the shader).
+const TEXTURE_WIDTH: u32 = 4096;
+/// vec4s in the shader's uniform arrays `y` and `planes` (64 KiB).
+const UNIFORM_VEC4S: usize = 4096;
 
 impl PopulationKernels {
     /// Compiles the kernels on `ctx`'s device.
@@ -114,42 +107,10 @@ impl PopulationKernels {
                 label: Some("population.wgsl"),
                 source: wgpu::ShaderSource::Wgsl(shaders::POPULATION.into()),
             });
-            let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
-                binding,
-                visibility: wgpu::ShaderStages::COMPUTE,
-                ty: wgpu::BindingType::Buffer {
-                    ty,
-                    has_dynamic_offset: false,
-                    min_binding_size: None,
-                },
-                count: None,
-            };
-            let read = wgpu::BufferBindingType::Storage { read_only: true };
-            let write = wgpu::BufferBindingType::Storage { read_only: false };
-            let layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some("population layout"),
-                entries: &[
-                    entry(0, wgpu::BufferBindingType::Uniform),
-                    entry(1, read),
-                    entry(2, read),
-                    entry(3, read),
-                    entry(4, write),
-                    entry(5, read),
-                    entry(6, read),
-                    entry(7, write),
-                    entry(8, read),
-                    entry(9, write),
-                ],
-            });
-            let pipeline_layout = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some("population pipeline layout"),
-                bind_group_layouts: &[Some(&layout)],
-                immediate_size: 0,
-            });
             let pipeline = |name: &str| {
                 dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                     label: Some(name),
-                    layout: Some(&pipeline_layout),
+                    layout: None,
                     module: &module,
                     entry_point: Some(name),
                     compilation_options: Default::default(),
@@ -161,31 +122,95 @@ impl PopulationKernels {
                 scatter: pipeline("scatter"),
                 scatter_fused: pipeline("scatter_fused"),
                 reduce: pipeline("reduce"),
-                layout,
             })
         })
     }
 }
 
-/// Buffers fixed for one (prototype, target).
-struct FixedBuffers {
-    mt: wgpu::Buffer,
-    base: wgpu::Buffer,
-    triangles: wgpu::Buffer,
-    planes: wgpu::Buffer,
-    target: wgpu::Buffer,
+/// A 2D texture holding `texels` elements, TEXTURE_WIDTH a row.
+fn texture(
+    dev: &wgpu::Device,
+    label: &str,
+    format: wgpu::TextureFormat,
+    texels: usize,
+    usage: wgpu::TextureUsages,
+) -> wgpu::Texture {
+    let rows = (texels.max(1) as u32).div_ceil(TEXTURE_WIDTH);
+    dev.create_texture(&wgpu::TextureDescriptor {
+        label: Some(label),
+        size: wgpu::Extent3d {
+            width: TEXTURE_WIDTH,
+            height: rows,
+            depth_or_array_layers: 1,
+        },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format,
+        usage,
+        view_formats: &[],
+    })
 }
 
-/// Buffers for up to `capacity` candidates, reused chunk after chunk.
+/// Writes `data` (whole texels) into the first texels of `tex`, row by row.
+fn write_texels(q: &wgpu::Queue, tex: &wgpu::Texture, texel_bytes: usize, data: &[u8]) {
+    let row_bytes = TEXTURE_WIDTH as usize * texel_bytes;
+    for (r, chunk) in data.chunks(row_bytes).enumerate() {
+        q.write_texture(
+            wgpu::TexelCopyTextureInfo {
+                texture: tex,
+                mip_level: 0,
+                origin: wgpu::Origin3d {
+                    x: 0,
+                    y: r as u32,
+                    z: 0,
+                },
+                aspect: wgpu::TextureAspect::All,
+            },
+            chunk,
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(row_bytes as u32),
+                rows_per_image: None,
+            },
+            wgpu::Extent3d {
+                width: (chunk.len() / texel_bytes) as u32,
+                height: 1,
+                depth_or_array_layers: 1,
+            },
+        );
+    }
+}
+
+fn view(t: &wgpu::Texture) -> wgpu::TextureView {
+    t.create_view(&wgpu::TextureViewDescriptor::default())
+}
+
+/// What is fixed for one (prototype, target).
+struct FixedResources {
+    operator: wgpu::TextureView,
+    base: wgpu::TextureView,
+    triangles: wgpu::TextureView,
+    planes: wgpu::Buffer,
+    target: wgpu::TextureView,
+}
+
+/// Buffers for up to `capacity` candidates, reused chunk after chunk, with the bind
+/// groups of every kernel (one per block of `block` candidates where a kernel reads
+/// the free points from a uniform buffer).
 struct ChunkBuffers {
     capacity: usize,
     params: wgpu::Buffer,
     y: wgpu::Buffer,
-    morphed: wgpu::Buffer,
+    blocks: wgpu::Buffer,
+    morphed: wgpu::Texture,
     samples: wgpu::Buffer,
     errors: wgpu::Buffer,
     staging: wgpu::Buffer,
-    bind_group: wgpu::BindGroup,
+    morph_groups: Vec<wgpu::BindGroup>,
+    fused_groups: Vec<wgpu::BindGroup>,
+    scatter_group: wgpu::BindGroup,
+    reduce_group: wgpu::BindGroup,
     /// Query set of 6 timestamps (3 passes) and its resolve and read-back buffers.
     queries: Option<(wgpu::QuerySet, wgpu::Buffer, wgpu::Buffer)>,
 }
@@ -196,20 +221,23 @@ pub struct GpuEvaluator {
     kernels: Arc<PopulationKernels>,
     options: GpuEvaluatorOptions,
     params: PopulationParams,
-    fixed: FixedBuffers,
+    fixed: FixedResources,
     chunk: Option<ChunkBuffers>,
-    /// Largest chunk the binding limit allows.
+    /// Largest chunk the limits allow.
     max_chunk: usize,
+    /// Candidates whose free points fit one uniform binding (a multiple of 16, so
+    /// every block starts on the 256-byte offset alignment).
+    block: usize,
     last_profile: Option<StageTimes>,
 }
 
 impl GpuEvaluator {
-    /// Uploads what is fixed for one fit: the reduced morph (transposed, f32), the
-    /// prototype's triangles, the sampling planes and the target's samples.
+    /// Uploads what is fixed for one fit: the reduced morph (f32), the prototype's
+    /// triangles, the sampling planes and the target's samples.
     ///
     /// # Errors
-    /// [`GpuError::TooLarge`] when the operator or one candidate exceeds a binding,
-    /// and device errors.
+    /// [`GpuError::TooLarge`] when the operator or one candidate exceeds a limit, and
+    /// device errors.
     pub fn new(
         ctx: Arc<GpuContext>,
         kernels: Arc<PopulationKernels>,
@@ -220,47 +248,70 @@ impl GpuEvaluator {
     ) -> Result<GpuEvaluator, GpuError> {
         let (nv, nf, ns) = (morph.vertices, morph.free.len(), setup.grid.len());
         let grid = &setup.grid;
-        let limit = options
-            .binding_limit
-            .unwrap_or(u64::MAX)
-            .min(ctx.max_storage_binding())
-            .min(ctx.device.limits().max_buffer_size);
-        let per_candidate = [
-            ("free points", nf.max(1) as u64 * 16),
-            ("samples", ns as u64 * 4),
-            (
-                "morphed vertices",
-                match options.variant {
-                    GpuVariant::Separate => nv as u64 * 16,
-                    GpuVariant::Fused => 0,
-                },
-            ),
-        ];
-        let mut max_chunk = ctx.device.limits().max_compute_workgroups_per_dimension as u64;
-        for (what, bytes) in per_candidate {
-            if bytes > limit {
-                return Err(GpuError::TooLarge {
-                    what: format!("one candidate's {what}"),
-                    requested: bytes,
-                    limit,
-                });
-            }
-            if let Some(fit) = limit.checked_div(bytes) {
-                max_chunk = max_chunk.min(fit);
-            }
-        }
-        let mt_bytes = (nv * nf.max(1) * 4) as u64;
-        if mt_bytes > limit {
-            return Err(GpuError::TooLarge {
-                what: format!("the morph operator ({nv} vertices × {nf} points)"),
-                requested: mt_bytes,
-                limit,
-            });
-        }
+        let limits = ctx.device.limits();
         if ns == 0 || triangles.is_empty() || nv == 0 {
             return Err(GpuError::Validation {
                 context: "GpuEvaluator::new".into(),
                 message: "nothing to evaluate: no samples, triangles or vertices".into(),
+            });
+        }
+        let nf1 = nf.max(1);
+        let free4 = nf1.div_ceil(4);
+        // Blocks: a multiple of 16 candidates whose free points, plus the 3 a padded
+        // read may run past, fit one 64 KiB uniform array.
+        let block = ((UNIFORM_VEC4S - 4) / nf1) / 16 * 16;
+        if block == 0 {
+            return Err(GpuError::TooLarge {
+                what: format!("{nf} free points (the GPU evaluator holds up to 255)"),
+                requested: (nf * 16) as u64,
+                limit: (UNIFORM_VEC4S * 16) as u64,
+            });
+        }
+        if grid.angles.len() > UNIFORM_VEC4S {
+            return Err(GpuError::TooLarge {
+                what: format!("{} sampling planes", grid.angles.len()),
+                requested: (grid.angles.len() * 16) as u64,
+                limit: (UNIFORM_VEC4S * 16) as u64,
+            });
+        }
+        let limit = options
+            .binding_limit
+            .unwrap_or(u64::MAX)
+            .min(ctx.max_storage_binding())
+            .min(limits.max_buffer_size);
+        let max_texels = TEXTURE_WIDTH as u64 * limits.max_texture_dimension_2d as u64;
+        let texture_bytes = max_texels * 16;
+        let morphed_per_candidate = match options.variant {
+            GpuVariant::Separate => nv as u64 * 16,
+            GpuVariant::Fused => 0,
+        };
+        let per_candidate = [
+            ("samples", ns as u64 * 4, limit),
+            (
+                "morphed vertices",
+                morphed_per_candidate,
+                limit.min(texture_bytes),
+            ),
+        ];
+        let mut max_chunk = limits.max_compute_workgroups_per_dimension as u64;
+        for (what, bytes, cap) in per_candidate {
+            if bytes > cap {
+                return Err(GpuError::TooLarge {
+                    what: format!("one candidate's {what}"),
+                    requested: bytes,
+                    limit: cap,
+                });
+            }
+            if let Some(fit) = cap.checked_div(bytes) {
+                max_chunk = max_chunk.min(fit);
+            }
+        }
+        let operator_texels = (free4 * nv) as u64;
+        if operator_texels > max_texels || nv as u64 > max_texels {
+            return Err(GpuError::TooLarge {
+                what: format!("the morph operator ({nv} vertices × {nf} points)"),
+                requested: operator_texels * 16,
+                limit: texture_bytes,
             });
         }
         // The cull needs evenly spaced, ascending plane angles (what `fit` makes).
@@ -285,7 +336,7 @@ impl GpuEvaluator {
             planes: a.len() as u32,
             heights: h.len() as u32,
             cull: even as u32,
-            pad0: 0,
+            free4: free4 as u32,
             axis_x: grid.axis_x as f32,
             axis_z: grid.axis_z as f32,
             y0: h[0] as f32,
@@ -293,12 +344,12 @@ impl GpuEvaluator {
             alpha0: a[0] as f32,
             alpha_step: step.max(1e-6) as f32,
             penalty: setup.penalty as f32,
-            pad1: 0.0,
+            pad: 0.0,
         };
-        let mut mt = vec![0f32; nv * nf.max(1)];
+        let mut operator = vec![[0f32; 4]; free4 * nv];
         for v in 0..nv {
             for k in 0..nf {
-                mt[k * nv + v] = morph.m[v * nf + k] as f32;
+                operator[(k / 4) * nv + v][k % 4] = morph.m[v * nf + k] as f32;
             }
         }
         let base: Vec<[f32; 4]> = morph
@@ -306,29 +357,47 @@ impl GpuEvaluator {
             .iter()
             .map(|p| [p.x as f32, p.y as f32, p.z as f32, 0.0])
             .collect();
-        let tris: Vec<u32> = triangles.iter().flatten().copied().collect();
-        let planes: Vec<[f32; 2]> = (0..a.len())
-            .map(|i| {
-                let d = grid.direction(i);
-                [d.x as f32, d.z as f32]
-            })
-            .collect();
+        let tris: Vec<[u32; 4]> = triangles.iter().map(|t| [t[0], t[1], t[2], 0]).collect();
+        let mut planes = vec![[0f32; 4]; UNIFORM_VEC4S];
+        for (i, p) in planes.iter_mut().enumerate().take(a.len()) {
+            let d = grid.direction(i);
+            *p = [d.x as f32, d.z as f32, 0.0, 0.0];
+        }
         let target: Vec<f32> = setup.target.iter().map(|&r| r as f32).collect();
+        let dev = &ctx.device;
         let fixed = ctx.validated("uploading the prototype and target", || {
-            let upload = |label, contents: &[u8]| {
-                ctx.device
-                    .create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                        label: Some(label),
-                        contents,
-                        usage: wgpu::BufferUsages::STORAGE,
-                    })
+            use wgpu::TextureFormat as F;
+            let usage = wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST;
+            let upload = |label, format, texel_bytes: usize, data: &[u8]| {
+                let t = texture(dev, label, format, data.len() / texel_bytes, usage);
+                write_texels(&ctx.queue, &t, texel_bytes, data);
+                view(&t)
             };
-            Ok(FixedBuffers {
-                mt: upload("morph operator", bytemuck::cast_slice(&mt)),
-                base: upload("morph base", bytemuck::cast_slice(&base)),
-                triangles: upload("triangles", bytemuck::cast_slice(&tris)),
-                planes: upload("planes", bytemuck::cast_slice(&planes)),
-                target: upload("target samples", bytemuck::cast_slice(&target)),
+            Ok(FixedResources {
+                operator: upload(
+                    "morph operator",
+                    F::Rgba32Float,
+                    16,
+                    bytemuck::cast_slice(&operator),
+                ),
+                base: upload(
+                    "morph base",
+                    F::Rgba32Float,
+                    16,
+                    bytemuck::cast_slice(&base),
+                ),
+                triangles: upload("triangles", F::Rgba32Uint, 16, bytemuck::cast_slice(&tris)),
+                target: upload(
+                    "target samples",
+                    F::R32Float,
+                    4,
+                    bytemuck::cast_slice(&target),
+                ),
+                planes: dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("planes"),
+                    contents: bytemuck::cast_slice(&planes),
+                    usage: wgpu::BufferUsages::UNIFORM,
+                }),
             })
         })?;
         Ok(GpuEvaluator {
@@ -339,11 +408,12 @@ impl GpuEvaluator {
             fixed,
             chunk: None,
             max_chunk: max_chunk.max(1) as usize,
+            block,
             last_profile: None,
         })
     }
 
-    /// Candidates per submit: the population, or what one binding holds.
+    /// Candidates per submit: the population, or what the limits allow.
     pub fn max_chunk(&self) -> usize {
         self.max_chunk
     }
@@ -371,7 +441,9 @@ impl GpuEvaluator {
         let ctx = &self.ctx;
         let dev = &ctx.device;
         let p = &self.params;
+        let k = &self.kernels;
         ctx.validated("allocating population buffers", || {
+            use wgpu::BufferUsages as U;
             let buffer = |label, size: u64, usage| {
                 dev.create_buffer(&wgpu::BufferDescriptor {
                     label: Some(label),
@@ -380,23 +452,40 @@ impl GpuEvaluator {
                     mapped_at_creation: false,
                 })
             };
-            use wgpu::BufferUsages as U;
             let c = capacity as u64;
-            let morphed_bytes = match self.options.variant {
-                GpuVariant::Separate => c * p.vertices as u64 * 16,
-                GpuVariant::Fused => 16,
-            };
+            let blocks = capacity.div_ceil(self.block);
+            let block_bytes = (self.block * p.free.max(1) as usize * 16) as u64;
+            let uniform_bytes = (UNIFORM_VEC4S * 16) as u64;
             let params = buffer(
                 "population params",
                 std::mem::size_of::<PopulationParams>() as u64,
                 U::UNIFORM | U::COPY_DST,
             );
+            // Each block's binding is a full 64 KiB window from its start.
             let y = buffer(
                 "free points",
-                c * p.free.max(1) as u64 * 16,
-                U::STORAGE | U::COPY_DST,
+                (blocks as u64 - 1) * block_bytes + uniform_bytes,
+                U::UNIFORM | U::COPY_DST,
             );
-            let morphed = buffer("morphed vertices", morphed_bytes, U::STORAGE | U::COPY_DST);
+            let entry_bytes = std::mem::size_of::<PopulationBlock>() as u64;
+            let blocks_buf = buffer(
+                "blocks",
+                blocks as u64 * entry_bytes,
+                U::UNIFORM | U::COPY_DST,
+            );
+            let morphed_texels = match self.options.variant {
+                GpuVariant::Separate => capacity * p.vertices as usize,
+                GpuVariant::Fused => 1,
+            };
+            let morphed = texture(
+                dev,
+                "morphed vertices",
+                wgpu::TextureFormat::Rgba32Float,
+                morphed_texels,
+                wgpu::TextureUsages::STORAGE_BINDING
+                    | wgpu::TextureUsages::TEXTURE_BINDING
+                    | wgpu::TextureUsages::COPY_DST,
+            );
             let samples = buffer(
                 "samples",
                 c * (p.planes * p.heights) as u64 * 4,
@@ -405,31 +494,72 @@ impl GpuEvaluator {
             let errors = buffer("errors", c * 4, U::STORAGE | U::COPY_SRC | U::COPY_DST);
             let staging = buffer("errors read-back", c * 4, U::MAP_READ | U::COPY_DST);
             let f = &self.fixed;
-            let entries = [
-                &params,
-                &f.mt,
-                &f.base,
-                &y,
-                &morphed,
-                &f.triangles,
-                &f.planes,
-                &samples,
-                &f.target,
-                &errors,
-            ];
-            let entries: Vec<wgpu::BindGroupEntry> = entries
-                .iter()
-                .enumerate()
-                .map(|(i, b)| wgpu::BindGroupEntry {
-                    binding: i as u32,
-                    resource: b.as_entire_binding(),
+            let morphed_view = view(&morphed);
+            fn range(b: &wgpu::Buffer, offset: u64, size: u64) -> wgpu::BindingResource<'_> {
+                wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer: b,
+                    offset,
+                    size: std::num::NonZeroU64::new(size),
                 })
-                .collect();
-            let bind_group = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("population bind group"),
-                layout: &self.kernels.layout,
-                entries: &entries,
-            });
+            }
+            let group = |pipeline: &wgpu::ComputePipeline,
+                         entries: Vec<(u32, wgpu::BindingResource)>| {
+                let entries: Vec<wgpu::BindGroupEntry> = entries
+                    .into_iter()
+                    .map(|(binding, resource)| wgpu::BindGroupEntry { binding, resource })
+                    .collect();
+                dev.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("population bind group"),
+                    layout: &pipeline.get_bind_group_layout(0),
+                    entries: &entries,
+                })
+            };
+            let tv = wgpu::BindingResource::TextureView;
+            let block_entries = |b: usize| {
+                vec![
+                    (0, params.as_entire_binding()),
+                    (1, tv(&f.operator)),
+                    (2, tv(&f.base)),
+                    (3, range(&y, b as u64 * block_bytes, uniform_bytes)),
+                    (4, range(&blocks_buf, b as u64 * entry_bytes, 16)),
+                ]
+            };
+            let (mut morph_groups, mut fused_groups) = (Vec::new(), Vec::new());
+            for b in 0..blocks {
+                match self.options.variant {
+                    GpuVariant::Separate => {
+                        let mut e = block_entries(b);
+                        e.push((5, tv(&morphed_view)));
+                        morph_groups.push(group(&k.morph, e));
+                    }
+                    GpuVariant::Fused => {
+                        let mut e = block_entries(b);
+                        e.push((7, tv(&f.triangles)));
+                        e.push((8, f.planes.as_entire_binding()));
+                        e.push((9, samples.as_entire_binding()));
+                        fused_groups.push(group(&k.scatter_fused, e));
+                    }
+                }
+            }
+            let scatter_group = group(
+                &k.scatter,
+                vec![
+                    (0, params.as_entire_binding()),
+                    (6, tv(&morphed_view)),
+                    (7, tv(&f.triangles)),
+                    (8, f.planes.as_entire_binding()),
+                    (9, samples.as_entire_binding()),
+                ],
+            );
+            let reduce_group = group(
+                &k.reduce,
+                vec![
+                    (0, params.as_entire_binding()),
+                    (9, samples.as_entire_binding()),
+                    (10, tv(&f.target)),
+                    (11, errors.as_entire_binding()),
+                ],
+            );
             let queries = (self.options.profile && ctx.has_timestamps()).then(|| {
                 let set = dev.create_query_set(&wgpu::QuerySetDescriptor {
                     label: Some("population timestamps"),
@@ -444,11 +574,15 @@ impl GpuEvaluator {
                 capacity,
                 params,
                 y,
+                blocks: blocks_buf,
                 morphed,
                 samples,
                 errors,
                 staging,
-                bind_group,
+                morph_groups,
+                fused_groups,
+                scatter_group,
+                reduce_group,
                 queries,
             })
         })
@@ -473,6 +607,15 @@ impl GpuEvaluator {
                 y[c * free + k] = [p.x as f32, p.y as f32, p.z as f32, 0.0];
             }
         }
+        let block = self.block;
+        let nblocks = n.div_ceil(block);
+        let entries: Vec<PopulationBlock> = (0..nblocks)
+            .map(|b| PopulationBlock {
+                first: (b * block) as u32,
+                count: (n - b * block).min(block) as u32,
+                pad: [0; 62],
+            })
+            .collect();
         let variant = self.options.variant;
         let (poison, profile) = (self.options.poison, self.options.profile);
         let synced = profile && !self.ctx.has_timestamps();
@@ -482,60 +625,84 @@ impl GpuEvaluator {
         let q = &ctx.queue;
         q.write_buffer(&buffers.params, 0, bytemuck::bytes_of(&params));
         q.write_buffer(&buffers.y, 0, bytemuck::cast_slice(&y));
+        q.write_buffer(&buffers.blocks, 0, bytemuck::cast_slice(&entries));
         if poison {
             let nan = f32::NAN.to_bits().to_le_bytes();
             q.write_buffer(&buffers.errors, 0, &nan.repeat(n));
             if variant == GpuVariant::Separate {
-                let count = n * params.vertices as usize * 4;
-                q.write_buffer(&buffers.morphed, 0, &nan.repeat(count));
+                let texels = n * params.vertices as usize;
+                write_texels(q, &buffers.morphed, 16, &nan.repeat(4 * texels));
             }
         }
         times.upload += t0.elapsed().as_secs_f64();
         let samples_bytes = n as u64 * (params.planes * params.heights) as u64 * 4;
-        let groups = |count: u32, per: u32| count.div_ceil(per);
-        // Each pass: (pipeline, workgroups, query slot, stage).
-        let mut passes: Vec<(&wgpu::ComputePipeline, [u32; 3], u32)> = Vec::new();
+        let triangle_groups = params.triangles.div_ceil(WORKGROUP);
+        let vertex_groups = params.vertices.div_ceil(WORKGROUP);
+        // Each pass: (stage: 0 morph, 1 scatter, 2 reduce; its dispatches as
+        // (pipeline, bind group, workgroups)); pass k writes timestamps 2k and 2k + 1.
+        type Dispatch<'a> = (&'a wgpu::ComputePipeline, &'a wgpu::BindGroup, [u32; 3]);
+        let mut passes: Vec<(usize, Vec<Dispatch>)> = Vec::new();
+        let count = |b: usize| entries[b].count;
         match variant {
             GpuVariant::Separate => {
                 passes.push((
-                    &kernels.morph,
-                    [
-                        groups(params.vertices, WORKGROUP),
-                        groups(n as u32, MORPH_BLOCK),
-                        1,
-                    ],
                     0,
+                    (0..nblocks)
+                        .map(|b| {
+                            (
+                                &kernels.morph,
+                                &buffers.morph_groups[b],
+                                [vertex_groups, count(b).div_ceil(MORPH_BLOCK), 1],
+                            )
+                        })
+                        .collect(),
                 ));
                 passes.push((
-                    &kernels.scatter,
-                    [groups(params.triangles, WORKGROUP), n as u32, 1],
                     1,
+                    vec![(
+                        &kernels.scatter,
+                        &buffers.scatter_group,
+                        [triangle_groups, n as u32, 1],
+                    )],
                 ));
             }
             GpuVariant::Fused => passes.push((
-                &kernels.scatter_fused,
-                [groups(params.triangles, WORKGROUP), n as u32, 1],
                 1,
+                (0..nblocks)
+                    .map(|b| {
+                        (
+                            &kernels.scatter_fused,
+                            &buffers.fused_groups[b],
+                            [triangle_groups, count(b), 1],
+                        )
+                    })
+                    .collect(),
             )),
         }
-        passes.push((&kernels.reduce, [n as u32, 1, 1], 2));
+        passes.push((
+            2,
+            vec![(&kernels.reduce, &buffers.reduce_group, [n as u32, 1, 1])],
+        ));
 
         let t1 = Instant::now();
         let mut kernel_wall = [0.0f64; 3];
         let submission =
             ctx.validated("evaluating a population", || {
-                let mut enc = ctx
-                    .device
-                    .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                        label: Some("population"),
-                    });
+                let new_encoder = || {
+                    ctx.device
+                        .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                            label: Some("population"),
+                        })
+                };
+                let mut enc = new_encoder();
                 enc.clear_buffer(&buffers.samples, 0, Some(samples_bytes));
-                for &(pipeline, [x, yy, z], slot) in &passes {
+                for (k, (stage, dispatches)) in passes.iter().enumerate() {
+                    let k = k as u32;
                     let timestamp_writes = buffers.queries.as_ref().map(|(set, _, _)| {
                         wgpu::ComputePassTimestampWrites {
                             query_set: set,
-                            beginning_of_pass_write_index: Some(2 * slot),
-                            end_of_pass_write_index: Some(2 * slot + 1),
+                            beginning_of_pass_write_index: Some(2 * k),
+                            end_of_pass_write_index: Some(2 * k + 1),
                         }
                     });
                     {
@@ -543,33 +710,25 @@ impl GpuEvaluator {
                             label: Some("population pass"),
                             timestamp_writes,
                         });
-                        pass.set_pipeline(pipeline);
-                        pass.set_bind_group(0, &buffers.bind_group, &[]);
-                        pass.dispatch_workgroups(x, yy, z);
+                        for (pipeline, group, [x, yy, z]) in dispatches {
+                            pass.set_pipeline(pipeline);
+                            pass.set_bind_group(0, *group, &[]);
+                            pass.dispatch_workgroups(*x, *yy, *z);
+                        }
                     }
                     if synced {
                         // No timestamps: time each kernel by its own synchronised submit.
-                        let done = std::mem::replace(
-                            &mut enc,
-                            ctx.device
-                                .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                                    label: Some("population"),
-                                }),
-                        );
+                        let done = std::mem::replace(&mut enc, new_encoder());
                         let t = Instant::now();
                         let idx = q.submit([done.finish()]);
                         ctx.wait(idx, "a population kernel")?;
-                        kernel_wall[slot as usize] += t.elapsed().as_secs_f64();
+                        kernel_wall[*stage] += t.elapsed().as_secs_f64();
                     }
                 }
                 enc.copy_buffer_to_buffer(&buffers.errors, 0, &buffers.staging, 0, n as u64 * 4);
                 if let Some((set, resolve, read)) = &buffers.queries {
-                    let used = if variant == GpuVariant::Fused {
-                        2..6
-                    } else {
-                        0..6
-                    };
-                    enc.resolve_query_set(set, used.clone(), resolve, used.start as u64 * 8);
+                    let used = 2 * passes.len() as u32;
+                    enc.resolve_query_set(set, 0..used, resolve, 0);
                     enc.copy_buffer_to_buffer(resolve, 0, read, 0, 48);
                 }
                 Ok(q.submit([enc.finish()]))
@@ -583,13 +742,12 @@ impl GpuEvaluator {
                 let raw = map_and_read(&ctx, read, 48, submission)?;
                 let ticks: &[u64] = bytemuck::cast_slice(&raw);
                 let period = q.get_timestamp_period() as f64 * 1e-9;
-                let span = |s: usize| ticks[2 * s + 1].saturating_sub(ticks[2 * s]) as f64 * period;
-                let morph = if variant == GpuVariant::Fused {
-                    0.0
-                } else {
-                    span(0)
-                };
-                [morph, span(1), span(2)]
+                let mut by_stage = [0.0; 3];
+                for (k, (stage, _)) in passes.iter().enumerate() {
+                    let ticks = ticks[2 * k + 1].saturating_sub(ticks[2 * k]);
+                    by_stage[*stage] += ticks as f64 * period;
+                }
+                by_stage
             } else {
                 kernel_wall
             };
@@ -652,6 +810,6 @@ impl Evaluator for GpuEvaluator {
     }
 
     fn describe(&self) -> String {
-        format!("gpu, {} ({})", self.ctx.info.name, self.options.variant)
+        format!("gpu, {} ({})", self.ctx.describe(), self.options.variant)
     }
 }

@@ -75,17 +75,9 @@ impl SampleGrid {
             return;
         }
         let (lo, hi) = (q0.y.min(q1.y), q0.y.max(q1.y));
-        let y0 = self.heights[0];
-        let dy = if n > 1 { self.heights[1] - y0 } else { 1.0 };
-        let j_lo = ((lo - y0) / dy).ceil().max(0.0) as usize;
-        let j_hi = ((hi - y0) / dy).floor();
-        if j_hi < 0.0 {
-            return;
-        }
-        let j_hi = (j_hi as usize).min(n - 1);
         let d = self.direction(i);
         let radius = |q: DVec3| (q.x - self.axis_x) * d.x + (q.z - self.axis_z) * d.z;
-        for j in j_lo..=j_hi {
+        for j in self.heights_within(lo, hi) {
             let y = self.heights[j];
             if y < lo || y > hi {
                 continue;
@@ -103,9 +95,57 @@ impl SampleGrid {
         }
     }
 
-    /// The segment where plane `i` cuts triangle (a, b, c), if it does. Corners on the
-    /// plane count as on its positive side, so a cut is found exactly once.
-    pub fn cut(&self, i: usize, tri: [DVec3; 3]) -> Option<(DVec3, DVec3)> {
+    /// Indices of the sample heights that may lie in [lo, hi], one more each way than
+    /// the arithmetic says: the callers' test on the height itself decides, so two
+    /// segments sharing an end cannot both miss a height at it by rounding.
+    fn heights_within(&self, lo: f64, hi: f64) -> std::ops::Range<usize> {
+        let n = self.heights.len();
+        let y0 = self.heights[0];
+        let dy = if n > 1 { self.heights[1] - y0 } else { 1.0 };
+        let j_lo = ((lo - y0) / dy).ceil().max(1.0) as usize - 1;
+        let j_hi = ((hi - y0) / dy).floor() + 1.0;
+        if j_hi < 0.0 {
+            return 0..0;
+        }
+        j_lo..((j_hi as usize).min(n - 1) + 1)
+    }
+
+    /// How much work [`SampleGrid::scatter`] does on a surface, counted the way it
+    /// runs: what `bench` builds its flop floor from.
+    pub fn scatter_work(&self, positions: &[DVec3], triangles: &[[u32; 3]]) -> ScatterWork {
+        let mut w = ScatterWork::default();
+        let (Some(&y_lo), Some(&y_hi)) = (self.heights.first(), self.heights.last()) else {
+            return w;
+        };
+        for t in triangles {
+            let tri = t.map(|v| positions[v as usize]);
+            let ymin = tri[0].y.min(tri[1].y).min(tri[2].y);
+            let ymax = tri[0].y.max(tri[1].y).max(tri[2].y);
+            if ymax < y_lo || ymin > y_hi {
+                continue;
+            }
+            w.triangles_in_band += 1;
+            for i in self.planes_meeting(tri) {
+                w.plane_tests += 1;
+                if let Some((q0, q1)) = self.cut(i, tri, *t) {
+                    w.cuts += 1;
+                    let (lo, hi) = (q0.y.min(q1.y), q0.y.max(q1.y));
+                    w.crossings += self
+                        .heights_within(lo, hi)
+                        .filter(|&j| (lo..=hi).contains(&self.heights[j]))
+                        .count() as u64;
+                }
+            }
+        }
+        w
+    }
+
+    /// The segment where plane `i` cuts triangle (a, b, c) with vertex indices `ids`,
+    /// if it does. Corners on the plane count as on its positive side, so a cut is
+    /// found exactly once. Each edge's crossing is computed from its lower-indexed
+    /// vertex, so the two triangles of an edge give bit-identical points and the cut
+    /// curve has no cracks, in f64 here and in f32 on the GPU.
+    pub fn cut(&self, i: usize, tri: [DVec3; 3], ids: [u32; 3]) -> Option<(DVec3, DVec3)> {
         let f = tri.map(|p| self.side(i, p));
         let pos = f.map(|v| v >= 0.0);
         if pos[0] == pos[1] && pos[1] == pos[2] {
@@ -116,6 +156,7 @@ impl SampleGrid {
         for e in 0..3 {
             let (a, b) = (e, (e + 1) % 3);
             if pos[a] != pos[b] {
+                let (a, b) = if ids[a] < ids[b] { (a, b) } else { (b, a) };
                 let t = f[a] / (f[a] - f[b]);
                 ends[k] = tri[a] + t * (tri[b] - tri[a]);
                 k += 1;
@@ -172,12 +213,25 @@ impl SampleGrid {
                 continue;
             }
             for i in self.planes_meeting(tri) {
-                if let Some((q0, q1)) = self.cut(i, tri) {
+                if let Some((q0, q1)) = self.cut(i, tri, *t) {
                     self.add_segment(i, q0, q1, out);
                 }
             }
         }
     }
+}
+
+/// Counts of the scatter's steps on one surface.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct ScatterWork {
+    /// Triangles inside the band of sample heights (the others are skipped at once).
+    pub triangles_in_band: u64,
+    /// (triangle, plane) pairs tested by the side test.
+    pub plane_tests: u64,
+    /// Pairs where the plane cuts the triangle.
+    pub cuts: u64,
+    /// Sample heights crossed by the cut segments.
+    pub crossings: u64,
 }
 
 /// atan2(y, x) within 2e-5 rad (Abramowitz and Stegun 4.4.49 on [0, 1], folded to the

@@ -107,7 +107,7 @@ impl PlaneWalker {
         let Some((t0, _)) = self.vertex_triangles[start as usize]
             .iter()
             .filter_map(|&t| {
-                grid.cut(i, corners(t))
+                grid.cut(i, corners(t), self.triangles[t as usize])
                     .map(|(a, b)| (t, radius(a).max(radius(b))))
             })
             .filter(|(_, r)| *r > 0.0)
@@ -116,7 +116,7 @@ impl PlaneWalker {
             return;
         };
         visited[t0 as usize] = stamp;
-        if let Some((a, b)) = grid.cut(i, corners(t0)) {
+        if let Some((a, b)) = grid.cut(i, corners(t0), self.triangles[t0 as usize]) {
             grid.add_segment(i, a, b, out);
         }
         let exits: Vec<u32> = self.triangle_edges[t0 as usize]
@@ -147,7 +147,7 @@ impl PlaneWalker {
                     break;
                 }
                 visited[next as usize] = stamp;
-                let Some((a, b)) = grid.cut(i, corners(next)) else {
+                let Some((a, b)) = grid.cut(i, corners(next), self.triangles[next as usize]) else {
                     break;
                 };
                 if radius(a) <= 0.0 && radius(b) <= 0.0 {

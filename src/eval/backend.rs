@@ -1,0 +1,118 @@
+//! Which evaluator a fit uses. Opened once and shared by every fit of a run, so the
+//! GPU device and its compiled kernels are made once.
+
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+
+use super::{CpuEvaluator, EvalError, Evaluator};
+use crate::gpu::{
+    AdapterChoice, GpuContext, GpuError, GpuEvaluator, GpuEvaluatorOptions, GpuOptions,
+    PopulationKernels,
+};
+use crate::rbf::ReducedMorph;
+use crate::sampling::SamplingSetup;
+
+/// The `--backend` flag.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum BackendChoice {
+    /// A hardware GPU when one opens, otherwise the CPU. A software adapter (Mesa's
+    /// lavapipe) is passed over unless asked for by name (FACEMORPH_ADAPTER): on the
+    /// same cores it evaluates fewer candidates per second than the CPU evaluator
+    /// (`facemorph bench`).
+    #[default]
+    Auto,
+    Gpu,
+    Cpu,
+}
+
+/// An opened evaluator backend.
+pub enum Backend {
+    Cpu,
+    Gpu {
+        ctx: Arc<GpuContext>,
+        kernels: Arc<PopulationKernels>,
+        options: GpuEvaluatorOptions,
+    },
+}
+
+impl Backend {
+    /// Opens what `choice` asks for. With `Auto` and no usable adapter it falls back to
+    /// the CPU and returns the reason as a note for the user.
+    ///
+    /// # Errors
+    /// With `Gpu`, why no GPU could be opened.
+    pub fn open(
+        choice: BackendChoice,
+        gpu: &GpuOptions,
+        options: GpuEvaluatorOptions,
+    ) -> Result<(Backend, Option<String>), GpuError> {
+        let open = || -> Result<Backend, GpuError> {
+            let ctx = Arc::new(GpuContext::new(gpu)?);
+            let kernels = Arc::new(PopulationKernels::new(&ctx)?);
+            Ok(Backend::Gpu {
+                ctx,
+                kernels,
+                options: options.clone(),
+            })
+        };
+        match choice {
+            BackendChoice::Cpu => Ok((Backend::Cpu, None)),
+            BackendChoice::Gpu => Ok((open()?, None)),
+            BackendChoice::Auto => match open() {
+                Ok(Backend::Gpu { ctx, .. })
+                    if ctx.info.device_type == wgpu::DeviceType::Cpu
+                        && gpu.adapter == AdapterChoice::Auto =>
+                {
+                    Ok((
+                        Backend::Cpu,
+                        Some(format!(
+                            "evaluating on the CPU: the only GPU adapter, {}, is a software one, slower than the CPU evaluator (--backend gpu uses it anyway)",
+                            ctx.info.name
+                        )),
+                    ))
+                }
+                Ok(b) => Ok((b, None)),
+                Err(e) => Ok((Backend::Cpu, Some(format!("evaluating on the CPU: {e}")))),
+            },
+        }
+    }
+
+    /// The evaluator of one fit.
+    ///
+    /// # Errors
+    /// GPU errors (a candidate too large for the device, a lost device).
+    pub fn evaluator(
+        &self,
+        morph: Arc<ReducedMorph>,
+        triangles: Arc<Vec<[u32; 3]>>,
+        setup: Arc<SamplingSetup>,
+    ) -> Result<Box<dyn Evaluator>, EvalError> {
+        Ok(match self {
+            Backend::Cpu => Box::new(CpuEvaluator::new(morph, triangles, setup)),
+            Backend::Gpu {
+                ctx,
+                kernels,
+                options,
+            } => Box::new(GpuEvaluator::new(
+                ctx.clone(),
+                kernels.clone(),
+                &morph,
+                &triangles,
+                &setup,
+                options.clone(),
+            )?),
+        })
+    }
+
+    /// One line for reports: the CPU's threads, or the adapter with its driver.
+    pub fn describe(&self) -> String {
+        match self {
+            Backend::Cpu => format!("cpu, {} threads", rayon::current_num_threads()),
+            Backend::Gpu { ctx, options, .. } => {
+                format!("gpu, {} ({})", ctx.describe(), options.variant)
+            }
+        }
+    }
+}
