@@ -59,7 +59,8 @@ fn texel(i: u32) -> vec2<u32> {
 // The reduced morph operator: texel (k / 4) · vertices + v holds M[v][k .. k + 4].
 @group(0) @binding(1) var morph_operator: texture_2d<f32>;
 @group(0) @binding(2) var base: texture_2d<f32>;
-// One block's free points: y[(p − first) · free + k].
+// Free points of the candidates from block.first on, 4 · free4 vec4s each (zero
+// beyond `free`).
 @group(0) @binding(3) var<uniform> y: array<vec4<f32>, 4096>;
 @group(0) @binding(4) var<uniform> block: Block;
 // Morphed vertex p · vertices + v, written by `morph`, read by `scatter`.
@@ -95,9 +96,9 @@ fn weighted(m: vec4<f32>, row: u32) -> vec3<f32> {
 }
 
 // One invocation per (vertex, MORPH_BLOCK candidates of the block); the candidates
-// come from the workgroup id. Each operator texel fetched serves the four; four named
-// accumulators, since lavapipe keeps a local array in per-lane scratch memory (eight
-// in an array measured slower than these four).
+// come from the workgroup id, so every lane reads the same y. Each operator texel
+// fetched serves the four; four named accumulators, since lavapipe keeps a local
+// array in per-lane scratch memory (eight in an array measured slower).
 @compute @workgroup_size(64)
 fn morph(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
     let v = gid.x;
@@ -107,11 +108,11 @@ fn morph(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) w
     }
     let b = textureLoad(base, texel(v), 0).xyz;
     let last = block.count - 1u;
-    let f = params.free;
-    let r0 = min(q0, last) * f;
-    let r1 = min(q0 + 1u, last) * f;
-    let r2 = min(q0 + 2u, last) * f;
-    let r3 = min(q0 + 3u, last) * f;
+    let stride = 4u * params.free4;
+    let r0 = min(q0, last) * stride;
+    let r1 = min(q0 + 1u, last) * stride;
+    let r2 = min(q0 + 2u, last) * stride;
+    let r3 = min(q0 + 3u, last) * stride;
     var a0 = b;
     var a1 = b;
     var a2 = b;
@@ -233,10 +234,10 @@ fn scatter_triangle(p: u32, c0: vec3<f32>, c1: vec3<f32>, c2: vec3<f32>, ids: ve
         let lo = min(t0, min(t1, t2));
         let hi = max(t0, max(t1, t2));
         // Within π the wedge holds the triangle (see `SampleGrid::planes_meeting`);
-        // one plane of margin on each side covers the rounding of atan2.
+        // a milliradian of margin covers the rounding of atan2 and of the division.
         if hi - lo <= PI {
-            let f_lo = ceil((lo - params.alpha0) / params.alpha_step) - 1.0;
-            let f_hi = floor((hi - params.alpha0) / params.alpha_step) + 2.0;
+            let f_lo = ceil((lo - 1e-3 - params.alpha0) / params.alpha_step);
+            let f_hi = floor((hi + 1e-3 - params.alpha0) / params.alpha_step) + 1.0;
             i_lo = u32(clamp(f_lo, 0.0, f32(params.planes)));
             i_hi = u32(clamp(f_hi, 0.0, f32(params.planes)));
         }
@@ -272,11 +273,11 @@ fn scatter(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id)
 fn scatter_fused(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
     let t = gid.x;
     let q = wid.y;
-    if t >= params.triangles || q >= block.count {
+    if t >= params.triangles || q >= block.count || block.first + q >= params.candidates {
         return;
     }
     let tri = textureLoad(triangles, texel(t), 0).xyz;
-    let row = q * params.free;
+    let row = q * 4u * params.free4;
     scatter_triangle(
         block.first + q,
         morph_row(tri.x, row, textureLoad(base, texel(tri.x), 0).xyz),

@@ -107,16 +107,7 @@ impl PopulationKernels {
                 label: Some("population.wgsl"),
                 source: wgpu::ShaderSource::Wgsl(shaders::POPULATION.into()),
             });
-            let pipeline = |name: &str| {
-                dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                    label: Some(name),
-                    layout: None,
-                    module: &module,
-                    entry_point: Some(name),
-                    compilation_options: Default::default(),
-                    cache: None,
-                })
-            };
+            let pipeline = |name: &str| compute_pipeline(dev, &module, name);
             Ok(PopulationKernels {
                 morph: pipeline("morph"),
                 scatter: pipeline("scatter"),
@@ -125,6 +116,21 @@ impl PopulationKernels {
             })
         })
     }
+}
+
+fn compute_pipeline(
+    dev: &wgpu::Device,
+    module: &wgpu::ShaderModule,
+    entry: &str,
+) -> wgpu::ComputePipeline {
+    dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(entry),
+        layout: None,
+        module,
+        entry_point: Some(entry),
+        compilation_options: Default::default(),
+        cache: None,
+    })
 }
 
 /// A 2D texture holding `texels` elements, TEXTURE_WIDTH a row.
@@ -202,7 +208,6 @@ struct ChunkBuffers {
     capacity: usize,
     params: wgpu::Buffer,
     y: wgpu::Buffer,
-    blocks: wgpu::Buffer,
     morphed: wgpu::Texture,
     samples: wgpu::Buffer,
     errors: wgpu::Buffer,
@@ -225,8 +230,8 @@ pub struct GpuEvaluator {
     chunk: Option<ChunkBuffers>,
     /// Largest chunk the limits allow.
     max_chunk: usize,
-    /// Candidates whose free points fit one uniform binding (a multiple of 16, so
-    /// every block starts on the 256-byte offset alignment).
+    /// Candidates of one block: as many as one 64 KiB uniform window of free points
+    /// holds, a multiple of 4, so every block starts on the 256-byte offset alignment.
     block: usize,
     last_profile: Option<StageTimes>,
 }
@@ -255,12 +260,10 @@ impl GpuEvaluator {
                 message: "nothing to evaluate: no samples, triangles or vertices".into(),
             });
         }
-        let nf1 = nf.max(1);
-        let free4 = nf1.div_ceil(4);
-        // Blocks: a multiple of 16 candidates whose free points, plus the 3 a padded
-        // read may run past, fit one 64 KiB uniform array.
-        let block = ((UNIFORM_VEC4S - 4) / nf1) / 16 * 16;
-        if block == 0 {
+        let free4 = nf.max(1).div_ceil(4);
+        // Each candidate's free points take 4 · free4 vec4s (zero-padded).
+        let block = (UNIFORM_VEC4S / (4 * free4)) / 4 * 4;
+        if block < MORPH_BLOCK as usize {
             return Err(GpuError::TooLarge {
                 what: format!("{nf} free points (the GPU evaluator holds up to 255)"),
                 requested: (nf * 16) as u64,
@@ -453,26 +456,33 @@ impl GpuEvaluator {
                 })
             };
             let c = capacity as u64;
+            let stride = 4 * p.free4 as u64 * 16;
             let blocks = capacity.div_ceil(self.block);
-            let block_bytes = (self.block * p.free.max(1) as usize * 16) as u64;
             let uniform_bytes = (UNIFORM_VEC4S * 16) as u64;
             let params = buffer(
                 "population params",
                 std::mem::size_of::<PopulationParams>() as u64,
                 U::UNIFORM | U::COPY_DST,
             );
-            // Each block's binding is a full 64 KiB window from its start.
+            // Each binding of `y` is a full 64 KiB window from its first candidate.
             let y = buffer(
                 "free points",
-                (blocks as u64 - 1) * block_bytes + uniform_bytes,
+                c * stride + uniform_bytes,
                 U::UNIFORM | U::COPY_DST,
             );
             let entry_bytes = std::mem::size_of::<PopulationBlock>() as u64;
-            let blocks_buf = buffer(
-                "blocks",
-                blocks as u64 * entry_bytes,
-                U::UNIFORM | U::COPY_DST,
-            );
+            let entries: Vec<PopulationBlock> = (0..blocks)
+                .map(|b| PopulationBlock {
+                    first: (b * self.block) as u32,
+                    count: self.block as u32,
+                    pad: [0; 62],
+                })
+                .collect();
+            let blocks_buf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("blocks"),
+                contents: bytemuck::cast_slice(&entries),
+                usage: U::UNIFORM,
+            });
             let morphed_texels = match self.options.variant {
                 GpuVariant::Separate => capacity * p.vertices as usize,
                 GpuVariant::Fused => 1,
@@ -515,25 +525,28 @@ impl GpuEvaluator {
                 })
             };
             let tv = wgpu::BindingResource::TextureView;
-            let block_entries = |b: usize| {
+            // The window of `y` and the block entry starting at `first`, entry `e`.
+            let window = |first: usize, e: usize| {
                 vec![
                     (0, params.as_entire_binding()),
                     (1, tv(&f.operator)),
                     (2, tv(&f.base)),
-                    (3, range(&y, b as u64 * block_bytes, uniform_bytes)),
-                    (4, range(&blocks_buf, b as u64 * entry_bytes, 16)),
+                    (3, range(&y, first as u64 * stride, uniform_bytes)),
+                    (4, range(&blocks_buf, e as u64 * entry_bytes, 16)),
                 ]
             };
             let (mut morph_groups, mut fused_groups) = (Vec::new(), Vec::new());
-            for b in 0..blocks {
-                match self.options.variant {
-                    GpuVariant::Separate => {
-                        let mut e = block_entries(b);
+            match self.options.variant {
+                GpuVariant::Separate => {
+                    for b in 0..blocks {
+                        let mut e = window(b * self.block, b);
                         e.push((5, tv(&morphed_view)));
                         morph_groups.push(group(&k.morph, e));
                     }
-                    GpuVariant::Fused => {
-                        let mut e = block_entries(b);
+                }
+                GpuVariant::Fused => {
+                    for b in 0..blocks {
+                        let mut e = window(b * self.block, b);
                         e.push((7, tv(&f.triangles)));
                         e.push((8, f.planes.as_entire_binding()));
                         e.push((9, samples.as_entire_binding()));
@@ -574,7 +587,6 @@ impl GpuEvaluator {
                 capacity,
                 params,
                 y,
-                blocks: blocks_buf,
                 morphed,
                 samples,
                 errors,
@@ -600,22 +612,15 @@ impl GpuEvaluator {
         let t0 = Instant::now();
         let mut params = self.params;
         params.candidates = n as u32;
-        let free = params.free.max(1) as usize;
-        let mut y = vec![[0f32; 4]; n * free];
+        let stride = 4 * params.free4 as usize;
+        let mut y = vec![[0f32; 4]; n * stride];
         for (c, cand) in chunk.iter().enumerate() {
             for (k, p) in cand.iter().enumerate() {
-                y[c * free + k] = [p.x as f32, p.y as f32, p.z as f32, 0.0];
+                y[c * stride + k] = [p.x as f32, p.y as f32, p.z as f32, 0.0];
             }
         }
         let block = self.block;
         let nblocks = n.div_ceil(block);
-        let entries: Vec<PopulationBlock> = (0..nblocks)
-            .map(|b| PopulationBlock {
-                first: (b * block) as u32,
-                count: (n - b * block).min(block) as u32,
-                pad: [0; 62],
-            })
-            .collect();
         let variant = self.options.variant;
         let (poison, profile) = (self.options.poison, self.options.profile);
         let synced = profile && !self.ctx.has_timestamps();
@@ -625,7 +630,6 @@ impl GpuEvaluator {
         let q = &ctx.queue;
         q.write_buffer(&buffers.params, 0, bytemuck::bytes_of(&params));
         q.write_buffer(&buffers.y, 0, bytemuck::cast_slice(&y));
-        q.write_buffer(&buffers.blocks, 0, bytemuck::cast_slice(&entries));
         if poison {
             let nan = f32::NAN.to_bits().to_le_bytes();
             q.write_buffer(&buffers.errors, 0, &nan.repeat(n));
@@ -642,7 +646,7 @@ impl GpuEvaluator {
         // (pipeline, bind group, workgroups)); pass k writes timestamps 2k and 2k + 1.
         type Dispatch<'a> = (&'a wgpu::ComputePipeline, &'a wgpu::BindGroup, [u32; 3]);
         let mut passes: Vec<(usize, Vec<Dispatch>)> = Vec::new();
-        let count = |b: usize| entries[b].count;
+        let count = |b: usize| (n - b * block).min(block) as u32;
         match variant {
             GpuVariant::Separate => {
                 passes.push((
