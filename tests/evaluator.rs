@@ -75,8 +75,15 @@ fn cpu() -> CpuEvaluator {
 }
 
 pub fn gpu(ctx: &Arc<GpuContext>, options: GpuEvaluatorOptions) -> Result<GpuEvaluator, GpuError> {
+    gpu_with(ctx, Arc::new(PopulationKernels::new(ctx)?), options)
+}
+
+fn gpu_with(
+    ctx: &Arc<GpuContext>,
+    kernels: Arc<PopulationKernels>,
+    options: GpuEvaluatorOptions,
+) -> Result<GpuEvaluator, GpuError> {
     let c = case();
-    let kernels = Arc::new(PopulationKernels::new(ctx)?);
     GpuEvaluator::new(
         ctx.clone(),
         kernels,
@@ -114,9 +121,21 @@ fn gpu_errors_equal_cpu_errors_on_fresh_populations() {
     let ctx = Arc::new(ctx);
     let (seed, mut rng) = seeded();
     let mut cpu = cpu();
-    for variant in [GpuVariant::Separate, GpuVariant::Fused] {
-        let mut ev = gpu(
+    // Both morphs where the device has subgroups, and both variants.
+    let plain = Arc::new(PopulationKernels::with_subgroups(&ctx, false).unwrap());
+    let auto = Arc::new(PopulationKernels::new(&ctx).unwrap());
+    let mut runs = vec![
+        (plain.clone(), GpuVariant::Separate),
+        (plain, GpuVariant::Fused),
+    ];
+    if auto.subgroups {
+        runs.push((auto, GpuVariant::Separate));
+    }
+    for (kernels, variant) in runs {
+        let sub = kernels.subgroups;
+        let mut ev = gpu_with(
             &ctx,
+            kernels,
             GpuEvaluatorOptions {
                 variant,
                 poison: true,
@@ -124,6 +143,7 @@ fn gpu_errors_equal_cpu_errors_on_fresh_populations() {
             },
         )
         .unwrap();
+        let variant = format!("{variant}{}", if sub { " (subgroups)" } else { "" });
         // Sizes in a changing order, so buffers made for one size serve the next.
         for n in [63usize, 1, 1000, 64] {
             let pop = population(&mut rng, n);

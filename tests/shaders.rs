@@ -1,5 +1,6 @@
-//! Every WGSL file under `shaders/` parses and validates with naga, all failures
-//! reported at once; every one is embedded; the Pod mirrors match the WGSL layouts.
+//! Every WGSL module the crate compiles parses and validates with naga, all failures
+//! reported at once; every file under `shaders/` is embedded; the Pod mirrors match
+//! the WGSL layouts.
 
 use std::path::Path;
 
@@ -29,9 +30,6 @@ fn every_shader_file_validates_and_is_embedded() {
         count += 1;
         let name = path.file_name().unwrap().to_str().unwrap().to_string();
         let src = std::fs::read_to_string(&path).unwrap();
-        if let Err(e) = validate(&src) {
-            failures.push(format!("{name}:\n{e}"));
-        }
         match shaders::ALL.iter().find(|(n, _)| *n == name) {
             None => failures.push(format!("{name} is not embedded in gpu::shaders::ALL")),
             Some((_, embedded)) if *embedded != src => {
@@ -46,6 +44,12 @@ fn every_shader_file_validates_and_is_embedded() {
         shaders::ALL.len(),
         "gpu::shaders::ALL lists a file that is not in shaders/"
     );
+    // Every module the crate compiles (some are files put together).
+    for (name, src) in shaders::modules() {
+        if let Err(e) = validate(&src) {
+            failures.push(format!("{name}:\n{e}"));
+        }
+    }
     assert!(failures.is_empty(), "{}", failures.join("\n\n"));
 }
 

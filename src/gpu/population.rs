@@ -82,6 +82,8 @@ impl StageTimes {
 /// The compiled kernels of `population.wgsl`, each with the layout wgpu derives from
 /// what it uses.
 pub struct PopulationKernels {
+    /// Whether the morph is `morph_subgroups`.
+    pub subgroups: bool,
     morph: wgpu::ComputePipeline,
     scatter: wgpu::ComputePipeline,
     scatter_fused: wgpu::ComputePipeline,
@@ -90,26 +92,46 @@ pub struct PopulationKernels {
 
 const WORKGROUP: u32 = 64;
 const MORPH_BLOCK: u32 = 4;
+/// Lanes `morph_subgroups` needs in a subgroup.
+const MIN_SUBGROUP: u32 = 8;
 /// Texels per row of every texture (`TEXTURE_WIDTH` in the shader).
 const TEXTURE_WIDTH: u32 = 4096;
 /// vec4s in the shader's uniform arrays `y` and `planes` (64 KiB).
 const UNIFORM_VEC4S: usize = 4096;
 
 impl PopulationKernels {
-    /// Compiles the kernels on `ctx`'s device.
+    /// Compiles the kernels on `ctx`'s device, with the subgroup morph where the
+    /// device has subgroups of at least 8 lanes.
     ///
     /// # Errors
     /// [`GpuError::Validation`] when the device rejects a kernel.
     pub fn new(ctx: &GpuContext) -> Result<PopulationKernels, GpuError> {
+        Self::with_subgroups(ctx, ctx.has_subgroups(MIN_SUBGROUP))
+    }
+
+    /// As [`PopulationKernels::new`], choosing the morph (`subgroups` needs the device
+    /// to have them).
+    ///
+    /// # Errors
+    /// As [`PopulationKernels::new`].
+    pub fn with_subgroups(
+        ctx: &GpuContext,
+        subgroups: bool,
+    ) -> Result<PopulationKernels, GpuError> {
         let dev = &ctx.device;
         ctx.validated("compiling population.wgsl", || {
             let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some("population.wgsl"),
-                source: wgpu::ShaderSource::Wgsl(shaders::POPULATION.into()),
+                source: wgpu::ShaderSource::Wgsl(shaders::population(subgroups).into()),
             });
             let pipeline = |name: &str| compute_pipeline(dev, &module, name);
             Ok(PopulationKernels {
-                morph: pipeline("morph"),
+                subgroups,
+                morph: pipeline(if subgroups {
+                    "morph_subgroups"
+                } else {
+                    "morph"
+                }),
                 scatter: pipeline("scatter"),
                 scatter_fused: pipeline("scatter_fused"),
                 reduce: pipeline("reduce"),
@@ -814,6 +836,14 @@ impl Evaluator for GpuEvaluator {
     }
 
     fn describe(&self) -> String {
-        format!("gpu, {} ({})", self.ctx.describe(), self.options.variant)
+        let morph = match (self.options.variant, self.kernels.subgroups) {
+            (GpuVariant::Separate, true) => ", subgroup morph",
+            _ => "",
+        };
+        format!(
+            "gpu, {} ({}{morph})",
+            self.ctx.describe(),
+            self.options.variant
+        )
     }
 }
