@@ -222,6 +222,14 @@ fn gpu() -> Result<()> {
         "storage      {} MiB per binding",
         ctx.max_storage_binding() >> 20
     );
+    let yes = |b: bool| if b { "yes" } else { "no" };
+    println!(
+        "features     timestamps {}, subgroups {} ({}–{} lanes)",
+        yes(ctx.has_timestamps()),
+        yes(ctx.has_subgroups(1)),
+        ctx.info.subgroup_min_size,
+        ctx.info.subgroup_max_size
+    );
     let s = Similarity {
         rotation: AxisConvention::new(Axis::PosZ, Axis::NegY)?.rotation(),
         scale: 2.5,
