@@ -4,6 +4,7 @@
 # metres, and compares the face correspondence error with the plain fit's. Needs
 # ../shared. Prints a Markdown table (mm).
 #   bash benches/ict_robust.sh [OUT_DIR] [TARGET_NUMBERS...]
+# FIT_FLAGS adds flags to every fit (e.g. FIT_FLAGS='--backend cpu').
 set -euo pipefail
 cd "$(dirname "$0")/.."
 S=../shared/data/ict-facekit
@@ -40,13 +41,13 @@ for k in $NUMS; do
     transform "$t" "$d/rotated.obj" 1 10 0 0 0
     transform "$t" "$d/mm.obj" 10 0 0 0 0
     transform "$t" "$d/m.obj" 0.01 0 0 0 0
-    $B fit --prototype "$OUT/ict.rig.json" --target "$t" --out "$d/plain" >/dev/null
+    $B fit --prototype "$OUT/ict.rig.json" --target "$t" --out "$d/plain" ${FIT_FLAGS:-} >/dev/null
     plain=$(face "$d/plain" "$t" 10)
     row="| identity_0$k | $plain"
     worst=0
     for v in moved:10 rotated:10 mm:1 m:1000; do
         name=${v%%:*}; unit=${v##*:}
-        $B fit --prototype "$OUT/ict.rig.json" --target "$d/$name.obj" --out "$d/$name" >/dev/null
+        $B fit --prototype "$OUT/ict.rig.json" --target "$d/$name.obj" --out "$d/$name" ${FIT_FLAGS:-} >/dev/null
         e=$(face "$d/$name" "$d/$name.obj" "$unit")
         change=$(python3 -c "print('%.1f' % (100 * abs($e - $plain) / $plain))")
         worst=$(python3 -c "print(max($worst, $change))")

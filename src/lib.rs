@@ -7,7 +7,8 @@
 //! cannot be detected, and the prototype's muscles are carried to the morphed face.
 //!
 //! Modules by concept, dependencies pointing one way: [`mesh`] → [`detect`] → [`rig`];
-//! [`gpu`] beside them; [`cli`] on top.
+//! [`gpu`] beside them, the population evaluators in [`eval`] and [`gpu`], [`bench`]
+//! measuring them; [`cli`] on top.
 
 pub mod bench;
 pub mod cli;

@@ -213,8 +213,8 @@ pub struct SearchArgs {
     #[arg(long, default_value_t = GaParams::default().seed)]
     pub seed: u64,
     /// What evaluates each generation: the GPU (WGSL compute shaders; any Vulkan,
-    /// Metal or DX12 adapter, lavapipe included), the CPU (all cores), or auto: a
-    /// hardware GPU when one opens, else the CPU with a note saying why.
+    /// Metal or DX12 adapter, lavapipe included), the CPU (all cores), or auto: the
+    /// GPU when an adapter opens, else the CPU with a note saying why.
     /// FACEMORPH_ADAPTER picks the adapter (cpu, or part of its name).
     #[arg(long, value_enum, default_value_t = crate::eval::BackendChoice::Auto)]
     pub backend: crate::eval::BackendChoice,

@@ -7,8 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{CpuEvaluator, EvalError, Evaluator};
 use crate::gpu::{
-    AdapterChoice, GpuContext, GpuError, GpuEvaluator, GpuEvaluatorOptions, GpuOptions,
-    PopulationKernels,
+    GpuContext, GpuError, GpuEvaluator, GpuEvaluatorOptions, GpuOptions, PopulationKernels,
 };
 use crate::rbf::ReducedMorph;
 use crate::sampling::SamplingSetup;
@@ -17,10 +16,9 @@ use crate::sampling::SamplingSetup;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum BackendChoice {
-    /// A hardware GPU when one opens, otherwise the CPU. A software adapter (Mesa's
-    /// lavapipe) is passed over unless asked for by name (FACEMORPH_ADAPTER): on the
-    /// same cores it evaluates fewer candidates per second than the CPU evaluator
-    /// (`facemorph bench`).
+    /// The GPU when an adapter opens (lavapipe included: on this project's 2-core
+    /// machine it fits the ICT heads about 10% faster than the CPU evaluator),
+    /// otherwise the CPU.
     #[default]
     Auto,
     Gpu,
@@ -61,18 +59,6 @@ impl Backend {
             BackendChoice::Cpu => Ok((Backend::Cpu, None)),
             BackendChoice::Gpu => Ok((open()?, None)),
             BackendChoice::Auto => match open() {
-                Ok(Backend::Gpu { ctx, .. })
-                    if ctx.info.device_type == wgpu::DeviceType::Cpu
-                        && gpu.adapter == AdapterChoice::Auto =>
-                {
-                    Ok((
-                        Backend::Cpu,
-                        Some(format!(
-                            "evaluating on the CPU: the only GPU adapter, {}, is a software one, slower than the CPU evaluator (--backend gpu uses it anyway)",
-                            ctx.info.name
-                        )),
-                    ))
-                }
                 Ok(b) => Ok((b, None)),
                 Err(e) => Ok((Backend::Cpu, Some(format!("evaluating on the CPU: {e}")))),
             },
