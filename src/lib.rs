@@ -18,6 +18,7 @@ pub mod fit;
 pub mod ga;
 pub mod gpu;
 pub mod mesh;
+pub mod muscle;
 pub mod rbf;
 pub mod rig;
 pub mod sampling;

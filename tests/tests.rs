@@ -8,6 +8,7 @@ mod evaluator;
 mod fit;
 mod frame;
 mod gpu;
+mod muscle;
 mod obj;
 mod prototype;
 mod rig;

@@ -5,6 +5,7 @@
 mod error;
 mod format;
 pub mod landmarks;
+mod muscle_rules;
 pub mod prototype;
 mod rules;
 

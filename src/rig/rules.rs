@@ -1,6 +1,6 @@
-//! Rigging by rule: feature points, regions and tags placed on any head mesh from its 68
-//! iBUG landmarks. The built-in prototype and a user's own prototype go through these
-//! same rules (DESIGN §5).
+//! Rigging by rule: feature points, regions, tags, muscles and expressions placed on any
+//! head mesh from its 68 iBUG landmarks. The built-in prototype and a user's own
+//! prototype go through these same rules (DESIGN §5).
 //!
 //! Everything is measured in the head frame's orientation (+Y up, +Z front) and in
 //! units of the landmarks' own scale `s` (outer eye-corner distance / 9, about 1 cm on
@@ -10,8 +10,9 @@
 
 use glam::DVec3;
 
-use super::format::{Detector, FeaturePoint, Pivot, Region, Rig, Tag, TagKind};
+use super::format::{Detector, FeaturePoint, Muscle, Pivot, Region, Rig, Tag, TagKind};
 use super::landmarks::LANDMARK_COUNT;
+use super::muscle_rules::standard_muscles;
 use super::{RIG_FORMAT, RIG_VERSION, RigError};
 use crate::detect::{DETECTED, detect_head_points};
 use crate::mesh::{AxisConvention, Similarity, TriMesh, cast_ray};
@@ -257,6 +258,7 @@ pub fn rig_from_landmarks(
     points.retain(|f| seen.insert(f.vertex));
 
     let (regions, tags) = place_regions_and_tags(&m, neck_y);
+    let (muscles, expressions) = standard_muscles(&|l| m.p(l), m.s);
     let rig = Rig {
         format: RIG_FORMAT.into(),
         version: RIG_VERSION,
@@ -268,11 +270,26 @@ pub fn rig_from_landmarks(
         feature_points: points,
         regions,
         tags,
-        muscles: Vec::new(),
-        expressions: Vec::new(),
+        muscles,
+        expressions,
     };
-    // Tag pivots were computed in the frame's orientation: take them back.
+    // Tag pivots and muscles were computed in the frame's orientation: take them back.
     let back_rot = rot.inverse();
+    let back = |p: &mut [f64; 3]| *p = back_rot.apply(DVec3::from_array(*p)).to_array();
+    let mut rig = rig;
+    for mu in &mut rig.muscles {
+        match mu {
+            Muscle::Linear {
+                attachment,
+                insertion,
+                ..
+            } => {
+                back(attachment);
+                back(insertion);
+            }
+            Muscle::Sphincter { center, .. } => back(center),
+        }
+    }
     let rig = Rig {
         tags: rig
             .tags
