@@ -268,3 +268,88 @@ fn bench_prints_every_backend_and_population_asked_for() {
     assert_eq!(report["rows"].as_array().unwrap().len(), 6);
     assert!(report["fma_flops_per_s"].as_f64().unwrap() > 1e8);
 }
+
+#[test]
+fn animate_poses_a_rig_and_fit_writes_the_six_expressions() {
+    let dir = tempfile::tempdir().unwrap();
+    let (code, _, err) = facemorph(&["prototype", "--out", "p"], dir.path());
+    assert_eq!(code, 0, "{err}");
+    let (code, out, err) = facemorph(
+        &[
+            "animate",
+            "--rig",
+            "p/prototype.rig.json",
+            "--expression",
+            "surprise",
+            "--intensity",
+            "0.5",
+            "--out",
+            "s.obj",
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("surprise at intensity 0.5"), "{out}");
+    let (posed, _) = facemorph::mesh::load_obj(
+        &dir.path().join("s.obj"),
+        &facemorph::mesh::LoadOptions::default(),
+    )
+    .unwrap();
+    let (rest, _) = facemorph::mesh::load_obj(
+        &dir.path().join("p/prototype.obj"),
+        &facemorph::mesh::LoadOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(posed.triangles, rest.triangles);
+    assert_ne!(posed.positions, rest.positions);
+    // A custom set with a muscle the rig lacks is refused by name.
+    std::fs::write(
+        dir.path().join("x.json"),
+        r#"{"name": "x", "contractions": {"buccinator_left": 0.5}}"#,
+    )
+    .unwrap();
+    let (code, _, err) = facemorph(
+        &[
+            "animate",
+            "--rig",
+            "p/prototype.rig.json",
+            "--expression",
+            "x.json",
+            "--out",
+            "x.obj",
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, 1);
+    assert!(err.contains("buccinator_left"), "{err}");
+
+    let (code, _, err) = facemorph(
+        &[
+            "demo",
+            "--out",
+            "d",
+            "--backend",
+            "cpu",
+            "--population",
+            "16",
+            "--generations",
+            "2",
+            "--expressions",
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, 0, "{err}");
+    for e in [
+        "happiness",
+        "sadness",
+        "surprise",
+        "fear",
+        "anger",
+        "disgust",
+    ] {
+        assert!(
+            dir.path().join(format!("d/expressions/{e}.obj")).exists(),
+            "{e} missing"
+        );
+    }
+}

@@ -70,11 +70,34 @@ pub enum Command {
     Score(ScoreArgs),
     /// Report the GPU adapter and check a GPU kernel against the CPU.
     Gpu,
+    /// Pose a rigged face: apply an expression (one of the rig's, or a JSON file of
+    /// muscle and tag contractions) and write the mesh.
+    Animate(AnimateArgs),
     /// Measure evaluation speed: candidates per second for several population sizes
     /// on the CPU and GPU evaluators in one run, each GPU evaluation split into its
     /// stages, against each kernel's floor at the device's measured FMA rate; and the
     /// share of a GA generation spent outside GPU work. Medians over --repeats.
     Bench(BenchArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct AnimateArgs {
+    /// The rig (JSON sidecar naming its mesh): a prototype's, or the `rig.json` that
+    /// `fit` writes beside `morphed.obj`.
+    #[arg(long)]
+    pub rig: std::path::PathBuf,
+    /// An expression of the rig (happiness, sadness, surprise, fear, anger, disgust for
+    /// rigs made from landmarks), or a JSON file
+    /// `{"name": "...", "contractions": {"zygomatic_major_left": 0.8, "jaw": 0.3}}`
+    /// (muscle or tag name -> contraction in 0..1).
+    #[arg(long)]
+    pub expression: String,
+    /// Scales every contraction, 0..1.
+    #[arg(long, default_value_t = 1.0)]
+    pub intensity: f64,
+    /// The posed mesh (OBJ, the rig's vertex order).
+    #[arg(long)]
+    pub out: std::path::PathBuf,
 }
 
 /// Which evaluators `bench` measures.
@@ -218,6 +241,10 @@ pub struct SearchArgs {
     /// FACEMORPH_ADAPTER picks the adapter (cpu, or part of its name).
     #[arg(long, value_enum, default_value_t = crate::eval::BackendChoice::Auto)]
     pub backend: crate::eval::BackendChoice,
+    /// Also write the morphed face with each of the rig's expressions, as
+    /// `expressions/NAME.obj` in the output folder.
+    #[arg(long)]
+    pub expressions: bool,
     /// GPU kernels: a morph kernel then the scatter, or the scatter morphing each
     /// triangle's corners itself (see `facemorph bench`).
     #[arg(long, value_enum, default_value_t = crate::gpu::GpuVariant::default())]

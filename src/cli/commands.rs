@@ -6,8 +6,8 @@ use anyhow::{Context, Result, bail};
 use glam::DVec3;
 
 use super::args::{
-    Cli, Command, DemoArgs, FitArgs, FrameArgs, InspectArgs, PrototypeArgs, RigArgs, ScoreArgs,
-    SearchArgs,
+    AnimateArgs, Cli, Command, DemoArgs, FitArgs, FrameArgs, InspectArgs, PrototypeArgs, RigArgs,
+    ScoreArgs, SearchArgs,
 };
 use crate::eval::Backend;
 use crate::fit::{FitParams, FitReport, FitResult, fit, write_outputs};
@@ -30,6 +30,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Score(a) => score_command(&a),
         Command::Gpu => gpu(),
         Command::Bench(a) => super::bench::bench(&a),
+        Command::Animate(a) => animate(&a),
     }
 }
 
@@ -379,6 +380,89 @@ pub(super) fn load_prototype(path: Option<&Path>) -> Result<(Prototype, String)>
     })
 }
 
+/// The expression `spec` names: one of the rig's, or a JSON file of contractions.
+fn load_expression(rig: &crate::rig::Rig, spec: &str) -> Result<crate::rig::Expression> {
+    if let Ok(e) = crate::muscle::expression(rig, spec) {
+        return Ok(e.clone());
+    }
+    let path = Path::new(spec);
+    if !path.exists() {
+        let e = crate::muscle::expression(rig, spec).unwrap_err();
+        bail!("{e}; nor is there a file named {spec}");
+    }
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| {
+        format!(
+            "reading {} as an expression ({{\"name\": ..., \"contractions\": {{muscle: 0..1}}}})",
+            path.display()
+        )
+    })
+}
+
+fn animate(a: &AnimateArgs) -> Result<()> {
+    let proto =
+        Prototype::load(&a.rig).with_context(|| format!("loading rig {}", a.rig.display()))?;
+    let e = load_expression(&proto.rig, &a.expression)?;
+    let posed = crate::muscle::deform(
+        &proto.mesh.positions,
+        &proto.rig,
+        &e.contractions,
+        a.intensity,
+    )
+    .with_context(|| format!("posing {} with {}", a.rig.display(), e.name))?;
+    let moved = posed
+        .iter()
+        .zip(&proto.mesh.positions)
+        .filter(|(p, q)| p != q)
+        .count();
+    let most = posed
+        .iter()
+        .zip(&proto.mesh.positions)
+        .map(|(p, q)| p.distance(*q))
+        .fold(0.0, f64::max);
+    let mesh = crate::mesh::TriMesh::new(posed, proto.mesh.triangles.clone());
+    if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    crate::mesh::write_obj(
+        &a.out,
+        &mesh,
+        &[&format!(
+            "facemorph animate: {} at intensity {}",
+            e.name, a.intensity
+        )],
+    )?;
+    println!(
+        "wrote {}: {} at intensity {} moved {moved} vertices, the most by {most:.4} (mesh units)",
+        a.out.display(),
+        e.name,
+        a.intensity
+    );
+    Ok(())
+}
+
+/// With `--expressions`, the morphed face with each expression of its rig, as
+/// `DIR/expressions/NAME.obj`.
+fn write_expressions(dir: &Path, result: &FitResult) -> Result<()> {
+    let out = dir.join("expressions");
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    for e in &result.rig.expressions {
+        let posed =
+            crate::muscle::deform(&result.morphed.positions, &result.rig, &e.contractions, 1.0)?;
+        let mesh = crate::mesh::TriMesh::new(posed, result.morphed.triangles.clone());
+        crate::mesh::write_obj(
+            &out.join(format!("{}.obj", e.name)),
+            &mesh,
+            &[&format!(
+                "facemorph fit --expressions: the morphed face, {}",
+                e.name
+            )],
+        )?;
+    }
+    Ok(())
+}
+
 fn fit_command(a: &FitArgs) -> Result<()> {
     let start = std::time::Instant::now();
     let conv = convention(&a.frame)?;
@@ -404,6 +488,9 @@ fn fit_command(a: &FitArgs) -> Result<()> {
     rep.timings_s
         .insert("total".into(), start.elapsed().as_secs_f64());
     write_outputs(&a.out, &result, &rep)?;
+    if a.search.expressions {
+        write_expressions(&a.out, &result)?;
+    }
     println!(
         "fitted {} in {:.1} s: E {:.4} -> {:.4} after {} generations ({} evaluations, stopped on {:?}); outputs in {}",
         a.target.display(),
@@ -447,6 +534,9 @@ fn demo(a: &DemoArgs) -> Result<()> {
     rep.timings_s
         .insert("total".into(), start.elapsed().as_secs_f64());
     write_outputs(&a.out, &result, &rep)?;
+    if a.search.expressions {
+        write_expressions(&a.out, &result)?;
+    }
     let face = proto
         .rig
         .region_mask("face")
