@@ -20,6 +20,7 @@ pub mod gpu;
 pub mod mesh;
 pub mod muscle;
 pub mod rbf;
+pub mod render;
 pub mod rig;
 pub mod sampling;
 pub mod score;

@@ -353,3 +353,33 @@ fn animate_poses_a_rig_and_fit_writes_the_six_expressions() {
         );
     }
 }
+
+#[test]
+fn render_writes_every_mesh_in_every_view() {
+    if crate::support::gpu_or_skip().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (code, _, err) = facemorph(&["prototype", "--out", "p"], dir.path());
+    assert_eq!(code, 0, "{err}");
+    let (code, out, err) = facemorph(
+        &[
+            "render",
+            "p/prototype.obj",
+            "p/prototype.obj",
+            "--rig",
+            "p/prototype.rig.json",
+            "--views",
+            "front,side",
+            "--size",
+            "64",
+            "--out",
+            "v.png",
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("2 mesh(es) x 2 view(s)"), "{out}");
+    let img = image::open(dir.path().join("v.png")).unwrap();
+    assert_eq!((img.width(), img.height()), (4 * 64, 64));
+}

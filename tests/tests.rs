@@ -11,6 +11,7 @@ mod gpu;
 mod muscle;
 mod obj;
 mod prototype;
+mod render;
 mod rig;
 mod sampling;
 mod shaders;

@@ -73,11 +73,51 @@ pub enum Command {
     /// Pose a rigged face: apply an expression (one of the rig's, or a JSON file of
     /// muscle and tag contractions) and write the mesh.
     Animate(AnimateArgs),
+    /// Draw meshes to one PNG on the GPU (lavapipe works): each in front, three-quarter
+    /// and side views, side by side, flat or smooth shaded, a rig's feature points as
+    /// red dots.
+    Render(RenderArgs),
     /// Measure evaluation speed: candidates per second for several population sizes
     /// on the CPU and GPU evaluators in one run, each GPU evaluation split into its
     /// stages, against each kernel's floor at the device's measured FMA rate; and the
     /// share of a GA generation spent outside GPU work. Medians over --repeats.
     Bench(BenchArgs),
+}
+
+/// A view `render` draws.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RenderView {
+    Front,
+    ThreeQuarter,
+    Side,
+}
+
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// The meshes (OBJ), drawn left to right, each in every view.
+    #[arg(required = true)]
+    pub meshes: Vec<PathBuf>,
+    /// The PNG to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Views, comma-separated, left to right.
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_value = "front,three-quarter,side"
+    )]
+    pub views: Vec<RenderView>,
+    #[arg(long, value_enum, default_value_t = crate::render::Shading::Smooth)]
+    pub shading: crate::render::Shading,
+    /// Width and height of each view, pixels.
+    #[arg(long, default_value_t = 512)]
+    pub size: u32,
+    /// A rig for the meshes (same vertex count): its feature points are drawn as dots.
+    #[arg(long)]
+    pub rig: Option<PathBuf>,
+    #[command(flatten)]
+    pub frame: FrameArgs,
 }
 
 #[derive(Debug, Args)]

@@ -6,8 +6,8 @@ use anyhow::{Context, Result, bail};
 use glam::DVec3;
 
 use super::args::{
-    AnimateArgs, Cli, Command, DemoArgs, FitArgs, FrameArgs, InspectArgs, PrototypeArgs, RigArgs,
-    ScoreArgs, SearchArgs,
+    AnimateArgs, Cli, Command, DemoArgs, FitArgs, FrameArgs, InspectArgs, PrototypeArgs,
+    RenderArgs, RenderView, RigArgs, ScoreArgs, SearchArgs,
 };
 use crate::eval::Backend;
 use crate::fit::{FitParams, FitReport, FitResult, fit, write_outputs};
@@ -31,6 +31,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Gpu => gpu(),
         Command::Bench(a) => super::bench::bench(&a),
         Command::Animate(a) => animate(&a),
+        Command::Render(a) => render(&a),
     }
 }
 
@@ -378,6 +379,74 @@ pub(super) fn load_prototype(path: Option<&Path>) -> Result<(Prototype, String)>
         ),
         None => (builtin_prototype(), "built-in".to_string()),
     })
+}
+
+fn render(a: &RenderArgs) -> Result<()> {
+    use crate::render::{Camera, RenderOptions, Renderer, side_by_side};
+    let conv = convention(&a.frame)?;
+    let rig = match &a.rig {
+        Some(r) => {
+            Some(Prototype::load(r).with_context(|| format!("loading rig {}", r.display()))?)
+        }
+        None => None,
+    };
+    let ctx = std::sync::Arc::new(GpuContext::new(&GpuOptions::default())?);
+    let renderer = Renderer::new(ctx)?;
+    let opts = RenderOptions {
+        width: a.size,
+        height: a.size,
+        shading: a.shading,
+        ..Default::default()
+    };
+    let turn = Similarity {
+        rotation: conv.rotation(),
+        ..Similarity::IDENTITY
+    };
+    let mut images = Vec::new();
+    for path in &a.meshes {
+        let (mesh, _) = load_obj(path, &LoadOptions::default())
+            .with_context(|| format!("reading mesh {}", path.display()))?;
+        let framed = mesh.transformed(&turn);
+        let dots: Vec<DVec3> = match &rig {
+            Some(p) if p.rig.vertex_count != mesh.vertex_count() => bail!(
+                "the rig is for a mesh of {} vertices, {} has {}",
+                p.rig.vertex_count,
+                path.display(),
+                mesh.vertex_count()
+            ),
+            Some(p) => p
+                .rig
+                .feature_points
+                .iter()
+                .map(|f| framed.positions[f.vertex as usize])
+                .collect(),
+            None => Vec::new(),
+        };
+        for v in &a.views {
+            let view = match v {
+                RenderView::Front => crate::render::FRONT,
+                RenderView::ThreeQuarter => crate::render::THREE_QUARTER,
+                RenderView::Side => crate::render::SIDE,
+            };
+            let cam = Camera::framing(&framed.positions, view);
+            images.push(renderer.render(&framed, &dots, &cam, &opts)?);
+        }
+    }
+    let out = side_by_side(&images, opts.background);
+    if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    out.save(&a.out)
+        .with_context(|| format!("writing {}", a.out.display()))?;
+    println!(
+        "wrote {}: {} mesh(es) x {} view(s), {}x{} each",
+        a.out.display(),
+        a.meshes.len(),
+        a.views.len(),
+        a.size,
+        a.size
+    );
+    Ok(())
 }
 
 /// The expression `spec` names: one of the rig's, or a JSON file of contractions.

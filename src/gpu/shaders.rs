@@ -12,6 +12,9 @@ pub const POPULATION: &str = include_str!("../../shaders/population.wgsl");
 /// `population.wgsl` where the adapter has subgroups.
 pub const MORPH_SUBGROUPS: &str = include_str!("../../shaders/morph_subgroups.wgsl");
 
+/// `render.wgsl`: the headless mesh renderer's shaders.
+pub const RENDER: &str = include_str!("../../shaders/render.wgsl");
+
 /// `fma_probe.wgsl`: the FMA-rate microbenchmark `bench` measures the device with.
 pub const FMA_PROBE: &str = include_str!("../../shaders/fma_probe.wgsl");
 
@@ -22,6 +25,7 @@ pub const ALL: &[(&str, &str)] = &[
     ("population.wgsl", POPULATION),
     ("morph_subgroups.wgsl", MORPH_SUBGROUPS),
     ("fma_probe.wgsl", FMA_PROBE),
+    ("render.wgsl", RENDER),
 ];
 
 /// The population module, with the subgroup morph appended when `subgroups`.
@@ -40,5 +44,6 @@ pub fn modules() -> Vec<(&'static str, String)> {
         ("population.wgsl", population(false)),
         ("population.wgsl + morph_subgroups.wgsl", population(true)),
         ("fma_probe.wgsl", FMA_PROBE.to_string()),
+        ("render.wgsl", RENDER.to_string()),
     ]
 }

@@ -63,81 +63,81 @@ pub(super) fn standard_muscles(
         // AU12: from the cheekbone below and beside the eye to the mouth corner.
         linear(
             format!("zygomatic_major_{side}"),
-            pick(EYE_OUTER) + off(0.7, -1.5, -2.0),
+            pick(EYE_OUTER) + off(0.7, -1.5, -0.8),
             corner,
             40.0,
         );
         linear(
             format!("zygomatic_minor_{side}"),
-            pick(EYE_OUTER) + off(-0.5, -2.0, -1.5),
+            pick(EYE_OUTER) + off(-0.5, -2.0, -0.6),
             pick(UPPER_LIP_SIDE),
             35.0,
         );
         linear(
             format!("levator_labii_superioris_{side}"),
-            pick(LID_LOWER_INNER) + off(0.0, -0.8, -1.0),
+            pick(LID_LOWER_INNER) + off(0.0, -0.8, -0.4),
             pick(UPPER_LIP_INNER),
             35.0,
         );
         // AU9: the nose wing up towards the inner eye corner.
         linear(
             format!("levator_labii_alaeque_nasi_{side}"),
-            pick(EYE_INNER) + off(-0.3, 0.2, -1.0),
+            pick(EYE_INNER) + off(-0.3, 0.2, -0.4),
             pick(NOSE_WING),
             30.0,
         );
         // AU15: the mouth corner down towards the jaw line.
         linear(
             format!("depressor_anguli_oris_{side}"),
-            pick(JAW_LOW) + off(0.0, 0.5, -1.0),
+            pick(JAW_LOW) + off(0.0, 0.5, -0.4),
             corner,
             40.0,
         );
         // AU16: the lower lip down.
         linear(
             format!("depressor_labii_inferioris_{side}"),
-            pick(JAW_CHIN) + off(0.0, 0.7, -1.0),
+            pick(JAW_CHIN) + off(0.0, 0.7, -0.4),
             pick(LOWER_LIP_SIDE),
             35.0,
         );
         // AU17: the chin pad up towards the bone under the lower lip.
         linear(
             format!("mentalis_{side}"),
-            p(LOWER_LIP_BOTTOM) + off(0.5, -0.8, -1.5),
+            p(LOWER_LIP_BOTTOM) + off(0.5, -0.8, -0.6),
             p(CHIN) + off(0.5, 1.2, 0.0),
             35.0,
         );
         // AU20: the mouth corner straight out towards the side of the face.
         linear(
             format!("risorius_{side}"),
-            corner + off(4.0, 0.3, -2.5),
+            corner + off(4.0, 0.3, -1.0),
             corner,
             30.0,
         );
         // AU1 and AU2: the brows up towards the scalp.
         linear(
             format!("frontalis_inner_{side}"),
-            pick(BROW_INNER) + off(0.0, 4.0, -1.0),
+            pick(BROW_INNER) + off(0.0, 4.0, -0.4),
             pick(BROW_INNER),
             40.0,
         );
         linear(
             format!("frontalis_outer_{side}"),
-            pick(BROW_OUTER) + off(-0.3, 4.0, -1.5),
+            pick(BROW_OUTER) + off(-0.3, 4.0, -0.6),
             pick(BROW_OUTER),
             40.0,
         );
         // AU4: the inner brow in and down towards the nose bridge.
         linear(
             format!("corrugator_{side}"),
-            p(NASION) + off(0.4, 0.5, -1.2),
+            p(NASION) + off(0.4, 0.5, -0.5),
             pick(BROW_INNER_MID),
             35.0,
         );
         // AU6: the cheek up towards the outer eye corner.
         linear(
             format!("orbicularis_oculi_{side}"),
-            pick(EYE_OUTER) + off(-0.8, 0.2, -1.0),
+            pick(EYE_OUTER) + off(-0.8, 0.2, -0.4),
             pick(EYE_OUTER) + off(-0.5, -1.8, 0.0),
             40.0,
         );
@@ -176,7 +176,7 @@ fn standard_expressions() -> Vec<Expression> {
         make(
             "happiness",
             flat(
-                &[both("orbicularis_oculi", 0.5), both("zygomatic_major", 0.9)],
+                &[both("orbicularis_oculi", 0.4), both("zygomatic_major", 0.6)],
                 &[],
             ),
         ),
