@@ -383,3 +383,36 @@ fn render_writes_every_mesh_in_every_view() {
     let img = image::open(dir.path().join("v.png")).unwrap();
     assert_eq!((img.width(), img.height()), (4 * 64, 64));
 }
+
+#[test]
+fn demo_render_writes_the_four_figures() {
+    if crate::support::gpu_or_skip().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (code, _, err) = facemorph(
+        &[
+            "demo",
+            "--out",
+            "d",
+            "--backend",
+            "cpu",
+            "--population",
+            "16",
+            "--generations",
+            "3",
+            "--render",
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, 0, "{err}");
+    for (name, w, h) in [
+        ("points", 4 * 384, 384),
+        ("views", 6 * 384, 384),
+        ("expressions", 7 * 384, 384),
+        ("convergence", 640, 400),
+    ] {
+        let img = image::open(dir.path().join(format!("d/{name}.png"))).unwrap();
+        assert_eq!((img.width(), img.height()), (w, h), "{name}");
+    }
+}

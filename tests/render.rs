@@ -116,3 +116,37 @@ fn the_head_views_frame_the_whole_head() {
     assert_eq!(both.dimensions(), (192, 128));
     assert_eq!(both.get_pixel(96 + 48, 64), views[1].get_pixel(48, 64));
 }
+
+#[test]
+fn the_convergence_plot_draws_both_curves() {
+    use facemorph::ga::GenerationStats;
+    let history: Vec<GenerationStats> = (0..50)
+        .map(|g| GenerationStats {
+            generation: g,
+            best: 100.0 / (1.0 + g as f64),
+            mean: 300.0 / (1.0 + g as f64),
+            mutation_rate: 0.3,
+            evaluations: 64 * (g + 1),
+            elapsed_s: g as f64 * 0.1,
+        })
+        .collect();
+    let img = facemorph::render::convergence_plot(&history, "test", 320, 200).unwrap();
+    assert_eq!(img.dimensions(), (320, 200));
+    let count = |f: &dyn Fn([u8; 4]) -> bool| img.pixels().filter(|p| f(p.0)).count();
+    let red = count(&|p| p[0] > 200 && p[1] < 60 && p[2] < 60);
+    let blue = count(&|p| p[2] > 200 && p[0] < 60 && p[1] < 60);
+    assert!(red > 100 && blue > 100, "red {red}, blue {blue}");
+    // Best lies below mean: the red pixels' mean row is lower on the image.
+    let mean_row = |f: &dyn Fn([u8; 4]) -> bool| {
+        let rows: Vec<u32> = img
+            .enumerate_pixels()
+            .filter(|(_, _, p)| f(p.0))
+            .map(|(_, y, _)| y)
+            .collect();
+        rows.iter().sum::<u32>() as f64 / rows.len() as f64
+    };
+    assert!(
+        mean_row(&|p| p[0] > 200 && p[1] < 60 && p[2] < 60)
+            > mean_row(&|p| p[2] > 200 && p[0] < 60 && p[1] < 60)
+    );
+}

@@ -285,6 +285,12 @@ pub struct SearchArgs {
     /// `expressions/NAME.obj` in the output folder.
     #[arg(long)]
     pub expressions: bool,
+    /// Also draw the figures into the output folder (needs a GPU adapter; lavapipe
+    /// works): `points.png` (prototype with its feature points | target with the found
+    /// ones), `views.png` (morphed | target, three views each), `expressions.png` (the
+    /// morphed face and its six expressions) and `convergence.png` (best and mean E).
+    #[arg(long)]
+    pub render: bool,
     /// GPU kernels: a morph kernel then the scatter, or the scatter morphing each
     /// triangle's corners itself (see `facemorph bench`).
     #[arg(long, value_enum, default_value_t = crate::gpu::GpuVariant::default())]

@@ -532,6 +532,88 @@ fn write_expressions(dir: &Path, result: &FitResult) -> Result<()> {
     Ok(())
 }
 
+/// With `--render`, the paper's figures for one fit (see `SearchArgs::render`).
+fn write_figures(
+    dir: &Path,
+    proto: &Prototype,
+    target: &crate::mesh::TriMesh,
+    result: &FitResult,
+    params: &FitParams,
+) -> Result<()> {
+    use crate::render::{
+        Camera, FRONT, RenderOptions, Renderer, SIDE, THREE_QUARTER, convergence_plot, side_by_side,
+    };
+    let ctx = std::sync::Arc::new(
+        GpuContext::new(&GpuOptions::default())
+            .context("--render draws on a GPU adapter (lavapipe works)")?,
+    );
+    let renderer = Renderer::new(ctx)?;
+    let opts = RenderOptions {
+        width: 384,
+        height: 384,
+        ..Default::default()
+    };
+    let bg = opts.background;
+    let turn = |c: AxisConvention| Similarity {
+        rotation: c.rotation(),
+        ..Similarity::IDENTITY
+    };
+    let (to_target, to_proto) = (turn(params.target_convention), turn(proto.rig.frame));
+    let target_framed = target.transformed(&to_target);
+    let morphed_framed = result.morphed.transformed(&to_target);
+    let proto_framed = proto.mesh.transformed(&to_proto);
+    let views =
+        |mesh: &crate::mesh::TriMesh, points: &[DVec3], which: &[crate::render::ViewAngle]| {
+            which
+                .iter()
+                .map(|&v| {
+                    let cam = Camera::framing(&mesh.positions, v);
+                    renderer.render(mesh, points, &cam, &opts)
+                })
+                .collect::<Result<Vec<_>, _>>()
+        };
+    let save = |img: image::RgbaImage, name: &str| -> Result<()> {
+        let path = dir.join(name);
+        img.save(&path)
+            .with_context(|| format!("writing {}", path.display()))
+    };
+    // Fig. 8: the prototype with its feature points | the target with the found ones.
+    let proto_points: Vec<DVec3> = proto
+        .rig
+        .feature_points
+        .iter()
+        .map(|f| proto_framed.positions[f.vertex as usize])
+        .collect();
+    let found: Vec<DVec3> = result
+        .feature_points
+        .iter()
+        .map(|p| to_target.apply(*p))
+        .collect();
+    let mut fig8 = views(&proto_framed, &proto_points, &[FRONT, SIDE])?;
+    fig8.extend(views(&target_framed, &found, &[FRONT, SIDE])?);
+    save(side_by_side(&fig8, bg), "points.png")?;
+    // Fig. 9/10: morphed | target.
+    let three = [FRONT, THREE_QUARTER, SIDE];
+    let mut fig9 = views(&morphed_framed, &[], &three)?;
+    fig9.extend(views(&target_framed, &[], &three)?);
+    save(side_by_side(&fig9, bg), "views.png")?;
+    // Fig. 11: the morphed face and its expressions.
+    let mut fig11 = views(&morphed_framed, &[], &[FRONT])?;
+    for e in &result.rig.expressions {
+        let posed =
+            crate::muscle::deform(&result.morphed.positions, &result.rig, &e.contractions, 1.0)?;
+        let mesh = crate::mesh::TriMesh::new(posed, result.morphed.triangles.clone())
+            .transformed(&to_target);
+        fig11.extend(views(&mesh, &[], &[FRONT])?);
+    }
+    save(side_by_side(&fig11, bg), "expressions.png")?;
+    // Fig. 7: convergence.
+    let plot = convergence_plot(&result.ga.history, "GA convergence", 640, 400)
+        .map_err(|e| anyhow::anyhow!("drawing the convergence plot: {e}"))?;
+    save(plot, "convergence.png")?;
+    Ok(())
+}
+
 fn fit_command(a: &FitArgs) -> Result<()> {
     let start = std::time::Instant::now();
     let conv = convention(&a.frame)?;
@@ -559,6 +641,9 @@ fn fit_command(a: &FitArgs) -> Result<()> {
     write_outputs(&a.out, &result, &rep)?;
     if a.search.expressions {
         write_expressions(&a.out, &result)?;
+    }
+    if a.search.render {
+        write_figures(&a.out, &proto, &target, &result, &params)?;
     }
     println!(
         "fitted {} in {:.1} s: E {:.4} -> {:.4} after {} generations ({} evaluations, stopped on {:?}); outputs in {}",
@@ -605,6 +690,9 @@ fn demo(a: &DemoArgs) -> Result<()> {
     write_outputs(&a.out, &result, &rep)?;
     if a.search.expressions {
         write_expressions(&a.out, &result)?;
+    }
+    if a.search.render {
+        write_figures(&a.out, &proto, &synth.mesh, &result, &params)?;
     }
     let face = proto
         .rig

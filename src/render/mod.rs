@@ -1,6 +1,11 @@
 //! A headless rasterizer on the GPU (lavapipe in CI): a mesh in the head frame drawn from
 //! a framing camera, flat or smooth shaded, with feature points as dots that hide behind
-//! the surface, read back into an image. Composites put views side by side.
+//! the surface, read back into an image. Composites put views side by side; [`plot`]
+//! draws the convergence curves.
+
+mod plot;
+
+pub use plot::convergence_plot;
 
 use std::sync::Arc;
 

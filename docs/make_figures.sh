@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# Makes the README's figures with facemorph's own renderer (a GPU adapter is needed;
+# lavapipe works): the demo, one ICT FaceKit target and the Demosthenes scan, each
+# fitted with --render, and copies them into docs/figures/. Needs ../shared for the
+# last two.
+#   bash docs/make_figures.sh [WORK_DIR]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+S=../shared/data
+W=${1:-target/figures}
+cargo build --release --quiet
+B=target/release/facemorph
+mkdir -p "$W" docs/figures
+$B demo --out "$W/demo" --render >/dev/null
+$B rig --mesh $S/ict-facekit/prototype_5k.obj --landmarks $S/ict-facekit/landmarks68.csv \
+    --vertex-column prototype_vertex --out "$W/ict.rig.json" >/dev/null
+$B fit --prototype "$W/ict.rig.json" --target $S/ict-facekit/targets/identity_00.obj \
+    --out "$W/identity_00" --render >/dev/null
+$B fit --prototype "$W/ict.rig.json" --target $S/real-heads/demosthenes.obj \
+    --out "$W/demosthenes" --render ${DEMOSTHENES_FLAGS:-} >/dev/null
+for d in demo identity_00 demosthenes; do
+    for f in points views expressions convergence; do
+        cp "$W/$d/$f.png" "docs/figures/${d}_$f.png"
+    done
+done
+echo "figures in docs/figures"

@@ -1,0 +1,124 @@
+//! The convergence plot (the paper's Fig. 7): best and mean E per generation, drawn with
+//! plotters. Labels need a TrueType font: the first of `FACEMORPH_FONT` and a few usual
+//! system paths that exists; without one the plot is drawn without text.
+
+use std::sync::OnceLock;
+
+use image::{RgbImage, RgbaImage};
+use plotters::prelude::*;
+
+use crate::ga::GenerationStats;
+
+/// Where fonts usually are (Debian, Fedora and Arch, macOS, Windows).
+const FONT_PATHS: &[&str] = &[
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+    "/Library/Fonts/Arial.ttf",
+    "C:\\Windows\\Fonts\\arial.ttf",
+];
+
+/// Registers a font for plotters once; `false` when none was found.
+fn font() -> bool {
+    static FOUND: OnceLock<bool> = OnceLock::new();
+    *FOUND.get_or_init(|| {
+        let env = std::env::var("FACEMORPH_FONT").ok();
+        let paths = env
+            .iter()
+            .map(String::as_str)
+            .chain(FONT_PATHS.iter().copied());
+        for p in paths {
+            if let Ok(bytes) = std::fs::read(p) {
+                // The font lives as long as the process: plotters keeps a reference.
+                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
+                    return true;
+                }
+            }
+        }
+        false
+    })
+}
+
+/// Best and mean E against generation, `width` × `height` pixels; a log scale on E.
+///
+/// # Errors
+/// A message when plotters fails (it should not for finite data).
+pub fn convergence_plot(
+    history: &[GenerationStats],
+    title: &str,
+    width: u32,
+    height: u32,
+) -> Result<RgbaImage, String> {
+    let mut buf = vec![255u8; (width * height * 3) as usize];
+    let labels = font();
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (width, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let finite: Vec<&GenerationStats> = history
+            .iter()
+            .filter(|g| g.best.is_finite() && g.mean.is_finite() && g.best > 0.0)
+            .collect();
+        let (lo, hi) = finite.iter().fold((f64::MAX, f64::MIN), |(lo, hi), g| {
+            (lo.min(g.best), hi.max(g.mean))
+        });
+        let last = finite.last().map_or(1, |g| g.generation.max(1));
+        let (lo, hi) = if lo < hi {
+            (lo * 0.9, hi * 1.1)
+        } else {
+            (0.5, 2.0)
+        };
+        let mut builder = ChartBuilder::on(&root);
+        builder.margin(12);
+        if labels {
+            builder
+                .caption(title, ("sans-serif", 18))
+                .x_label_area_size(36)
+                .y_label_area_size(56);
+        }
+        let mut chart = builder
+            .build_cartesian_2d(0..last, (lo..hi).log_scale())
+            .map_err(|e| e.to_string())?;
+        let mut mesh = chart.configure_mesh();
+        if labels {
+            mesh.x_desc("generation").y_desc("E");
+        } else {
+            mesh.disable_x_axis().disable_y_axis();
+        }
+        mesh.draw().map_err(|e| e.to_string())?;
+        let line = |f: fn(&GenerationStats) -> f64| {
+            finite
+                .iter()
+                .map(move |g| (g.generation, f(g)))
+                .collect::<Vec<_>>()
+        };
+        for (f, color, name) in [
+            (
+                (|g: &GenerationStats| g.best) as fn(&GenerationStats) -> f64,
+                RED,
+                "best E",
+            ),
+            (|g: &GenerationStats| g.mean, BLUE, "mean E"),
+        ] {
+            let series = chart
+                .draw_series(LineSeries::new(line(f), color.stroke_width(2)))
+                .map_err(|e| e.to_string())?;
+            if labels {
+                series
+                    .label(name)
+                    .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], color));
+            }
+        }
+        if labels {
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()
+                .map_err(|e| e.to_string())?;
+        }
+        root.present().map_err(|e| e.to_string())?;
+    }
+    let rgb = RgbImage::from_raw(width, height, buf).ok_or("plot buffer of the wrong size")?;
+    Ok(image::DynamicImage::ImageRgb8(rgb).to_rgba8())
+}
