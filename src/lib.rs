@@ -10,6 +10,7 @@
 //! [`gpu`] beside them, the population evaluators in [`eval`] and [`gpu`], [`bench`]
 //! measuring them; [`cli`] on top.
 
+pub mod batch;
 pub mod bench;
 pub mod cli;
 pub mod detect;

@@ -416,3 +416,99 @@ fn demo_render_writes_the_four_figures() {
         assert_eq!((img.width(), img.height()), (w, h), "{name}");
     }
 }
+
+#[test]
+fn batch_fits_a_manifest_resumes_and_shards() {
+    use facemorph::mesh::{Similarity, write_obj};
+    use facemorph::rig::prototype::builtin_prototype;
+    use facemorph::synthetic::{Warp, synthetic_target};
+    let dir = tempfile::tempdir().unwrap();
+    let p = builtin_prototype();
+    for (name, w) in [
+        ("a", Warp::default()),
+        (
+            "b",
+            Warp {
+                jaw: 0.0,
+                ..Warp::default()
+            },
+        ),
+    ] {
+        let t = synthetic_target(&p.mesh, &w, &Similarity::IDENTITY);
+        write_obj(&dir.path().join(format!("{name}.obj")), &t.mesh, &[]).unwrap();
+    }
+    std::fs::write(
+        dir.path().join("m.jsonl"),
+        "{\"target\": \"a.obj\"}\n{\"target\": \"missing.obj\"}\n{\"target\": \"b.obj\", \"seed\": 5}\n",
+    )
+    .unwrap();
+    let quick = [
+        "--backend",
+        "cpu",
+        "--population",
+        "12",
+        "--generations",
+        "2",
+        "--planes",
+        "12",
+        "--heights",
+        "12",
+    ];
+    let run = |out: &str, extra: &[&str]| {
+        let mut args = vec!["batch", "--targets", "m.jsonl", "--out", out];
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&quick);
+        facemorph(&args, dir.path())
+    };
+    let lines = |path: &str| -> Vec<serde_json::Value> {
+        std::fs::read_to_string(dir.path().join(path))
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect()
+    };
+    let (code, out, err) = run("o", &[]);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        out.contains("2 fitted, 0 skipped (done before), 1 failed"),
+        "{out}"
+    );
+    let s = lines("o/summary.jsonl");
+    assert_eq!(s.len(), 3);
+    assert_eq!(s[1]["status"], "error");
+    assert!(
+        s[1]["error"].as_str().unwrap().contains("missing.obj"),
+        "{}",
+        s[1]
+    );
+    assert_eq!(s[2]["status"], "ok");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("o/b/report.json")).unwrap())
+            .unwrap();
+    assert_eq!(report["seed"], 5);
+
+    // A killed run: b's folder never completed (a partial one is left), a's is whole.
+    std::fs::remove_dir_all(dir.path().join("o/b")).unwrap();
+    std::fs::create_dir_all(dir.path().join("o/b.partial")).unwrap();
+    std::fs::write(dir.path().join("o/b.partial/morphed.obj"), "v 0 0 0\n").unwrap();
+    let (code, out, err) = run("o", &[]);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        out.contains("1 fitted, 1 skipped (done before), 1 failed"),
+        "{out}"
+    );
+    assert!(dir.path().join("o/b/morphed.obj").exists());
+    assert!(!dir.path().join("o/b.partial").exists());
+
+    // Shards: each entry in exactly one share.
+    for i in 0..2 {
+        let (code, _, err) = run("s", &["--shard", &format!("{i}/2")]);
+        assert_eq!(code, 0, "{err}");
+    }
+    let mut names: Vec<String> = (0..2)
+        .flat_map(|i| lines(&format!("s/summary-{i}-of-2.jsonl")))
+        .map(|v| v["name"].as_str().unwrap().to_string())
+        .collect();
+    names.sort();
+    assert_eq!(names, ["a", "b", "missing"]);
+}

@@ -77,11 +77,41 @@ pub enum Command {
     /// and side views, side by side, flat or smooth shaded, a rig's feature points as
     /// red dots.
     Render(RenderArgs),
+    /// Fit many targets with one prototype: one output folder per target, resumable
+    /// (finished targets are skipped; each folder appears whole or not at all), a bad
+    /// target recorded and the rest fitted, `--shard I/N` for N machines or an array
+    /// job, and a summary as JSON lines.
+    Batch(BatchArgs),
     /// Measure evaluation speed: candidates per second for several population sizes
     /// on the CPU and GPU evaluators in one run, each GPU evaluation split into its
     /// stages, against each kernel's floor at the device's measured FMA rate; and the
     /// share of a GA generation spent outside GPU work. Medians over --repeats.
     Bench(BenchArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BatchArgs {
+    /// Prototype rig; the built-in head when omitted.
+    #[arg(long)]
+    pub prototype: Option<PathBuf>,
+    /// A folder of OBJ files, or a manifest: CSV with a header (`target`, and any of
+    /// `name`, `up`, `front`, `seed`, `correspondence`) or JSON lines (one object with
+    /// those keys per line). Relative paths are relative to the manifest.
+    #[arg(long)]
+    pub targets: PathBuf,
+    /// Output folder: DIR/NAME/ per target and DIR/summary.jsonl (or
+    /// summary-I-of-N.jsonl with --shard).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Take share I of N (0 <= I < N): every N-th target from the I-th, in manifest
+    /// order. With Slurm: --shard $SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT.
+    #[arg(long)]
+    pub shard: Option<String>,
+    /// Axes of targets whose manifest entry does not say.
+    #[command(flatten)]
+    pub frame: FrameArgs,
+    #[command(flatten)]
+    pub search: SearchArgs,
 }
 
 /// A view `render` draws.

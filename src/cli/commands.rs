@@ -32,6 +32,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Bench(a) => super::bench::bench(&a),
         Command::Animate(a) => animate(&a),
         Command::Render(a) => render(&a),
+        Command::Batch(a) => super::batch::batch(&a),
     }
 }
 
@@ -263,7 +264,7 @@ fn gpu() -> Result<()> {
 }
 
 /// The evaluator backend `s` asks for; a fall-back to the CPU is said on stderr.
-fn open_backend(s: &SearchArgs) -> Result<Backend> {
+pub(super) fn open_backend(s: &SearchArgs) -> Result<Backend> {
     let options = GpuEvaluatorOptions {
         variant: s.gpu_variant,
         ..Default::default()
@@ -276,7 +277,7 @@ fn open_backend(s: &SearchArgs) -> Result<Backend> {
     Ok(backend)
 }
 
-fn fit_params(s: &SearchArgs, convention: AxisConvention) -> FitParams {
+pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> FitParams {
     let d = FitParams::default();
     FitParams {
         target_convention: convention,
@@ -332,7 +333,12 @@ fn progress(generations: usize) -> impl FnMut(&GenerationStats) {
     }
 }
 
-fn report(result: &FitResult, params: &FitParams, prototype: &str, target: &str) -> FitReport {
+pub(super) fn report(
+    result: &FitResult,
+    params: &FitParams,
+    prototype: &str,
+    target: &str,
+) -> FitReport {
     let back = result.target_frame.to_frame.inverse();
     let p = &result.target_points;
     let detected = crate::detect::DETECTED
@@ -513,7 +519,7 @@ fn animate(a: &AnimateArgs) -> Result<()> {
 
 /// With `--expressions`, the morphed face with each expression of its rig, as
 /// `DIR/expressions/NAME.obj`.
-fn write_expressions(dir: &Path, result: &FitResult) -> Result<()> {
+pub(super) fn write_expressions(dir: &Path, result: &FitResult) -> Result<()> {
     let out = dir.join("expressions");
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     for e in &result.rig.expressions {
@@ -533,7 +539,7 @@ fn write_expressions(dir: &Path, result: &FitResult) -> Result<()> {
 }
 
 /// With `--render`, the paper's figures for one fit (see `SearchArgs::render`).
-fn write_figures(
+pub(super) fn write_figures(
     dir: &Path,
     proto: &Prototype,
     target: &crate::mesh::TriMesh,
@@ -742,7 +748,7 @@ fn demo(a: &DemoArgs) -> Result<()> {
 
 /// Ground truth from an ICT-style correspondence table: prototype vertex i belongs at
 /// b0·T[a] + b1·T[b] + b2·T[c] of target triangle t.
-fn truth_from_correspondence(
+pub(super) fn truth_from_correspondence(
     path: &Path,
     target: &crate::mesh::TriMesh,
     vertices: usize,

@@ -3,6 +3,7 @@
 //! 1 error (the whole error chain printed once), 2 usage.
 
 mod args;
+mod batch;
 mod bench;
 mod commands;
 

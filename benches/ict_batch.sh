@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Fits the 8 ICT identity targets twice in one run, as 8 separate `facemorph fit` runs
+# and as one `facemorph batch` over the same folder, and prints seconds per target.
+# Needs ../shared.   bash benches/ict_batch.sh [OUT_DIR] [extra fit flags...]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+S=../shared/data/ict-facekit
+OUT=${1:-target/ict-batch}; shift || true
+cargo build --release --quiet
+B=target/release/facemorph
+rm -rf "$OUT"; mkdir -p "$OUT"
+$B rig --mesh $S/prototype_5k.obj --landmarks $S/landmarks68.csv --vertex-column prototype_vertex --out "$OUT/ict.rig.json" >/dev/null
+start=$(date +%s.%N)
+for t in $S/targets/identity_0*.obj; do
+    $B fit --prototype "$OUT/ict.rig.json" --target "$t" --out "$OUT/separate/$(basename "$t" .obj)" "$@" >/dev/null 2>&1
+done
+sep=$(echo "$(date +%s.%N) - $start" | bc)
+start=$(date +%s.%N)
+$B batch --prototype "$OUT/ict.rig.json" --targets $S/targets --out "$OUT/batch" "$@" >/dev/null 2>&1
+bat=$(echo "$(date +%s.%N) - $start" | bc)
+python3 -c "print('separate fits: %.2f s per target; batch: %.2f s per target (%.1f%% less)' % ($sep/8, $bat/8, 100*(1-$bat/$sep)))"

@@ -1,0 +1,180 @@
+//! `facemorph batch`: many targets, one prototype. The prototype is prepared and the
+//! evaluator backend (GPU device and kernels) opened once for all targets. Each target's
+//! outputs are written into `NAME.partial/` and renamed to `NAME/` when complete, so a
+//! killed run leaves only whole folders (and a `.partial` that the next run redoes);
+//! targets whose folder exists are skipped.
+
+use std::io::Write;
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use serde_json::json;
+
+use super::args::{BatchArgs, FrameArgs};
+use super::commands::{
+    convention, fit_params, load_prototype, open_backend, report, truth_from_correspondence,
+    write_expressions, write_figures,
+};
+use crate::batch::{Entry, parse_shard, read_targets, shard};
+use crate::eval::Backend;
+use crate::fit::{FitParams, PreparedPrototype, PreparedTarget, fit_prepared, write_outputs};
+use crate::mesh::{LoadOptions, load_obj};
+use crate::rig::Prototype;
+
+pub fn batch(a: &BatchArgs) -> Result<()> {
+    let entries = read_targets(&a.targets)?;
+    let (i, n) = match &a.shard {
+        Some(s) => parse_shard(s)?,
+        None => (0, 1),
+    };
+    let mine = shard(entries.len(), i, n);
+    let (proto, proto_name) = load_prototype(a.prototype.as_deref())?;
+    let base_params = fit_params(&a.search, convention(&a.frame)?);
+    let prepared = PreparedPrototype::new(&proto, base_params.rbf)?;
+    let backend = open_backend(&a.search)?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let summary_path = a.out.join(match &a.shard {
+        Some(_) => format!("summary-{i}-of-{n}.jsonl"),
+        None => "summary.jsonl".into(),
+    });
+    let mut summary = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&summary_path)
+        .with_context(|| format!("opening {}", summary_path.display()))?;
+    let start = Instant::now();
+    let (mut done, mut skipped, mut failed) = (0, 0, 0);
+    for (k, &idx) in mine.iter().enumerate() {
+        let e = &entries[idx];
+        let name = e.name.clone().expect("read_targets names every entry");
+        let dir = a.out.join(&name);
+        if dir.exists() {
+            skipped += 1;
+            eprintln!("[{}/{}] {name}: done before, skipped", k + 1, mine.len());
+            continue;
+        }
+        let t = Instant::now();
+        let line = match fit_one(
+            a,
+            e,
+            &name,
+            &proto,
+            &proto_name,
+            &prepared,
+            &backend,
+            &base_params,
+        ) {
+            Ok(mut fields) => {
+                done += 1;
+                fields["seconds"] = json!(t.elapsed().as_secs_f64());
+                eprintln!(
+                    "[{}/{}] {name}: fitted in {:.1} s",
+                    k + 1,
+                    mine.len(),
+                    t.elapsed().as_secs_f64()
+                );
+                fields
+            }
+            Err(err) => {
+                failed += 1;
+                eprintln!("[{}/{}] {name}: failed: {err:#}", k + 1, mine.len());
+                json!({"name": name, "target": e.target, "status": "error", "error": format!("{err:#}")})
+            }
+        };
+        writeln!(summary, "{line}")
+            .with_context(|| format!("writing {}", summary_path.display()))?;
+    }
+    println!(
+        "batch: {} of {} targets in this share: {done} fitted, {skipped} skipped (done before), {failed} failed, in {:.1} s; summary in {}",
+        mine.len(),
+        entries.len(),
+        start.elapsed().as_secs_f64(),
+        summary_path.display()
+    );
+    Ok(())
+}
+
+/// Fits one entry into `out/NAME.partial` and renames it to `out/NAME`.
+#[allow(clippy::too_many_arguments)]
+fn fit_one(
+    a: &BatchArgs,
+    e: &Entry,
+    name: &str,
+    proto: &Prototype,
+    proto_name: &str,
+    prepared: &PreparedPrototype,
+    backend: &Backend,
+    base: &FitParams,
+) -> Result<serde_json::Value> {
+    let frame = FrameArgs {
+        up: e.up.clone().unwrap_or_else(|| a.frame.up.clone()),
+        front: e.front.clone().unwrap_or_else(|| a.frame.front.clone()),
+    };
+    let mut params = FitParams {
+        target_convention: convention(&frame)?,
+        ..*base
+    };
+    if let Some(seed) = e.seed {
+        params.ga.seed = seed;
+    }
+    let (target, _) = load_obj(&e.target, &LoadOptions::default())
+        .with_context(|| format!("reading target mesh {}", e.target.display()))?;
+    let tgt = PreparedTarget::new(&target, &params, &prepared.framed, &prepared.points)
+        .with_context(|| format!("preparing {}", e.target.display()))?;
+    let result = fit_prepared(prepared, &tgt, &params, backend, &mut |_| {})
+        .with_context(|| format!("fitting {}", e.target.display()))?;
+    let partial = a.out.join(format!("{name}.partial"));
+    if partial.exists() {
+        std::fs::remove_dir_all(&partial)
+            .with_context(|| format!("removing {}", partial.display()))?;
+    }
+    let rep = report(
+        &result,
+        &params,
+        proto_name,
+        &e.target.display().to_string(),
+    );
+    write_outputs(&partial, &result, &rep)?;
+    if a.search.expressions {
+        write_expressions(&partial, &result)?;
+    }
+    if a.search.render {
+        write_figures(&partial, proto, &target, &result, &params)?;
+    }
+    let score = match &e.correspondence {
+        Some(c) => {
+            let truth = truth_from_correspondence(c, &target, proto.mesh.vertex_count())?;
+            let face = proto
+                .rig
+                .region_mask("face")
+                .unwrap_or_else(|| vec![true; proto.mesh.vertex_count()]);
+            let s = crate::score::score(
+                &result.morphed.positions,
+                &truth,
+                &face,
+                proto.rig.landmarks68.as_deref(),
+                &target,
+            );
+            Some(serde_json::to_value(s)?)
+        }
+        None => None,
+    };
+    let dir = a.out.join(name);
+    rename_into_place(&partial, &dir)?;
+    Ok(json!({
+        "name": name,
+        "target": e.target,
+        "status": "ok",
+        "initial_e": result.error_e.0,
+        "final_e": result.error_e.1,
+        "generations": rep.generations,
+        "evaluator": result.evaluator,
+        "score": score,
+    }))
+}
+
+fn rename_into_place(from: &Path, to: &Path) -> Result<()> {
+    std::fs::rename(from, to)
+        .with_context(|| format!("renaming {} to {}", from.display(), to.display()))
+}
