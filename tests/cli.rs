@@ -512,3 +512,77 @@ fn batch_fits_a_manifest_resumes_and_shards() {
     names.sort();
     assert_eq!(names, ["a", "b", "missing"]);
 }
+
+#[test]
+fn sweep_rows_match_the_settings_and_repeat_from_their_seeds() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |out: &str| {
+        let (code, _, err) = facemorph(
+            &[
+                "sweep",
+                "--populations",
+                "8,12",
+                "--seeds",
+                "3,4",
+                "--projections",
+                "replace,evaluate",
+                "--evaluations",
+                "48",
+                "--backend",
+                "cpu",
+                "--planes",
+                "12",
+                "--heights",
+                "12",
+                "--out",
+                out,
+            ],
+            dir.path(),
+        );
+        assert_eq!(code, 0, "{err}");
+        std::fs::read_to_string(dir.path().join(out).join("runs.csv")).unwrap()
+    };
+    let a = run("s1");
+    let rows: Vec<Vec<String>> = a
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(String::from).collect())
+        .collect();
+    let mut settings: Vec<(String, String, String)> = rows
+        .iter()
+        .map(|r| (r[0].clone(), r[1].clone(), r[2].clone()))
+        .collect();
+    settings.sort();
+    let mut want = Vec::new();
+    for p in ["12", "8"] {
+        for m in ["evaluate", "replace"] {
+            for s in ["3", "4"] {
+                want.push((p.to_string(), m.to_string(), s.to_string()));
+            }
+        }
+    }
+    assert_eq!(settings, want);
+    // The evaluation budget: ceil(48 / P) generations after the first population.
+    for r in &rows {
+        let p: usize = r[0].parse().unwrap();
+        assert_eq!(
+            r[4].parse::<usize>().unwrap(),
+            p + 48usize.div_ceil(p) * p,
+            "{r:?}"
+        );
+    }
+    for f in ["convergence.png", "final_e.png"] {
+        assert!(dir.path().join("s1").join(f).exists(), "{f}");
+    }
+    // Same seeds, same results (everything but the seconds column).
+    let strip = |t: &str| -> Vec<String> {
+        t.lines()
+            .map(|l| {
+                let mut c: Vec<&str> = l.split(',').collect();
+                c.remove(5);
+                c.join(",")
+            })
+            .collect()
+    };
+    assert_eq!(strip(&a), strip(&run("s2")));
+}

@@ -94,18 +94,32 @@ fn gpu_with(
     )
 }
 
-/// Largest relative difference, asserted below `tol` on every candidate.
+/// Largest relative difference, asserted below `tol` on every candidate but at most
+/// one per call, which may differ by exactly one penalty: a ray passing within f32
+/// rounding of an open boundary edge (the lip slit, the neck) can find the surface in
+/// one precision and miss it in the other. Seen about once in ten runs of this file.
 fn assert_agree(gpu: &[f64], cpu: &[f64], tol: f64, what: &str) -> f64 {
     assert_eq!(gpu.len(), cpu.len(), "{what}");
+    let penalty = case().target.setup.penalty;
     let mut worst: f64 = 0.0;
+    let mut flips = 0;
     for (i, (g, c)) in gpu.iter().zip(cpu).enumerate() {
         let rel = (g - c).abs() / c.abs().max(1e-12);
+        if rel > tol && ((g - c).abs() - penalty).abs() / c.abs().max(1e-12) <= tol {
+            flips += 1;
+            eprintln!("{what}: candidate {i}: one sample flipped (GPU {g}, CPU {c})");
+            continue;
+        }
         assert!(
             rel <= tol,
             "{what}: candidate {i}: GPU {g} CPU {c} (relative {rel:.2e})"
         );
         worst = worst.max(rel);
     }
+    assert!(
+        flips <= 1,
+        "{what}: {flips} candidates with a flipped sample"
+    );
     worst
 }
 

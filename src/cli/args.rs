@@ -82,6 +82,10 @@ pub enum Command {
     /// target recorded and the rest fitted, `--shard I/N` for N machines or an array
     /// job, and a summary as JSON lines.
     Batch(BatchArgs),
+    /// Study the GA on one target: every combination of population sizes, seeds and
+    /// projection modes at an equal budget (generations, evaluations or wall time);
+    /// writes runs.csv and plots (convergence per run, final E against population).
+    Sweep(SweepArgs),
     /// Measure evaluation speed: candidates per second for several population sizes
     /// on the CPU and GPU evaluators in one run, each GPU evaluation split into its
     /// stages, against each kernel's floor at the device's measured FMA rate; and the
@@ -108,6 +112,47 @@ pub struct BatchArgs {
     #[arg(long)]
     pub shard: Option<String>,
     /// Axes of targets whose manifest entry does not say.
+    #[command(flatten)]
+    pub frame: FrameArgs,
+    #[command(flatten)]
+    pub search: SearchArgs,
+}
+
+#[derive(Debug, Args)]
+pub struct SweepArgs {
+    /// Prototype rig; the built-in head when omitted.
+    #[arg(long)]
+    pub prototype: Option<PathBuf>,
+    /// The target head (OBJ); the demo's synthetic target when omitted.
+    #[arg(long)]
+    pub target: Option<PathBuf>,
+    /// Ground truth for --target as an ICT-style correspondence CSV: runs.csv then has
+    /// each run's face correspondence error.
+    #[arg(long)]
+    pub correspondence: Option<PathBuf>,
+    /// Population sizes, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "16,64,256")]
+    pub populations: Vec<usize>,
+    /// Seeds, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
+    pub seeds: Vec<u64>,
+    /// Projection modes, comma-separated.
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_value = "replace,evaluate"
+    )]
+    pub projections: Vec<crate::ga::Projection>,
+    /// Equal budget of evaluations: each run gets evaluations / population generations.
+    #[arg(long, conflicts_with = "sweep_time")]
+    pub evaluations: Option<usize>,
+    /// Equal budget of wall time per run, seconds.
+    #[arg(long = "seconds", id = "sweep_time")]
+    pub seconds: Option<f64>,
+    /// Output folder: runs.csv, convergence.png, final_e.png.
+    #[arg(long)]
+    pub out: PathBuf,
     #[command(flatten)]
     pub frame: FrameArgs,
     #[command(flatten)]

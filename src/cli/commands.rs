@@ -33,6 +33,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Animate(a) => animate(&a),
         Command::Render(a) => render(&a),
         Command::Batch(a) => super::batch::batch(&a),
+        Command::Sweep(a) => super::sweep::sweep(&a),
     }
 }
 

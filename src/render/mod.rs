@@ -5,7 +5,7 @@
 
 mod plot;
 
-pub use plot::convergence_plot;
+pub use plot::{Curve, convergence_plot, lines_plot};
 
 use std::sync::Arc;
 

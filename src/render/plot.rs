@@ -122,3 +122,91 @@ pub fn convergence_plot(
     let rgb = RgbImage::from_raw(width, height, buf).ok_or("plot buffer of the wrong size")?;
     Ok(image::DynamicImage::ImageRgb8(rgb).to_rgba8())
 }
+
+/// One curve of [`lines_plot`]: its legend, colour and points.
+pub struct Curve {
+    pub label: String,
+    pub color: (u8, u8, u8),
+    pub points: Vec<(f64, f64)>,
+}
+
+/// Curves on log–log axes (x and y must be positive): the sweep's convergence curves and
+/// final-error plot.
+///
+/// # Errors
+/// A message when plotters fails.
+pub fn lines_plot(
+    curves: &[Curve],
+    title: &str,
+    x_desc: &str,
+    y_desc: &str,
+    width: u32,
+    height: u32,
+) -> Result<RgbaImage, String> {
+    let mut buf = vec![255u8; (width * height * 3) as usize];
+    let labels = font();
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (width, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let pts = curves
+            .iter()
+            .flat_map(|c| c.points.iter())
+            .filter(|(x, y)| *x > 0.0 && *y > 0.0 && x.is_finite() && y.is_finite());
+        let (x0, x1, y0, y1) = pts.fold(
+            (f64::MAX, f64::MIN, f64::MAX, f64::MIN),
+            |(a, b, c, d), (x, y)| (a.min(*x), b.max(*x), c.min(*y), d.max(*y)),
+        );
+        let (x0, x1) = if x0 < x1 { (x0, x1) } else { (1.0, 10.0) };
+        let (y0, y1) = if y0 < y1 {
+            (y0 * 0.9, y1 * 1.1)
+        } else {
+            (0.5, 2.0)
+        };
+        let mut builder = ChartBuilder::on(&root);
+        builder.margin(12);
+        if labels {
+            builder
+                .caption(title, ("sans-serif", 18))
+                .x_label_area_size(36)
+                .y_label_area_size(56);
+        }
+        let mut chart = builder
+            .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
+            .map_err(|e| e.to_string())?;
+        let mut mesh = chart.configure_mesh();
+        if labels {
+            mesh.x_desc(x_desc).y_desc(y_desc);
+        } else {
+            mesh.disable_x_axis().disable_y_axis();
+        }
+        mesh.draw().map_err(|e| e.to_string())?;
+        for c in curves {
+            let color = RGBColor(c.color.0, c.color.1, c.color.2);
+            let points: Vec<(f64, f64)> = c
+                .points
+                .iter()
+                .copied()
+                .filter(|(x, y)| *x > 0.0 && *y > 0.0)
+                .collect();
+            let series = chart
+                .draw_series(LineSeries::new(points, color.stroke_width(2)))
+                .map_err(|e| e.to_string())?;
+            if labels && !c.label.is_empty() {
+                series
+                    .label(c.label.clone())
+                    .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], color));
+            }
+        }
+        if labels {
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()
+                .map_err(|e| e.to_string())?;
+        }
+        root.present().map_err(|e| e.to_string())?;
+    }
+    let rgb = RgbImage::from_raw(width, height, buf).ok_or("plot buffer of the wrong size")?;
+    Ok(image::DynamicImage::ImageRgb8(rgb).to_rgba8())
+}
