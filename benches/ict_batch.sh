@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Fits the 8 ICT identity targets twice in one run, as 8 separate `facemorph fit` runs
-# and as one `facemorph batch` over the same folder, and prints seconds per target.
+# and as one `facemorph batch` over the same folder, and prints seconds per target; then
+# a scored batch's summary table.
 # Needs ../shared.   bash benches/ict_batch.sh [OUT_DIR] [extra fit flags...]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -19,3 +20,22 @@ start=$(date +%s.%N)
 $B batch --prototype "$OUT/ict.rig.json" --targets $S/targets --out "$OUT/batch" "$@" >/dev/null 2>&1
 bat=$(echo "$(date +%s.%N) - $start" | bc)
 python3 -c "print('separate fits: %.2f s per target; batch: %.2f s per target (%.1f%% less)' % ($sep/8, $bat/8, 100*(1-$bat/$sep)))"
+# Then the summary table: a batch over a manifest that gives each target its ground
+# truth, so the summary has the scores (scoring is not part of the timing above).
+{
+    echo "target,correspondence"
+    for t in $S/targets/identity_0*.obj; do echo "$(realpath "$t"),$(realpath $S/prototype_5k_correspondence.csv)"; done
+} > "$OUT/manifest.csv"
+$B batch --prototype "$OUT/ict.rig.json" --targets "$OUT/manifest.csv" --out "$OUT/scored" "$@" >/dev/null 2>&1
+echo
+echo "| target | status | final E | face mean (mm) | face p95 (mm) | all mean (mm) | landmarks (mm) | s |"
+echo "|---|---|---|---|---|---|---|---|"
+python3 - "$OUT/scored/summary.jsonl" <<'PY'
+import json, sys
+for line in open(sys.argv[1]):
+    r = json.loads(line)
+    s = r.get("score") or {}
+    mm = lambda k: "%.2f" % (10 * s[k]) if k in s and s[k] is not None else "-"
+    print("| %s | %s | %.2f | %s | %s | %s | %s | %.1f |" % (r["name"], r["status"], r.get("final_e", float("nan")),
+          mm("face_mean"), mm("face_p95"), mm("all_mean"), mm("landmark_mean"), r.get("seconds", 0)))
+PY
