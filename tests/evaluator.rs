@@ -5,8 +5,9 @@
 
 use std::sync::{Arc, OnceLock};
 
+use facemorph::bench::BenchCase;
 use facemorph::eval::{CpuEvaluator, Evaluator};
-use facemorph::fit::{FitParams, PreparedPrototype, PreparedTarget, SearchSpace};
+use facemorph::fit::FitParams;
 use facemorph::gpu::{
     GpuContext, GpuError, GpuEvaluator, GpuEvaluatorOptions, GpuVariant, PopulationKernels,
 };
@@ -18,51 +19,17 @@ use rand::{Rng, SeedableRng};
 
 use crate::support::gpu_or_skip;
 
-/// The built-in prototype set up on a synthetic target, as `fit` sets it up.
-pub struct Case {
-    pub proto: PreparedPrototype,
-    pub target: PreparedTarget,
-    pub space: SearchSpace,
-}
-
-pub fn case() -> &'static Case {
-    static CASE: OnceLock<Case> = OnceLock::new();
-    CASE.get_or_init(|| {
-        let p = builtin_prototype();
-        let t = synthetic_target(&p.mesh, &Warp::default(), &Similarity::IDENTITY);
-        let params = FitParams::default();
-        let proto = PreparedPrototype::new(&p, params.rbf).unwrap();
-        let target = PreparedTarget::new(&t.mesh, &params, &proto.framed, &proto.points).unwrap();
-        let space = SearchSpace::new(&proto, &target, &params).unwrap();
-        Case {
-            proto,
-            target,
-            space,
-        }
-    })
+/// The built-in prototype set up on the demo's synthetic target, as `fit` sets it up
+/// (the case `facemorph bench` measures).
+pub fn case() -> &'static BenchCase {
+    static CASE: OnceLock<BenchCase> = OnceLock::new();
+    CASE.get_or_init(|| BenchCase::builtin().unwrap())
 }
 
 /// `n` candidates as the GA makes them: each free point somewhere in its cube around
 /// the initial guess, projected onto the target.
 pub fn population(rng: &mut impl Rng, n: usize) -> Vec<Vec<DVec3>> {
-    let c = case();
-    let side = 0.05 * c.target.points.breadth;
-    (0..n)
-        .map(|_| {
-            c.space
-                .free_initial
-                .iter()
-                .map(|p| {
-                    let d = DVec3::new(
-                        rng.random_range(-0.5..0.5),
-                        rng.random_range(-0.5..0.5),
-                        rng.random_range(-0.5..0.5),
-                    );
-                    c.target.range.project(*p + side * d)
-                })
-                .collect()
-        })
-        .collect()
+    case().population(n, rng)
 }
 
 fn cpu() -> CpuEvaluator {
