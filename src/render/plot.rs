@@ -40,6 +40,25 @@ fn font() -> bool {
     })
 }
 
+/// Draws with `f` on a white `width` × `height` bitmap (told whether a font for labels
+/// was found) and returns the picture.
+fn draw(
+    width: u32,
+    height: u32,
+    f: impl FnOnce(&DrawingArea<BitMapBackend, plotters::coord::Shift>, bool) -> Result<(), String>,
+) -> Result<RgbaImage, String> {
+    let mut buf = vec![255u8; (width * height * 3) as usize];
+    let labels = font();
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (width, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        f(&root, labels)?;
+        root.present().map_err(|e| e.to_string())?;
+    }
+    let rgb = RgbImage::from_raw(width, height, buf).ok_or("plot buffer of the wrong size")?;
+    Ok(image::DynamicImage::ImageRgb8(rgb).to_rgba8())
+}
+
 /// Best and mean E against generation, `width` × `height` pixels; a log scale on E.
 ///
 /// # Errors
@@ -50,11 +69,7 @@ pub fn convergence_plot(
     width: u32,
     height: u32,
 ) -> Result<RgbaImage, String> {
-    let mut buf = vec![255u8; (width * height * 3) as usize];
-    let labels = font();
-    {
-        let root = BitMapBackend::with_buffer(&mut buf, (width, height)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| e.to_string())?;
+    draw(width, height, |root, labels| {
         let finite: Vec<&GenerationStats> = history
             .iter()
             .filter(|g| g.best.is_finite() && g.mean.is_finite() && g.best > 0.0)
@@ -68,7 +83,7 @@ pub fn convergence_plot(
         } else {
             (0.5, 2.0)
         };
-        let mut builder = ChartBuilder::on(&root);
+        let mut builder = ChartBuilder::on(root);
         builder.margin(12);
         if labels {
             builder
@@ -117,10 +132,8 @@ pub fn convergence_plot(
                 .draw()
                 .map_err(|e| e.to_string())?;
         }
-        root.present().map_err(|e| e.to_string())?;
-    }
-    let rgb = RgbImage::from_raw(width, height, buf).ok_or("plot buffer of the wrong size")?;
-    Ok(image::DynamicImage::ImageRgb8(rgb).to_rgba8())
+        Ok(())
+    })
 }
 
 /// One curve of [`lines_plot`]: its legend, colour and points.
@@ -143,11 +156,7 @@ pub fn lines_plot(
     width: u32,
     height: u32,
 ) -> Result<RgbaImage, String> {
-    let mut buf = vec![255u8; (width * height * 3) as usize];
-    let labels = font();
-    {
-        let root = BitMapBackend::with_buffer(&mut buf, (width, height)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| e.to_string())?;
+    draw(width, height, |root, labels| {
         let pts = curves
             .iter()
             .flat_map(|c| c.points.iter())
@@ -162,7 +171,7 @@ pub fn lines_plot(
         } else {
             (0.5, 2.0)
         };
-        let mut builder = ChartBuilder::on(&root);
+        let mut builder = ChartBuilder::on(root);
         builder.margin(12);
         if labels {
             builder
@@ -205,8 +214,6 @@ pub fn lines_plot(
                 .draw()
                 .map_err(|e| e.to_string())?;
         }
-        root.present().map_err(|e| e.to_string())?;
-    }
-    let rgb = RgbImage::from_raw(width, height, buf).ok_or("plot buffer of the wrong size")?;
-    Ok(image::DynamicImage::ImageRgb8(rgb).to_rgba8())
+        Ok(())
+    })
 }
