@@ -7,7 +7,6 @@ use std::sync::{Arc, OnceLock};
 
 use facemorph::bench::BenchCase;
 use facemorph::eval::{CpuEvaluator, Evaluator};
-use facemorph::fit::FitParams;
 use facemorph::gpu::{
     GpuContext, GpuError, GpuEvaluator, GpuEvaluatorOptions, GpuVariant, PopulationKernels,
 };
@@ -224,27 +223,11 @@ fn profiling_splits_the_time_into_stages() {
 fn gpu_and_cpu_fits_with_one_seed_end_at_the_same_solution() {
     use facemorph::eval::Backend;
     use facemorph::fit::fit;
-    use facemorph::ga::GaParams;
-    use facemorph::sampling::SamplingParams;
     let Some(ctx) = gpu_or_skip() else { return };
     let ctx = Arc::new(ctx);
     let p = builtin_prototype();
     let t = synthetic_target(&p.mesh, &Warp::default(), &Similarity::IDENTITY);
-    let d = FitParams::default();
-    let params = FitParams {
-        sampling: SamplingParams {
-            planes: 24,
-            heights: 36,
-            ..d.sampling
-        },
-        ga: GaParams {
-            population: 48,
-            generations: 40,
-            seed: 11,
-            ..d.ga
-        },
-        ..d
-    };
+    let params = crate::support::quick(11);
     let gpu = Backend::Gpu {
         kernels: Arc::new(PopulationKernels::new(&ctx).unwrap()),
         ctx,

@@ -6,33 +6,15 @@ use std::sync::OnceLock;
 
 use facemorph::eval::Backend;
 use facemorph::fit::{FitParams, FitResult, fit, write_outputs};
-use facemorph::ga::{GaParams, Projection};
+use facemorph::ga::Projection;
 use facemorph::mesh::{Axis, AxisConvention, Similarity};
 use facemorph::rig::Prototype;
 use facemorph::rig::prototype::builtin_prototype;
-use facemorph::sampling::SamplingParams;
 use facemorph::score::score;
 use facemorph::synthetic::{SyntheticTarget, Warp, synthetic_target};
 use glam::DVec3;
 
-/// A small budget so the suite stays quick; the defaults are measured in README.
-fn quick(seed: u64) -> FitParams {
-    let d = FitParams::default();
-    FitParams {
-        sampling: SamplingParams {
-            planes: 24,
-            heights: 36,
-            ..d.sampling
-        },
-        ga: GaParams {
-            population: 48,
-            generations: 40,
-            seed,
-            ..d.ga
-        },
-        ..d
-    }
-}
+use crate::support::quick;
 
 fn case() -> &'static (Prototype, SyntheticTarget) {
     static CASE: OnceLock<(Prototype, SyntheticTarget)> = OnceLock::new();

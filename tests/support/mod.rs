@@ -52,3 +52,25 @@ pub fn temp_file(name: &str, text: &str) -> (tempfile::TempDir, PathBuf) {
     std::fs::write(&path, text).expect("write temp file");
     (dir, path)
 }
+
+/// A small fit budget so the suite stays quick; the defaults are measured in README.
+pub fn quick(seed: u64) -> facemorph::fit::FitParams {
+    use facemorph::fit::FitParams;
+    use facemorph::ga::GaParams;
+    use facemorph::sampling::SamplingParams;
+    let d = FitParams::default();
+    FitParams {
+        sampling: SamplingParams {
+            planes: 24,
+            heights: 36,
+            ..d.sampling
+        },
+        ga: GaParams {
+            population: 48,
+            generations: 40,
+            seed,
+            ..d.ga
+        },
+        ..d
+    }
+}
