@@ -1,22 +1,160 @@
 //! `facemorph sweep`: the GA studied on one target. Every (population, projection,
-//! seed) runs at the same budget; all runs share the prepared prototype and target and
-//! the evaluator backend (GPU device and kernels). Each run is a pure function of its
-//! settings and seed, so a sweep is reproducible.
+//! varied GA options, seed) runs at the same budget; all runs share the prepared
+//! prototype and target and the evaluator backend (GPU device and kernels). Each run is
+//! a pure function of its settings and seed, so a sweep is reproducible.
 
 use std::fmt::Write as _;
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
+use clap::ValueEnum;
 
 use super::args::SweepArgs;
 use super::commands::{
     convention, fit_params, load_prototype, open_backend, truth_from_correspondence,
 };
-use crate::fit::{PreparedPrototype, PreparedTarget, fit_prepared};
-use crate::ga::Projection;
+use crate::fit::{FitParams, PreparedPrototype, PreparedTarget, fit_prepared};
+use crate::ga::{Projection, Selection};
 use crate::mesh::{LoadOptions, Similarity, load_obj};
 use crate::render::{Curve, lines_plot};
 
+/// The GA options `--vary` takes (the ones that need no new preparation of the heads).
+pub const VARIABLE_OPTIONS: [&str; 13] = [
+    "bits",
+    "cube",
+    "selection",
+    "crossover-points",
+    "crossover-rate",
+    "mutation-min",
+    "mutation-max",
+    "mutation-step",
+    "flips",
+    "elitism",
+    "stagnation",
+    "anchor",
+    "polish",
+];
+
+/// Sets one GA option by its `--vary` name.
+///
+/// # Errors
+/// An unknown option or a value that does not parse, named.
+pub fn set_option(p: &mut FitParams, key: &str, value: &str) -> Result<()> {
+    fn num<T: std::str::FromStr>(key: &str, value: &str) -> Result<T>
+    where
+        T::Err: std::fmt::Display,
+    {
+        value
+            .trim()
+            .parse()
+            .map_err(|e| anyhow::anyhow!("--vary {key}: {value:?} is not a valid value: {e}"))
+    }
+    let g = &mut p.ga;
+    match key {
+        "bits" => g.bits = num(key, value)?,
+        "cube" => g.cube = num(key, value)?,
+        "selection" => {
+            g.selection = Selection::from_str(value.trim(), true)
+                .map_err(|e| anyhow::anyhow!("--vary selection: {e}"))?;
+        }
+        "crossover-points" => g.crossover_points = num(key, value)?,
+        "crossover-rate" => g.crossover_rate = num(key, value)?,
+        "mutation-min" => g.mutation_min = num(key, value)?,
+        "mutation-max" => g.mutation_max = num(key, value)?,
+        "mutation-step" => g.mutation_step = num(key, value)?,
+        "flips" => g.flips_per_mutation = num(key, value)?,
+        "elitism" => g.elitism = num(key, value)?,
+        "stagnation" => g.stagnation = num(key, value)?,
+        "anchor" => p.anchor = num(key, value)?,
+        "polish" => p.polish = num(key, value)?,
+        _ => bail!(
+            "--vary {key}: not an option a sweep can vary (it takes {})",
+            VARIABLE_OPTIONS.join(", ")
+        ),
+    }
+    Ok(())
+}
+
+/// `--vary` arguments as (option, values), checked against `base`.
+fn parse_vary(vary: &[String], base: &FitParams) -> Result<Vec<(String, Vec<String>)>> {
+    let mut out: Vec<(String, Vec<String>)> = Vec::new();
+    for v in vary {
+        let Some((key, values)) = v.split_once('=') else {
+            bail!("--vary {v:?}: expected OPTION=V1,V2,... (e.g. bits=6,8,10)");
+        };
+        let key = key.trim().to_string();
+        let values: Vec<String> = values
+            .split(',')
+            .map(|x| x.trim().to_string())
+            .filter(|x| !x.is_empty())
+            .collect();
+        if values.is_empty() {
+            bail!("--vary {key}: no values");
+        }
+        if out.iter().any(|(k, _)| *k == key) {
+            bail!("--vary {key} is given twice");
+        }
+        for value in &values {
+            let mut p = *base;
+            set_option(&mut p, &key, value)?;
+            p.check()
+                .map_err(|e| anyhow::anyhow!("--vary {key}={value}: {e}"))?;
+        }
+        out.push((key, values));
+    }
+    Ok(out)
+}
+
+/// Every combination of the varied values, in order (the last option fastest).
+fn combinations(vary: &[(String, Vec<String>)]) -> Vec<Vec<(String, String)>> {
+    vary.iter().fold(vec![Vec::new()], |acc, (key, values)| {
+        acc.iter()
+            .flat_map(|c| {
+                values.iter().map(move |v| {
+                    let mut c = c.clone();
+                    c.push((key.clone(), v.clone()));
+                    c
+                })
+            })
+            .collect()
+    })
+}
+
+/// What a run was, apart from its seed: the rows and curves that average over seeds.
+#[derive(Debug, Clone, PartialEq)]
+struct Setting {
+    population: usize,
+    projection: Projection,
+    varied: Vec<(String, String)>,
+}
+
+impl Setting {
+    /// The series a plot draws it in: the projection and the varied options.
+    fn series(&self) -> String {
+        let mut s = format!("{:?}", self.projection).to_lowercase();
+        for (k, v) in &self.varied {
+            write!(s, " {k}={v}").expect("writing to a String");
+        }
+        s
+    }
+}
+
+/// Distinct colours for the plots' series, in order.
+const PALETTE: [(u8, u8, u8); 8] = [
+    (200, 40, 40),
+    (40, 60, 200),
+    (30, 150, 60),
+    (200, 120, 20),
+    (140, 50, 170),
+    (20, 150, 160),
+    (120, 90, 40),
+    (90, 90, 90),
+];
+
 pub fn sweep(a: &SweepArgs) -> Result<()> {
+    let mut base = fit_params(&a.search, convention(&a.frame)?)?;
+    // The GA alone, unless the polish is one of the varied options.
+    base.polish = 0;
+    let vary = parse_vary(&a.vary, &base)?;
     let (proto, _) = load_prototype(a.prototype.as_deref())?;
     let (target, target_name) = match &a.target {
         Some(t) => (
@@ -44,77 +182,108 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
         None => None,
     };
     let face = proto.rig.region_mask("face");
-    let base = fit_params(&a.search, convention(&a.frame)?);
+    let settings: Vec<Setting> = a
+        .populations
+        .iter()
+        .flat_map(|&population| {
+            a.projections.iter().flat_map({
+                let vary = &vary;
+                move |&projection| {
+                    combinations(vary).into_iter().map(move |varied| Setting {
+                        population,
+                        projection,
+                        varied,
+                    })
+                }
+            })
+        })
+        .collect();
     let prepared = PreparedPrototype::new(&proto, base.rbf)?;
     let tgt = PreparedTarget::new(&target, &base, &prepared.framed, &prepared.points)?;
     let backend = open_backend(&a.search)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let mut csv = String::from(
-        "population,projection,seed,generations,evaluations,seconds,initial_e,final_e,face_mean_mm\n",
-    );
+    let mut csv = String::from("population,projection");
+    for (k, _) in &vary {
+        write!(csv, ",{k}")?;
+    }
+    csv += ",seed,generations,evaluations,seconds,initial_e,final_e,face_mean_mm\n";
     let mut runs = Vec::new();
-    let total = a.populations.len() * a.projections.len() * a.seeds.len();
-    for &pop in &a.populations {
-        for &projection in &a.projections {
-            for &seed in &a.seeds {
-                let mut params = base;
-                params.ga.population = pop;
-                params.ga.projection = projection;
-                params.ga.seed = seed;
-                if let Some(e) = a.evaluations {
-                    params.ga.generations = e.div_ceil(pop.max(1)).max(1);
-                    params.ga.stagnation = usize::MAX;
-                }
-                if let Some(s) = a.seconds {
-                    params.ga.time_limit = Some(s);
-                    params.ga.generations = usize::MAX / 2;
-                    params.ga.stagnation = usize::MAX;
-                }
-                let t = std::time::Instant::now();
-                let r = fit_prepared(&prepared, &tgt, &params, &backend, &mut |_| {})?;
-                let secs = t.elapsed().as_secs_f64();
-                let face_mm = match (&truth, &face) {
-                    (Some(gt), Some(f)) => {
-                        let s = crate::score::score(&r.morphed.positions, gt, f, None, &target);
-                        format!("{:.4}", 10.0 * s.face_mean)
-                    }
-                    _ => String::new(),
-                };
-                let proj = format!("{projection:?}").to_lowercase();
-                writeln!(
-                    csv,
-                    "{pop},{proj},{seed},{},{},{secs:.3},{},{},{face_mm}",
-                    r.ga.history.len().saturating_sub(1),
-                    r.ga.evaluations,
-                    r.error_e.0,
-                    r.error_e.1
-                )?;
-                eprintln!(
-                    "[{}/{total}] P={pop} {proj} seed {seed}: E {:.4} after {} evaluations, {secs:.1} s",
-                    runs.len() + 1,
-                    r.error_e.1,
-                    r.ga.evaluations
-                );
-                runs.push((pop, projection, seed, r.ga.history.clone(), r.error_e.1));
+    let total = settings.len() * a.seeds.len();
+    for setting in &settings {
+        for &seed in &a.seeds {
+            let mut params = base;
+            for (k, v) in &setting.varied {
+                set_option(&mut params, k, v)?;
             }
+            let pop = setting.population;
+            params.ga.population = pop;
+            params.ga.projection = setting.projection;
+            params.ga.seed = seed;
+            if let Some(e) = a.evaluations {
+                params.ga.generations = e.div_ceil(pop.max(1)).max(1);
+                params.ga.stagnation = usize::MAX;
+            }
+            if let Some(s) = a.seconds {
+                params.ga.time_limit = Some(s);
+                params.ga.generations = usize::MAX / 2;
+                params.ga.stagnation = usize::MAX;
+            }
+            let t = std::time::Instant::now();
+            let r = fit_prepared(&prepared, &tgt, &params, &backend, &mut |_| {})?;
+            let secs = t.elapsed().as_secs_f64();
+            let face_mm = match (&truth, &face) {
+                (Some(gt), Some(f)) => {
+                    let s = crate::score::score(&r.morphed.positions, gt, f, None, &target);
+                    format!("{:.4}", 10.0 * s.face_mean)
+                }
+                _ => String::new(),
+            };
+            let proj = format!("{:?}", setting.projection).to_lowercase();
+            write!(csv, "{pop},{proj}")?;
+            for (_, v) in &setting.varied {
+                write!(csv, ",{v}")?;
+            }
+            let evaluations = r.ga.evaluations + r.polish.evaluations;
+            writeln!(
+                csv,
+                ",{seed},{},{evaluations},{secs:.3},{},{},{face_mm}",
+                r.ga.history.len().saturating_sub(1),
+                r.error_e.0,
+                r.error_e.1
+            )?;
+            eprintln!(
+                "[{}/{total}] P={pop} {} seed {seed}: E {:.4} after {evaluations} evaluations, {secs:.1} s",
+                runs.len() + 1,
+                setting.series(),
+                r.error_e.1,
+            );
+            runs.push((setting.clone(), seed, r.ga.history.clone(), r.error_e.1));
         }
     }
     std::fs::write(a.out.join("runs.csv"), csv)?;
-    let color = |p: Projection| match p {
-        Projection::Replace => (200, 40, 40),
-        Projection::Evaluate => (40, 60, 200),
-        Projection::None => (60, 60, 60),
+    // One colour per series (projection and varied options), in order of appearance.
+    let mut series: Vec<String> = Vec::new();
+    for s in &settings {
+        if !series.contains(&s.series()) {
+            series.push(s.series());
+        }
+    }
+    let color = |s: &Setting| {
+        let i = series.iter().position(|x| *x == s.series()).unwrap_or(0);
+        PALETTE[i % PALETTE.len()]
     };
     // Fig. 7 across runs: best objective against evaluations.
+    let mut labelled: Vec<String> = Vec::new();
     let curves: Vec<Curve> = runs
         .iter()
-        .map(|(pop, proj, seed, hist, _)| Curve {
-            label: if *seed == a.seeds[0] && *pop == a.populations[0] {
-                format!("{proj:?}").to_lowercase()
-            } else {
+        .map(|(setting, _, hist, _)| Curve {
+            label: if labelled.contains(&setting.series()) {
                 String::new()
+            } else {
+                labelled.push(setting.series());
+                setting.series()
             },
-            color: color(*proj),
+            color: color(setting),
             points: hist
                 .iter()
                 .map(|g| (g.evaluations as f64, g.best))
@@ -131,17 +300,17 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
     )
     .map_err(anyhow::Error::msg)?
     .save(a.out.join("convergence.png"))?;
-    // Final E against population: mean over seeds, and the lowest and highest.
+    // Final E against population per series: mean over seeds, and the lowest and highest.
     let mut finals = Vec::new();
-    for &proj in &a.projections {
+    for name in &series {
         let stats: Vec<(f64, f64, f64, f64)> = a
             .populations
             .iter()
             .map(|&p| {
                 let e: Vec<f64> = runs
                     .iter()
-                    .filter(|r| r.0 == p && r.1 == proj)
-                    .map(|r| r.4)
+                    .filter(|r| r.0.population == p && r.0.series() == *name)
+                    .map(|r| r.3)
                     .collect();
                 let mean = e.iter().sum::<f64>() / e.len() as f64;
                 let (lo, hi) = e
@@ -150,25 +319,25 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
                 (p as f64, mean, lo, hi)
             })
             .collect();
-        let name = format!("{proj:?}").to_lowercase();
-        for (which, pick, label) in [
-            (
-                0,
-                (|s: &(f64, f64, f64, f64)| s.1) as fn(&(f64, f64, f64, f64)) -> f64,
-                format!("{name}: mean over seeds"),
-            ),
-            (1, |s| s.2, String::new()),
-            (2, |s| s.3, String::new()),
+        let c = color(
+            settings
+                .iter()
+                .find(|s| s.series() == *name)
+                .expect("a setting"),
+        );
+        let light = (c.0 / 2 + 110, c.1 / 2 + 110, c.2 / 2 + 110);
+        finals.push(Curve {
+            label: format!("{name}: mean over seeds"),
+            color: c,
+            points: stats.iter().map(|s| (s.0, s.1)).collect(),
+        });
+        for pick in [
+            |s: &(f64, f64, f64, f64)| s.2,
+            |s: &(f64, f64, f64, f64)| s.3,
         ] {
-            let c = color(proj);
-            let c = if which == 0 {
-                c
-            } else {
-                (c.0 / 2 + 110, c.1 / 2 + 110, c.2 / 2 + 110)
-            };
             finals.push(Curve {
-                label,
-                color: c,
+                label: String::new(),
+                color: light,
                 points: stats.iter().map(|s| (s.0, pick(s))).collect(),
             });
         }
@@ -189,4 +358,53 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
         a.out.display()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn vary_parses_sets_and_refuses_by_name() {
+        let base = FitParams::default();
+        let v = parse_vary(
+            &[
+                "bits=6, 8".to_string(),
+                "selection=roulette,tournament".to_string(),
+            ],
+            &base,
+        )
+        .unwrap();
+        let combos = combinations(&v);
+        assert_eq!(combos.len(), 4);
+        assert_eq!(
+            combos[1],
+            vec![
+                ("bits".into(), "6".into()),
+                ("selection".into(), "tournament".into())
+            ]
+        );
+        let mut p = base;
+        set_option(&mut p, "bits", "6").unwrap();
+        set_option(&mut p, "selection", "roulette").unwrap();
+        set_option(&mut p, "anchor", "0.25").unwrap();
+        assert_eq!(
+            (p.ga.bits, p.ga.selection, p.anchor),
+            (6, Selection::Roulette, 0.25)
+        );
+        for (bad, says) in [
+            ("planes=3", "not an option a sweep can vary"),
+            ("bits=six", "\"six\" is not a valid value"),
+            ("bits", "expected OPTION=V1,V2"),
+            ("bits=", "no values"),
+        ] {
+            let e = parse_vary(&[bad.to_string()], &base)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(says), "{bad}: {e}");
+        }
+        let twice = parse_vary(&["bits=6".into(), "bits=8".into()], &base).unwrap_err();
+        assert!(twice.to_string().contains("given twice"));
+        assert_eq!(combinations(&[]), vec![Vec::<(String, String)>::new()]);
+    }
 }

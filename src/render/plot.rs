@@ -180,11 +180,18 @@ pub fn lines_plot(
                 .y_label_area_size(56);
         }
         let mut chart = builder
-            .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
+            .build_cartesian_2d(
+                (x0..x1).log_scale().with_key_points(log_ticks(x0, x1)),
+                (y0..y1).log_scale().with_key_points(log_ticks(y0, y1)),
+            )
             .map_err(|e| e.to_string())?;
+        let label = |v: &f64| format!("{}", (v * 1e6).round() / 1e6);
         let mut mesh = chart.configure_mesh();
         if labels {
-            mesh.x_desc(x_desc).y_desc(y_desc);
+            mesh.x_desc(x_desc)
+                .y_desc(y_desc)
+                .x_label_formatter(&label)
+                .y_label_formatter(&label);
         } else {
             mesh.disable_x_axis().disable_y_axis();
         }
@@ -216,4 +223,35 @@ pub fn lines_plot(
         }
         Ok(())
     })
+}
+
+/// Tick values for a log axis over [lo, hi]: 1, 2, 5 times powers of ten, or every
+/// digit where that leaves fewer than three (plotters' own log ticks are powers of ten
+/// only, none at all on a range like 18–60).
+fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let within = |mantissas: &[f64]| -> Vec<f64> {
+        let (d0, d1) = (lo.log10().floor() as i32, hi.log10().ceil() as i32);
+        (d0..=d1)
+            .flat_map(|d| mantissas.iter().map(move |m| m * 10f64.powi(d)))
+            .filter(|v| *v >= lo && *v <= hi)
+            .collect()
+    };
+    let coarse = within(&[1.0, 2.0, 5.0]);
+    if coarse.len() >= 3 {
+        coarse
+    } else {
+        within(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::log_ticks;
+
+    #[test]
+    fn log_ticks_label_narrow_and_wide_ranges() {
+        assert_eq!(log_ticks(18.0, 60.0), vec![20.0, 30.0, 40.0, 50.0, 60.0]);
+        assert_eq!(log_ticks(16.0, 256.0), vec![20.0, 50.0, 100.0, 200.0]);
+        assert_eq!(log_ticks(0.9, 1100.0).len(), 10);
+    }
 }
