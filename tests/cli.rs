@@ -586,3 +586,124 @@ fn sweep_rows_match_the_settings_and_repeat_from_their_seeds() {
     };
     assert_eq!(strip(&a), strip(&run("s2")));
 }
+
+#[test]
+fn sweep_varies_ga_options_given_as_lists_and_refuses_unknown_ones() {
+    let dir = tempfile::tempdir().unwrap();
+    let common = [
+        "sweep",
+        "--populations",
+        "8",
+        "--seeds",
+        "5",
+        "--projections",
+        "evaluate",
+        "--evaluations",
+        "16",
+        "--backend",
+        "cpu",
+        "--planes",
+        "12",
+        "--heights",
+        "12",
+    ];
+    let mut args = common.to_vec();
+    args.extend([
+        "--vary",
+        "bits=4,6",
+        "--vary",
+        "selection=roulette,tournament",
+        "--out",
+        "v",
+    ]);
+    let (code, _, err) = facemorph(&args, dir.path());
+    assert_eq!(code, 0, "{err}");
+    let csv = std::fs::read_to_string(dir.path().join("v/runs.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(
+        &header[..5],
+        ["population", "projection", "bits", "selection", "seed"]
+    );
+    let mut combos: Vec<(String, String)> = lines
+        .map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            (c[2].to_string(), c[3].to_string())
+        })
+        .collect();
+    combos.sort();
+    assert_eq!(
+        combos,
+        [
+            ("4", "roulette"),
+            ("4", "tournament"),
+            ("6", "roulette"),
+            ("6", "tournament")
+        ]
+        .map(|(a, b)| (a.to_string(), b.to_string()))
+    );
+    let mut bad = common.to_vec();
+    bad.extend(["--vary", "planes=12,24", "--out", "w"]);
+    let (code, _, err) = facemorph(&bad, dir.path());
+    assert_eq!(code, 1);
+    assert!(
+        err.contains("--vary planes: not an option a sweep can vary"),
+        "{err}"
+    );
+    assert!(!dir.path().join("w/runs.csv").exists());
+}
+
+#[test]
+fn an_option_out_of_its_range_is_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    for (flag, value, says) in [
+        ("--bits", "0", "--bits = 0: must be from 1 to 30"),
+        ("--population", "1", "--population = 1: must be at least 2"),
+        ("--cube", "NaN", "--cube = NaN: must be a positive number"),
+    ] {
+        let (code, _, err) = facemorph(
+            &["demo", "--out", "d", "--backend", "cpu", flag, value],
+            dir.path(),
+        );
+        assert_eq!(code, 1, "{flag} {value}: {err}");
+        assert!(err.contains(says), "{flag} {value}: {err}");
+    }
+}
+
+#[test]
+fn preset_paper_sets_the_papers_choices_and_the_report_records_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let (code, _, err) = facemorph(
+        &[
+            "demo",
+            "--out",
+            "d",
+            "--backend",
+            "cpu",
+            "--preset",
+            "paper",
+            "--population",
+            "8",
+            "--generations",
+            "2",
+            "--planes",
+            "12",
+            "--heights",
+            "12",
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, 0, "{err}");
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("d/report.json")).unwrap())
+            .unwrap();
+    let p = &r["params"];
+    assert_eq!(p["rbf"]["displacement"], false);
+    assert_eq!(p["rbf"]["affine"], false);
+    assert_eq!(p["anchor"], 0.0);
+    assert_eq!(p["polish"], 0);
+    assert_eq!(p["start"], "detected");
+    assert_eq!(p["ga"]["selection"], "roulette");
+    assert_eq!(r["polish_evaluations"], 0);
+    assert_eq!(r["evaluations"], 8 * 3);
+}

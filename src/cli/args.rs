@@ -82,8 +82,9 @@ pub enum Command {
     /// target recorded and the rest fitted, `--shard I/N` for N machines or an array
     /// job, and a summary as JSON lines.
     Batch(BatchArgs),
-    /// Study the GA on one target: every combination of population sizes, seeds and
-    /// projection modes at an equal budget (generations, evaluations or wall time);
+    /// Study the GA on one target: every combination of population sizes, seeds,
+    /// projection modes and any GA option given as a list (`--vary`) at an equal
+    /// budget (generations, evaluations or wall time);
     /// writes runs.csv and plots (convergence per run, final E against population).
     Sweep(SweepArgs),
     /// Measure evaluation speed: candidates per second for several population sizes
@@ -150,6 +151,13 @@ pub struct SweepArgs {
     /// Equal budget of wall time per run, seconds.
     #[arg(long = "seconds", id = "sweep_time")]
     pub seconds: Option<f64>,
+    /// Also vary a GA option over a list, e.g. `--vary bits=6,8,10 --vary
+    /// selection=roulette,tournament` (repeat for more): every combination runs.
+    /// Options: bits, cube, selection, crossover-points, crossover-rate, mutation-min,
+    /// mutation-max, mutation-step, flips, elitism, stagnation, anchor, polish. A sweep
+    /// runs the GA alone (polish 0) unless `--vary polish=...` says otherwise.
+    #[arg(long, value_name = "OPTION=V1,V2,...")]
+    pub vary: Vec<String>,
     /// Output folder: runs.csv, convergence.png, final_e.png.
     #[arg(long)]
     pub out: PathBuf,
@@ -157,6 +165,13 @@ pub struct SweepArgs {
     pub frame: FrameArgs,
     #[command(flatten)]
     pub search: SearchArgs,
+}
+
+/// A named set of search options.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Preset {
+    /// The paper's method as published.
+    Paper,
 }
 
 /// A view `render` draws.
@@ -347,6 +362,22 @@ pub struct SearchArgs {
     /// moving every point by d costs as much as a gap of ANCHOR·d on every sample.
     #[arg(long, default_value_t = FitParams::default().anchor)]
     pub anchor: f64,
+    /// Where the GA starts the points it searches: the prototype's own points on the
+    /// target it is laid over (overlay, measured best), or the paper's RBF from the
+    /// detected pairs (detected).
+    #[arg(long, value_enum, default_value_t = FitParams::default().start)]
+    pub start: crate::fit::Start,
+    /// `paper`: the paper's method as published, overriding the options it fixes:
+    /// RBF of positions (--rbf positions), no anchor (--anchor 0), no polish
+    /// (--polish 0), start from the detected pairs (--start detected), roulette
+    /// selection, no refinement.
+    #[arg(long, value_enum)]
+    pub preset: Option<Preset>,
+    /// Rounds of compass search after the GA (0 = the GA's answer as it is): every
+    /// searched point tried a step each way along each axis, the step halved when none
+    /// helps. It takes most of the seed-to-seed spread out of a fit.
+    #[arg(long, default_value_t = FitParams::default().polish)]
+    pub polish: usize,
     /// Seed of every random choice; the report records it.
     #[arg(long, default_value_t = GaParams::default().seed)]
     pub seed: u64,

@@ -30,7 +30,7 @@ pub fn batch(a: &BatchArgs) -> Result<()> {
     };
     let mine = shard(entries.len(), i, n);
     let (proto, proto_name) = load_prototype(a.prototype.as_deref())?;
-    let base_params = fit_params(&a.search, convention(&a.frame)?);
+    let base_params = fit_params(&a.search, convention(&a.frame)?)?;
     let prepared = PreparedPrototype::new(&proto, base_params.rbf)?;
     let backend = open_backend(&a.search)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;

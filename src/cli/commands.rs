@@ -278,9 +278,10 @@ pub(super) fn open_backend(s: &SearchArgs) -> Result<Backend> {
     Ok(backend)
 }
 
-pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> FitParams {
+/// The fit's parameters from the command line, checked before any work.
+pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<FitParams> {
     let d = FitParams::default();
-    FitParams {
+    let mut p = FitParams {
         target_convention: convention,
         rbf: RbfOptions {
             lambda: s.lambda,
@@ -307,8 +308,21 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> FitParam
         },
         refine: s.refine,
         anchor: s.anchor,
+        polish: s.polish,
+        start: s.start,
         ..d
+    };
+    if s.preset == Some(super::args::Preset::Paper) {
+        p.rbf.affine = false;
+        p.rbf.displacement = false;
+        p.anchor = 0.0;
+        p.polish = 0;
+        p.start = crate::fit::Start::Detected;
+        p.ga.selection = crate::ga::Selection::Roulette;
+        p.refine = crate::fit::Refine::None;
     }
+    p.check()?;
+    Ok(p)
 }
 
 /// A progress bar on a terminal (generation, best E, mean E, elapsed); nothing when
@@ -364,9 +378,12 @@ pub(super) fn report(
         initial_e: result.error_e.0,
         final_e: result.error_e.1,
         initial_objective: result.ga.initial_error,
-        final_objective: result.ga.best_error,
+        final_objective: result.polish.best_error,
+        ga_objective: result.ga.best_error,
+        polish_rounds: result.polish.rounds,
+        polish_evaluations: result.polish.evaluations,
         generations: result.ga.history.len().saturating_sub(1),
-        evaluations: result.ga.evaluations,
+        evaluations: result.ga.evaluations + result.polish.evaluations,
         searched: result
             .searched
             .iter()
@@ -624,10 +641,10 @@ pub(super) fn write_figures(
 fn fit_command(a: &FitArgs) -> Result<()> {
     let start = std::time::Instant::now();
     let conv = convention(&a.frame)?;
+    let params = fit_params(&a.search, conv)?;
     let (proto, proto_name) = load_prototype(a.prototype.as_deref())?;
     let (target, _) = load_obj(&a.target, &LoadOptions::default())
         .with_context(|| format!("reading target mesh {}", a.target.display()))?;
-    let params = fit_params(&a.search, conv);
     let backend = open_backend(&a.search)?;
     let result = fit(
         &proto,
@@ -669,6 +686,7 @@ fn fit_command(a: &FitArgs) -> Result<()> {
 fn demo(a: &DemoArgs) -> Result<()> {
     use crate::synthetic::{Warp, synthetic_target};
     let start = std::time::Instant::now();
+    let params = fit_params(&a.search, AxisConvention::default())?;
     let proto = builtin_prototype();
     let synth = synthetic_target(&proto.mesh, &Warp::default(), &Similarity::IDENTITY);
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
@@ -677,7 +695,6 @@ fn demo(a: &DemoArgs) -> Result<()> {
         &synth.mesh,
         &["facemorph demo target: the built-in head remeshed and warped"],
     )?;
-    let params = fit_params(&a.search, AxisConvention::default());
     let backend = open_backend(&a.search)?;
     let result = fit(
         &proto,

@@ -20,7 +20,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::detect::DetectError;
 use crate::eval::{Backend, CpuEvaluator, EvalError, Evaluator};
-use crate::ga::{GaParams, GaProblem, GaResult, GenerationStats, run_ga};
+use crate::ga::{
+    GaParams, GaProblem, GaResult, GenerationStats, PolishParams, PolishResult, Projection, polish,
+    run_ga,
+};
 use crate::mesh::{AxisConvention, MeshError, TriMesh};
 use crate::rbf::{RbfError, RbfNetwork, RbfOptions};
 use crate::rig::{Prototype, Rig};
@@ -35,6 +38,21 @@ pub enum Refine {
     /// Cylindrical projection of every vertex onto the target where it has surface and
     /// the move is small (Noh and Neumann).
     Cylindrical,
+}
+
+/// Where the GA starts the feature points it searches.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Start {
+    /// Whichever of the two below has the lower E.
+    #[default]
+    Auto,
+    /// The prototype's own points, projected onto the target it is laid over (the
+    /// frame's ICP overlay): better where the heads differ little (the ICT heads).
+    Overlay,
+    /// The paper's §2: an RBF trained on the detected pairs sends them to the target,
+    /// then they are projected onto it.
+    Detected,
 }
 
 /// Everything a fit can be told; `Default` is `facemorph fit` without options.
@@ -56,6 +74,13 @@ pub struct FitParams {
     /// Pull of each searched point towards its initial guess: moving every point by
     /// a distance d costs as much as a radial gap of `anchor`·d on every sample.
     pub anchor: f64,
+    /// Rounds of compass search after the GA ([`crate::ga::polish`]); 0 = the GA's
+    /// answer as it is.
+    #[serde(default)]
+    pub polish: usize,
+    /// Where the searched points start.
+    #[serde(default)]
+    pub start: Start,
 }
 
 impl Default for FitParams {
@@ -81,6 +106,113 @@ impl Default for FitParams {
             refine_max: 0.03,
             search_all: false,
             anchor: 0.5,
+            polish: 40,
+            start: Start::Auto,
+        }
+    }
+}
+
+impl FitParams {
+    /// Every option inside the range it works in.
+    ///
+    /// # Errors
+    /// [`FitError::BadParameter`] naming the first option that is not.
+    pub fn check(&self) -> Result<(), FitError> {
+        let g = &self.ga;
+        let s = &self.sampling;
+        let fine = |x: f64| x.is_finite();
+        let rules: [(bool, &str, String, &str); 14] = [
+            (
+                g.population >= 2,
+                "--population",
+                g.population.to_string(),
+                "at least 2",
+            ),
+            (
+                g.generations >= 1,
+                "--generations",
+                g.generations.to_string(),
+                "at least 1",
+            ),
+            (
+                (1..=30).contains(&g.bits),
+                "--bits",
+                g.bits.to_string(),
+                "from 1 to 30",
+            ),
+            (
+                fine(g.cube) && g.cube > 0.0,
+                "--cube",
+                g.cube.to_string(),
+                "a positive number",
+            ),
+            (
+                (0.0..=1.0).contains(&g.mutation_min)
+                    && (g.mutation_min..=1.0).contains(&g.mutation_max),
+                "mutation rates",
+                format!("[{}, {}]", g.mutation_min, g.mutation_max),
+                "0 <= min <= max <= 1",
+            ),
+            (
+                fine(g.mutation_step) && g.mutation_step >= 0.0,
+                "mutation step",
+                g.mutation_step.to_string(),
+                "0 or more",
+            ),
+            (
+                (0.0..=1.0).contains(&g.crossover_rate),
+                "crossover rate",
+                g.crossover_rate.to_string(),
+                "from 0 to 1",
+            ),
+            (
+                fine(g.flips_per_mutation) && g.flips_per_mutation > 0.0,
+                "flips per mutation",
+                g.flips_per_mutation.to_string(),
+                "a positive number",
+            ),
+            (
+                g.time_limit.is_none_or(|t| fine(t) && t >= 0.0),
+                "--time-limit",
+                format!("{:?}", g.time_limit),
+                "0 seconds or more",
+            ),
+            (
+                fine(self.anchor) && self.anchor >= 0.0,
+                "--anchor",
+                self.anchor.to_string(),
+                "0 or more",
+            ),
+            (
+                fine(self.rbf.lambda) && self.rbf.lambda >= 0.0,
+                "--lambda",
+                self.rbf.lambda.to_string(),
+                "0 or more",
+            ),
+            (
+                s.planes >= 1,
+                "--planes",
+                s.planes.to_string(),
+                "at least 1",
+            ),
+            (
+                s.heights >= 1,
+                "--heights",
+                s.heights.to_string(),
+                "at least 1",
+            ),
+            (
+                fine(s.alpha_max_deg) && s.alpha_max_deg > 0.0 && s.alpha_max_deg <= 180.0,
+                "--alpha-max",
+                s.alpha_max_deg.to_string(),
+                "in (0, 180] degrees",
+            ),
+        ];
+        match rules.into_iter().find(|r| !r.0) {
+            Some((_, name, value, want)) => Err(FitError::BadParameter(format!(
+                "{name} = {value}: must be {want}"
+            ))),
+            None => Ok(()),
         }
     }
 }
@@ -98,6 +230,8 @@ pub enum FitError {
     Rbf(#[from] RbfError),
     #[error(transparent)]
     Eval(#[from] EvalError),
+    #[error("{0}")]
+    BadParameter(String),
     #[error(
         "the prototype's rig has no feature point with a detector; the fit needs the detected points (top of head, nose tip, …)"
     )]
@@ -127,6 +261,8 @@ pub struct FitResult {
     /// the target's: the baseline "similarity from detected points only".
     pub similarity_prototype: Vec<DVec3>,
     pub ga: GaResult,
+    /// The compass search after the GA: its answer is the fit's.
+    pub polish: PolishResult,
     /// The paper's E (without the anchor) of the initial guess and of the answer.
     pub error_e: (f64, f64),
     /// How the target was framed, and the points detected on it (frame coordinates).
@@ -175,8 +311,11 @@ pub struct SearchSpace {
     /// detected pairs.
     pub fixed: Vec<(usize, DVec3)>,
     pub detected: usize,
-    /// Initial guess of every feature point (paper §2), target frame.
+    /// Initial guess of every feature point (where the GA starts), target frame.
     pub initial: Vec<DVec3>,
+    /// Every feature point as the RBF trained on the detected pairs places it (paper
+    /// §2), projected: the baseline "RBF from the detected points only".
+    pub detected_only: Vec<DVec3>,
     pub reduced: Arc<crate::rbf::ReducedMorph>,
     /// Initial guess of the free points, in `reduced.free` order.
     pub free_initial: Vec<DVec3>,
@@ -210,13 +349,35 @@ impl SearchSpace {
         let det_centers: Vec<DVec3> = fixed.iter().map(|&(k, _)| proto.centers[k]).collect();
         let det_targets: Vec<DVec3> = fixed.iter().map(|&(_, y)| y).collect();
         let initial_net = RbfNetwork::new(&det_centers, params.initial_rbf)?;
-        let mut initial = vec![DVec3::ZERO; proto.centers.len()];
-        for (k, c) in proto.centers.iter().enumerate() {
-            initial[k] = match fixed.iter().find(|f| f.0 == k) {
-                Some(&(_, y)) => y,
-                None => tgt.range.project(initial_net.map_point(*c, &det_targets)),
-            };
-        }
+        let guess = |k: usize, c: DVec3, overlay: bool| match fixed.iter().find(|f| f.0 == k) {
+            Some(&(_, y)) => y,
+            None if overlay => tgt.range.project(c),
+            None => tgt.range.project(initial_net.map_point(c, &det_targets)),
+        };
+        let detected_only: Vec<DVec3> = (proto.centers.iter().enumerate())
+            .map(|(k, c)| guess(k, *c, false))
+            .collect();
+        let overlay = || -> Vec<DVec3> {
+            (proto.centers.iter().enumerate())
+                .map(|(k, c)| guess(k, *c, true))
+                .collect()
+        };
+        let initial: Vec<DVec3> = match params.start {
+            Start::Detected => detected_only.clone(),
+            Start::Overlay => overlay(),
+            Start::Auto => {
+                // E of both starts, every non-detected point free: the lower one wins.
+                let both = [overlay(), detected_only.clone()];
+                let reduced = Arc::new(proto.operator.reduce(&fixed));
+                let free =
+                    |y: &[DVec3]| -> Vec<DVec3> { reduced.free.iter().map(|&k| y[k]).collect() };
+                let e =
+                    CpuEvaluator::new(reduced.clone(), proto.triangles.clone(), tgt.setup.clone())
+                        .evaluate(&[free(&both[0]), free(&both[1])])?;
+                let [over, det] = both;
+                if e[0] <= e[1] { over } else { det }
+            }
+        };
         // The GA searches the points E can see (in the sampled band, in front of the
         // axis); the others keep their projected initial guess, since E cannot tell
         // where they belong and a search would only let them drift.
@@ -238,6 +399,7 @@ impl SearchSpace {
             fixed,
             detected,
             initial,
+            detected_only,
             reduced,
             free_initial,
         })
@@ -255,12 +417,14 @@ pub fn fit_prepared(
     backend: &Backend,
     on_generation: &mut dyn FnMut(&GenerationStats),
 ) -> Result<FitResult, FitError> {
+    params.check()?;
     let t0 = Instant::now();
     let space = SearchSpace::new(proto, tgt, params)?;
     let SearchSpace {
         fixed,
         detected,
         initial,
+        detected_only,
         reduced,
         free_initial,
     } = space;
@@ -287,15 +451,32 @@ pub fn fit_prepared(
     };
     let ga = run_ga(&problem, &params.ga, evaluator.as_mut(), on_generation)?;
     let t_ga = t1.elapsed().as_secs_f64();
+    let t_polish = Instant::now();
+    let quantum = problem.cube_side / ((1u64 << params.ga.bits.min(62)) - 1) as f64;
+    let polished = polish(
+        &problem,
+        &PolishParams {
+            rounds: params.polish,
+            step: problem.cube_side / 16.0,
+            min_step: 0.5 * quantum,
+            cube_side: problem.cube_side,
+            project: params.ga.projection != Projection::None,
+            time_limit: params.ga.time_limit.map(|t| (t - t_ga).max(0.0)),
+        },
+        ga.best.clone(),
+        ga.best_error,
+        evaluator.as_mut(),
+    )?;
+    let t_polish = t_polish.elapsed().as_secs_f64();
     // The paper's E alone (the GA's objective adds the anchor), of the start and the end.
     let pure = CpuEvaluator::new(reduced.clone(), proto.triangles.clone(), tgt.setup.clone())
-        .evaluate(&[free_initial.clone(), ga.best.clone()])?;
+        .evaluate(&[free_initial.clone(), polished.best.clone()])?;
     let error_e = (pure[0], pure[1]);
 
     let t2 = Instant::now();
     let mut y = initial.clone();
     for (j, &k) in reduced.free.iter().enumerate() {
-        y[k] = ga.best[j];
+        y[k] = polished.best[j];
     }
     let mut morphed_frame = proto.operator.apply(&y);
     if params.refine == Refine::Cylindrical {
@@ -316,7 +497,7 @@ pub fn fit_prepared(
     let rig = outputs::transfer_rig(proto, tgt, &y, params);
     let initial_morph = proto
         .operator
-        .apply(&initial)
+        .apply(&detected_only)
         .iter()
         .map(|p| back.apply(*p))
         .collect();
@@ -345,6 +526,7 @@ pub fn fit_prepared(
         placed_prototype,
         similarity_prototype,
         ga,
+        polish: polished,
         error_e,
         target_frame: tgt.frame,
         target_points: tgt.points,
@@ -352,6 +534,7 @@ pub fn fit_prepared(
         timings: vec![
             ("setup".into(), t_setup),
             ("ga".into(), t_ga),
+            ("polish".into(), t_polish),
             ("finish".into(), t_final),
         ],
         evaluator: evaluator.describe(),

@@ -100,11 +100,16 @@ pub struct FitReport {
     /// The paper's E of the initial guess and of the answer.
     pub initial_e: f64,
     pub final_e: f64,
-    /// The GA's objective (E plus the anchor term) at the start and the end.
+    /// The GA's objective (E plus the anchor term) at the start and the end (after the
+    /// polish), and where the GA itself left it.
     pub initial_objective: f64,
     pub final_objective: f64,
+    pub ga_objective: f64,
     pub generations: usize,
+    /// Every candidate evaluated, the GA's and the polish's.
     pub evaluations: usize,
+    pub polish_rounds: usize,
+    pub polish_evaluations: usize,
     /// Names of the feature points the GA searched.
     pub searched: Vec<String>,
     pub stop: StopReason,

@@ -7,10 +7,12 @@
 
 mod chromosome;
 mod operators;
+mod polish;
 mod run;
 
 pub use chromosome::Codec;
 pub use operators::{crossover, mutate, select};
+pub use polish::{PolishParams, PolishResult, polish};
 pub use run::{
     GaParams, GaProblem, GaResult, GenerationStats, Projection, Selection, StopReason, run_ga,
 };

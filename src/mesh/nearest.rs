@@ -30,11 +30,16 @@ impl PointGrid {
 
     /// The nearest point to `q`, searching shells of cells outwards; `None` when empty.
     pub fn nearest(&self, q: DVec3) -> Option<DVec3> {
+        self.nearest_index(q).map(|i| self.points[i])
+    }
+
+    /// The index (in the order given to [`PointGrid::new`]) of the nearest point to `q`.
+    pub fn nearest_index(&self, q: DVec3) -> Option<usize> {
         if self.points.is_empty() {
             return None;
         }
         let (ci, cj, ck) = key(q, self.cell);
-        let mut best: Option<(f64, DVec3)> = None;
+        let mut best: Option<(f64, usize)> = None;
         for r in 0i64.. {
             // Every point in shell r is at least (r − 1)·cell away.
             if let Some((d, _)) = best
@@ -56,7 +61,7 @@ impl PointGrid {
                                 let p = self.points[id as usize];
                                 let d = p.distance_squared(q);
                                 if best.is_none_or(|b| d < b.0) {
-                                    best = Some((d, p));
+                                    best = Some((d, id as usize));
                                 }
                             }
                         }

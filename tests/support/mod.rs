@@ -71,6 +71,8 @@ pub fn quick(seed: u64) -> facemorph::fit::FitParams {
             seed,
             ..d.ga
         },
+        // A few rounds, so the polish runs in every fit without dominating the budget.
+        polish: 5,
         ..d
     }
 }
