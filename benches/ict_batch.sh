@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# Fits the 8 ICT identity targets twice in one run, as 8 separate `facemorph fit` runs
-# and as one `facemorph batch` over the same folder, and prints seconds per target; then
-# a scored batch's summary table.
+# Fits the 8 ICT identity targets both ways in one run, as 8 separate `facemorph fit`
+# runs and as one `facemorph batch` over the same folder, REPEATS times alternating, and
+# prints seconds per target for each pair; then a scored batch's summary table.
 # Needs ../shared.   bash benches/ict_batch.sh [OUT_DIR] [extra fit flags...]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -11,15 +11,19 @@ cargo build --release --quiet
 B=target/release/facemorph
 rm -rf "$OUT"; mkdir -p "$OUT"
 $B rig --mesh $S/prototype_5k.obj --landmarks $S/landmarks68.csv --vertex-column prototype_vertex --out "$OUT/ict.rig.json" >/dev/null
-start=$(date +%s.%N)
-for t in $S/targets/identity_0*.obj; do
-    $B fit --prototype "$OUT/ict.rig.json" --target "$t" --out "$OUT/separate/$(basename "$t" .obj)" "$@" >/dev/null 2>&1
+# REPEATS (default 2) alternating pairs, so the machine's drift hits both ways alike.
+for r in $(seq 1 "${REPEATS:-2}"); do
+    rm -rf "$OUT/separate" "$OUT/batch"
+    start=$(date +%s.%N)
+    for t in $S/targets/identity_0*.obj; do
+        $B fit --prototype "$OUT/ict.rig.json" --target "$t" --out "$OUT/separate/$(basename "$t" .obj)" "$@" >/dev/null 2>&1
+    done
+    sep=$(echo "$(date +%s.%N) - $start" | bc)
+    start=$(date +%s.%N)
+    $B batch --prototype "$OUT/ict.rig.json" --targets $S/targets --out "$OUT/batch" "$@" >/dev/null 2>&1
+    bat=$(echo "$(date +%s.%N) - $start" | bc)
+    python3 -c "print('pair $r: separate fits %.2f s per target; batch %.2f s per target (%.1f%% less)' % ($sep/8, $bat/8, 100*(1-$bat/$sep)))"
 done
-sep=$(echo "$(date +%s.%N) - $start" | bc)
-start=$(date +%s.%N)
-$B batch --prototype "$OUT/ict.rig.json" --targets $S/targets --out "$OUT/batch" "$@" >/dev/null 2>&1
-bat=$(echo "$(date +%s.%N) - $start" | bc)
-python3 -c "print('separate fits: %.2f s per target; batch: %.2f s per target (%.1f%% less)' % ($sep/8, $bat/8, 100*(1-$bat/$sep)))"
 # Then the summary table: a batch over a manifest that gives each target its ground
 # truth, so the summary has the scores (scoring is not part of the timing above).
 {
