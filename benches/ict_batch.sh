@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Fits the 8 ICT identity targets both ways in one run, as 8 separate `facemorph fit`
 # runs and as one `facemorph batch` over the same folder, REPEATS times alternating, and
-# prints seconds per target for each pair; then a scored batch's summary table.
+# prints seconds per target for each round; then a scored batch's summary table.
 # Needs ../shared.   bash benches/ict_batch.sh [OUT_DIR] [extra fit flags...]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -11,7 +11,8 @@ cargo build --release --quiet
 B=target/release/facemorph
 rm -rf "$OUT"; mkdir -p "$OUT"
 $B rig --mesh $S/prototype_5k.obj --landmarks $S/landmarks68.csv --vertex-column prototype_vertex --out "$OUT/ict.rig.json" >/dev/null
-# REPEATS (default 2) alternating pairs, so the machine's drift hits both ways alike.
+# REPEATS (default 2) rounds of separate fits, a batch, and a batch with --prefetch on,
+# alternating, so the machine's drift hits every way alike.
 for r in $(seq 1 "${REPEATS:-2}"); do
     rm -rf "$OUT/separate" "$OUT/batch"
     start=$(date +%s.%N)
@@ -20,9 +21,13 @@ for r in $(seq 1 "${REPEATS:-2}"); do
     done
     sep=$(echo "$(date +%s.%N) - $start" | bc)
     start=$(date +%s.%N)
-    $B batch --prototype "$OUT/ict.rig.json" --targets $S/targets --out "$OUT/batch" "$@" >/dev/null 2>&1
+    $B batch --prototype "$OUT/ict.rig.json" --targets $S/targets --out "$OUT/batch" --prefetch off "$@" >/dev/null 2>&1
     bat=$(echo "$(date +%s.%N) - $start" | bc)
-    python3 -c "print('pair $r: separate fits %.2f s per target; batch %.2f s per target (%.1f%% less)' % ($sep/8, $bat/8, 100*(1-$bat/$sep)))"
+    rm -rf "$OUT/batch"
+    start=$(date +%s.%N)
+    $B batch --prototype "$OUT/ict.rig.json" --targets $S/targets --out "$OUT/batch" --prefetch on "$@" >/dev/null 2>&1
+    pre=$(echo "$(date +%s.%N) - $start" | bc)
+    python3 -c "print('round $r: separate fits %.2f s per target; batch %.2f s per target (%.1f%% less); batch preparing the next target on a second thread %.2f s (%.1f%% less)' % ($sep/8, $bat/8, 100*(1-$bat/$sep), $pre/8, 100*(1-$pre/$sep)))"
 done
 # Then the summary table: a batch over a manifest that gives each target its ground
 # truth, so the summary has the scores (scoring is not part of the timing above).

@@ -511,6 +511,26 @@ fn batch_fits_a_manifest_resumes_and_shards() {
         .collect();
     names.sort();
     assert_eq!(names, ["a", "b", "missing"]);
+
+    // Preparing each next target on a second thread changes nothing but the timing.
+    let (code, out, err) = run("p", &["--prefetch", "on"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        out.contains("2 fitted, 0 skipped (done before), 1 failed"),
+        "{out}"
+    );
+    let status = |path: &str| -> Vec<String> {
+        lines(path)
+            .iter()
+            .map(|v| format!("{} {}", v["name"], v["status"]))
+            .collect()
+    };
+    assert_eq!(status("p/summary.jsonl"), status("o/summary.jsonl")[..3]);
+    for name in ["a", "b"] {
+        let read =
+            |d: &str| std::fs::read(dir.path().join(format!("{d}/{name}/morphed.obj"))).unwrap();
+        assert_eq!(read("p"), read("o"), "{name}");
+    }
 }
 
 #[test]

@@ -112,6 +112,11 @@ pub struct BatchArgs {
     /// order. With Slurm: --shard $SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT.
     #[arg(long)]
     pub shard: Option<String>,
+    /// Prepare each target (read, frame, align, detect, sample) on a second thread
+    /// while the one before it is fitted: `on` overlaps that CPU work with the GPU's;
+    /// `auto` (the default) does so when the evaluator is a GPU that is not the CPU.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub prefetch: Prefetch,
     /// Axes of targets whose manifest entry does not say.
     #[command(flatten)]
     pub frame: FrameArgs,
@@ -165,6 +170,14 @@ pub struct SweepArgs {
     pub frame: FrameArgs,
     #[command(flatten)]
     pub search: SearchArgs,
+}
+
+/// Whether `batch` prepares the next target while fitting the current one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Prefetch {
+    Auto,
+    On,
+    Off,
 }
 
 /// A named set of search options.

@@ -11,7 +11,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use serde_json::json;
 
-use super::args::{BatchArgs, FrameArgs};
+use super::args::{BatchArgs, FrameArgs, Prefetch};
 use super::commands::{
     convention, fit_params, load_prototype, open_backend, report, truth_from_correspondence,
     write_expressions, write_figures,
@@ -19,7 +19,7 @@ use super::commands::{
 use crate::batch::{Entry, parse_shard, read_targets, shard};
 use crate::eval::Backend;
 use crate::fit::{FitParams, PreparedPrototype, PreparedTarget, fit_prepared, write_outputs};
-use crate::mesh::{LoadOptions, load_obj};
+use crate::mesh::{LoadOptions, TriMesh, load_obj};
 use crate::rig::Prototype;
 
 pub fn batch(a: &BatchArgs) -> Result<()> {
@@ -45,46 +45,69 @@ pub fn batch(a: &BatchArgs) -> Result<()> {
         .with_context(|| format!("opening {}", summary_path.display()))?;
     let start = Instant::now();
     let (mut done, mut skipped, mut failed) = (0, 0, 0);
+    // The entries left to fit, in order; finished ones are skipped (resuming).
+    let mut todo = Vec::new();
     for (k, &idx) in mine.iter().enumerate() {
-        let e = &entries[idx];
-        let name = e.name.clone().expect("read_targets names every entry");
-        let dir = a.out.join(&name);
-        if dir.exists() {
+        let name = entries[idx]
+            .name
+            .clone()
+            .expect("read_targets names every entry");
+        if a.out.join(&name).exists() {
             skipped += 1;
             eprintln!("[{}/{}] {name}: done before, skipped", k + 1, mine.len());
-            continue;
+        } else {
+            todo.push((k, idx, name));
         }
-        let t = Instant::now();
-        let line = match fit_one(
-            a,
-            e,
-            &name,
-            &proto,
-            &proto_name,
-            &prepared,
-            &backend,
-            &base_params,
-        ) {
-            Ok(mut fields) => {
-                done += 1;
-                fields["seconds"] = json!(t.elapsed().as_secs_f64());
-                eprintln!(
-                    "[{}/{}] {name}: fitted in {:.1} s",
-                    k + 1,
-                    mine.len(),
-                    t.elapsed().as_secs_f64()
-                );
-                fields
-            }
-            Err(err) => {
-                failed += 1;
-                eprintln!("[{}/{}] {name}: failed: {err:#}", k + 1, mine.len());
-                json!({"name": name, "target": e.target, "status": "error", "error": format!("{err:#}")})
-            }
-        };
-        writeln!(summary, "{line}")
-            .with_context(|| format!("writing {}", summary_path.display()))?;
     }
+    let prefetch = match a.prefetch {
+        Prefetch::On => true,
+        Prefetch::Off => false,
+        Prefetch::Auto => backend.is_discrete_gpu(),
+    };
+    std::thread::scope(|scope| -> Result<()> {
+        let prepare_on_thread = |idx: usize| {
+            let e = &entries[idx];
+            let (prepared, base) = (&prepared, &base_params);
+            scope.spawn(move || prepare(a, e, prepared, base))
+        };
+        let mut ahead: Option<std::thread::ScopedJoinHandle<'_, Result<Ready>>> = None;
+        for (pos, (k, idx, name)) in todo.iter().enumerate() {
+            let e = &entries[*idx];
+            let t = Instant::now();
+            let ready = match ahead.take() {
+                Some(h) => h
+                    .join()
+                    .unwrap_or_else(|_| Err(anyhow::anyhow!("preparing the target panicked"))),
+                None => prepare(a, e, &prepared, &base_params),
+            };
+            if prefetch && let Some((_, next, _)) = todo.get(pos + 1) {
+                ahead = Some(prepare_on_thread(*next));
+            }
+            let fitted = ready
+                .and_then(|r| fit_one(a, e, name, r, &proto, &proto_name, &prepared, &backend));
+            let line = match fitted {
+                Ok(mut fields) => {
+                    done += 1;
+                    fields["seconds"] = json!(t.elapsed().as_secs_f64());
+                    eprintln!(
+                        "[{}/{}] {name}: fitted in {:.1} s",
+                        k + 1,
+                        mine.len(),
+                        t.elapsed().as_secs_f64()
+                    );
+                    fields
+                }
+                Err(err) => {
+                    failed += 1;
+                    eprintln!("[{}/{}] {name}: failed: {err:#}", k + 1, mine.len());
+                    json!({"name": name, "target": e.target, "status": "error", "error": format!("{err:#}")})
+                }
+            };
+            writeln!(summary, "{line}")
+                .with_context(|| format!("writing {}", summary_path.display()))?;
+        }
+        Ok(())
+    })?;
     println!(
         "batch: {} of {} targets in this share: {done} fitted, {skipped} skipped (done before), {failed} failed, in {:.1} s; summary in {}",
         mine.len(),
@@ -95,18 +118,21 @@ pub fn batch(a: &BatchArgs) -> Result<()> {
     Ok(())
 }
 
-/// Fits one entry into `out/NAME.partial` and renames it to `out/NAME`.
-#[allow(clippy::too_many_arguments)]
-fn fit_one(
+/// A target read and prepared, with its parameters: what a fit needs besides the
+/// prototype and the evaluator.
+struct Ready {
+    params: FitParams,
+    target: TriMesh,
+    prepared: PreparedTarget,
+}
+
+/// Reads and prepares one entry (CPU work only: it may run beside another target's fit).
+fn prepare(
     a: &BatchArgs,
     e: &Entry,
-    name: &str,
-    proto: &Prototype,
-    proto_name: &str,
     prepared: &PreparedPrototype,
-    backend: &Backend,
     base: &FitParams,
-) -> Result<serde_json::Value> {
+) -> Result<Ready> {
     let frame = FrameArgs {
         up: e.up.clone().unwrap_or_else(|| a.frame.up.clone()),
         front: e.front.clone().unwrap_or_else(|| a.frame.front.clone()),
@@ -122,6 +148,30 @@ fn fit_one(
         .with_context(|| format!("reading target mesh {}", e.target.display()))?;
     let tgt = PreparedTarget::new(&target, &params, &prepared.framed, &prepared.points)
         .with_context(|| format!("preparing {}", e.target.display()))?;
+    Ok(Ready {
+        params,
+        target,
+        prepared: tgt,
+    })
+}
+
+/// Fits one prepared entry into `out/NAME.partial` and renames it to `out/NAME`.
+#[allow(clippy::too_many_arguments)]
+fn fit_one(
+    a: &BatchArgs,
+    e: &Entry,
+    name: &str,
+    ready: Ready,
+    proto: &Prototype,
+    proto_name: &str,
+    prepared: &PreparedPrototype,
+    backend: &Backend,
+) -> Result<serde_json::Value> {
+    let Ready {
+        params,
+        target,
+        prepared: tgt,
+    } = ready;
     let result = fit_prepared(prepared, &tgt, &params, backend, &mut |_| {})
         .with_context(|| format!("fitting {}", e.target.display()))?;
     let partial = a.out.join(format!("{name}.partial"));
