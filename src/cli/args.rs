@@ -113,8 +113,9 @@ pub struct BatchArgs {
     #[arg(long)]
     pub shard: Option<String>,
     /// Prepare each target (read, frame, align, detect, sample) on a second thread
-    /// while the one before it is fitted: `on` overlaps that CPU work with the GPU's;
-    /// `auto` (the default) does so when the evaluator is a GPU that is not the CPU.
+    /// while the one before it is fitted, overlapping that CPU work with the GPU's;
+    /// `auto` (the default) does so with the GPU evaluator (lavapipe included, where it
+    /// measured 9–11% less time per target), not with the CPU evaluator.
     #[arg(long, value_enum, default_value = "auto")]
     pub prefetch: Prefetch,
     /// Axes of targets whose manifest entry does not say.

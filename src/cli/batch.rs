@@ -62,7 +62,9 @@ pub fn batch(a: &BatchArgs) -> Result<()> {
     let prefetch = match a.prefetch {
         Prefetch::On => true,
         Prefetch::Off => false,
-        Prefetch::Auto => backend.is_discrete_gpu(),
+        // Measured with lavapipe (benches/ict_batch.sh): 9–11% less time per target
+        // than without, even though that GPU is the CPU.
+        Prefetch::Auto => matches!(backend, Backend::Gpu { .. }),
     };
     std::thread::scope(|scope| -> Result<()> {
         let prepare_on_thread = |idx: usize| {

@@ -93,15 +93,6 @@ impl Backend {
     }
 
     /// One line for reports: the CPU's threads, or the adapter with its driver.
-    /// A GPU that is not the CPU itself (lavapipe is `Cpu`): CPU work then overlaps
-    /// the GPU's instead of competing with it.
-    pub fn is_discrete_gpu(&self) -> bool {
-        match self {
-            Backend::Cpu => false,
-            Backend::Gpu { ctx, .. } => ctx.info.device_type != wgpu::DeviceType::Cpu,
-        }
-    }
-
     pub fn describe(&self) -> String {
         match self {
             Backend::Cpu => format!("cpu, {} threads", rayon::current_num_threads()),
