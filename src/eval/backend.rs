@@ -17,8 +17,8 @@ use crate::sampling::SamplingSetup;
 #[serde(rename_all = "lowercase")]
 pub enum BackendChoice {
     /// The GPU when an adapter opens (lavapipe included: on this project's 2-core
-    /// machine it fits the ICT heads about 10% faster than the CPU evaluator),
-    /// otherwise the CPU.
+    /// machine it fits the ICT heads as fast as the CPU evaluator, and a batch then
+    /// prepares the next target beside it), otherwise the CPU.
     #[default]
     Auto,
     Gpu,
