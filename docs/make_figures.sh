@@ -20,7 +20,7 @@ $B fit --prototype "$W/ict.rig.json" --target $S/real-heads/demosthenes.obj \
     --out "$W/demosthenes" --render ${DEMOSTHENES_FLAGS:-} >/dev/null
 $B sweep --prototype "$W/ict.rig.json" --target $S/ict-facekit/targets/identity_00.obj \
     --correspondence $S/ict-facekit/prototype_5k_correspondence.csv \
-    --populations 16,64,256 --seeds 1,2,3 --projections replace,evaluate --evaluations 6400 \
+    --populations 16,64,256 --seeds 1,2,3 --projection replace,evaluate --evaluations 6400 \
     --out "$W/sweep" >/dev/null 2>&1
 cp "$W/sweep/convergence.png" docs/figures/sweep_identity_00_convergence.png
 cp "$W/sweep/final_e.png" docs/figures/sweep_identity_00_final_e.png

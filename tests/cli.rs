@@ -544,7 +544,7 @@ fn sweep_rows_match_the_settings_and_repeat_from_their_seeds() {
                 "8,12",
                 "--seeds",
                 "3,4",
-                "--projections",
+                "--projection",
                 "replace,evaluate",
                 "--evaluations",
                 "48",
@@ -616,7 +616,7 @@ fn sweep_varies_ga_options_given_as_lists_and_refuses_unknown_ones() {
         "8",
         "--seeds",
         "5",
-        "--projections",
+        "--projection",
         "evaluate",
         "--evaluations",
         "16",
@@ -662,6 +662,39 @@ fn sweep_varies_ga_options_given_as_lists_and_refuses_unknown_ones() {
         ]
         .map(|(a, b)| (a.to_string(), b.to_string()))
     );
+    // A budget of generations (no --evaluations): every run gets them all, none stops
+    // on stagnation.
+    let (code, _, err) = facemorph(
+        &[
+            "sweep",
+            "--populations",
+            "8",
+            "--seeds",
+            "1,2",
+            "--projection",
+            "replace",
+            "--generations",
+            "3",
+            "--stagnation",
+            "1",
+            "--backend",
+            "cpu",
+            "--planes",
+            "12",
+            "--heights",
+            "12",
+            "--out",
+            "g",
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, 0, "{err}");
+    let g = std::fs::read_to_string(dir.path().join("g/runs.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = g.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 2);
+    for r in &rows {
+        assert_eq!((r[1], r[3], r[4]), ("replace", "3", "32"), "{r:?}");
+    }
     let mut bad = common.to_vec();
     bad.extend(["--vary", "planes=12,24", "--out", "w"]);
     let (code, _, err) = facemorph(&bad, dir.path());
@@ -680,6 +713,11 @@ fn an_option_out_of_its_range_is_refused_by_name() {
         ("--bits", "0", "--bits = 0: must be from 1 to 30"),
         ("--population", "1", "--population = 1: must be at least 2"),
         ("--cube", "NaN", "--cube = NaN: must be a positive number"),
+        (
+            "--projection",
+            "replace,evaluate",
+            "--projection takes one mode here; a list of modes is for `facemorph sweep`",
+        ),
     ] {
         let (code, _, err) = facemorph(
             &["demo", "--out", "d", "--backend", "cpu", flag, value],

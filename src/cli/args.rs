@@ -143,20 +143,13 @@ pub struct SweepArgs {
     /// Seeds, comma-separated.
     #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
     pub seeds: Vec<u64>,
-    /// Projection modes, comma-separated.
-    #[arg(
-        long,
-        value_enum,
-        value_delimiter = ',',
-        default_value = "replace,evaluate"
-    )]
-    pub projections: Vec<crate::ga::Projection>,
     /// Equal budget of evaluations: each run gets evaluations / population generations.
-    #[arg(long, conflicts_with = "sweep_time")]
+    /// Without it the budget is --time-limit seconds per run if given, else
+    /// --generations; runs never stop on stagnation (unless `--vary stagnation=...`).
+    /// The projection modes are
+    /// --projection as a comma-separated list (default: replace,evaluate).
+    #[arg(long, conflicts_with = "time_limit")]
     pub evaluations: Option<usize>,
-    /// Equal budget of wall time per run, seconds.
-    #[arg(long = "seconds", id = "sweep_time")]
-    pub seconds: Option<f64>,
     /// Also vary a GA option over a list, e.g. `--vary bits=6,8,10 --vary
     /// selection=roulette,tournament` (repeat for more): every combination runs.
     /// Options: bits, cube, selection, crossover-points, crossover-rate, mutation-min,
@@ -349,9 +342,10 @@ pub struct SearchArgs {
     #[arg(long, value_enum, default_value_t = GaParams::default().selection)]
     pub selection: crate::ga::Selection,
     /// Projection onto the target: replace solutions by their projections (fast, gets
-    /// stuck), use them only to evaluate (slower, better), or none.
-    #[arg(long, value_enum, default_value_t = GaParams::default().projection)]
-    pub projection: crate::ga::Projection,
+    /// stuck), use them only to evaluate (slower, better; the default), or none.
+    /// `sweep` takes a comma-separated list and runs every mode (default: both).
+    #[arg(long, value_enum, value_delimiter = ',')]
+    pub projection: Vec<crate::ga::Projection>,
     /// Sampling planes over the front of the head.
     #[arg(long, default_value_t = SamplingParams::default().planes)]
     pub planes: usize,

@@ -302,7 +302,13 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
             bits: s.bits,
             cube: s.cube,
             selection: s.selection,
-            projection: s.projection,
+            projection: match s.projection.as_slice() {
+                [] => d.ga.projection,
+                [one] => *one,
+                _ => bail!(
+                    "--projection takes one mode here; a list of modes is for `facemorph sweep`"
+                ),
+            },
             seed: s.seed,
             ..d.ga
         },

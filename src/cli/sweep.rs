@@ -151,7 +151,17 @@ const PALETTE: [(u8, u8, u8); 8] = [
 ];
 
 pub fn sweep(a: &SweepArgs) -> Result<()> {
-    let mut base = fit_params(&a.search, convention(&a.frame)?)?;
+    // The modes come from --projection as a list; fit_params takes one.
+    let projections: Vec<Projection> = if a.search.projection.is_empty() {
+        vec![Projection::Replace, Projection::Evaluate]
+    } else {
+        a.search.projection.clone()
+    };
+    let mut one_mode = a.search.clone();
+    one_mode.projection.clear();
+    let mut base = fit_params(&one_mode, convention(&a.frame)?)?;
+    // Equal budgets: no run stops early on stagnation.
+    base.ga.stagnation = usize::MAX;
     // The GA alone, unless the polish is one of the varied options.
     base.polish = 0;
     let vary = parse_vary(&a.vary, &base)?;
@@ -186,7 +196,7 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
         .populations
         .iter()
         .flat_map(|&population| {
-            a.projections.iter().flat_map({
+            projections.iter().flat_map({
                 let vary = &vary;
                 move |&projection| {
                     combinations(vary).into_iter().map(move |varied| Setting {
@@ -221,12 +231,8 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
             params.ga.seed = seed;
             if let Some(e) = a.evaluations {
                 params.ga.generations = e.div_ceil(pop.max(1)).max(1);
-                params.ga.stagnation = usize::MAX;
-            }
-            if let Some(s) = a.seconds {
-                params.ga.time_limit = Some(s);
+            } else if params.ga.time_limit.is_some() {
                 params.ga.generations = usize::MAX / 2;
-                params.ga.stagnation = usize::MAX;
             }
             let t = std::time::Instant::now();
             let r = fit_prepared(&prepared, &tgt, &params, &backend, &mut |_| {})?;
