@@ -78,25 +78,19 @@ pub fn convergence_plot(
             (lo.min(g.best), hi.max(g.mean))
         });
         let last = finite.last().map_or(1, |g| g.generation.max(1));
-        let (lo, hi) = if lo < hi {
-            (lo * 0.9, hi * 1.1)
-        } else {
-            (0.5, 2.0)
-        };
-        let mut builder = ChartBuilder::on(root);
-        builder.margin(12);
-        if labels {
-            builder
-                .caption(title, ("sans-serif", 18))
-                .x_label_area_size(36)
-                .y_label_area_size(56);
-        }
-        let mut chart = builder
-            .build_cartesian_2d(0..last, (lo..hi).log_scale())
+        let (lo, hi) = log_range(lo, hi, (0.5, 2.0));
+        let mut chart = chart_builder(root, title, labels)
+            .build_cartesian_2d(
+                0..last,
+                (lo..hi).log_scale().with_key_points(log_ticks(lo, hi)),
+            )
             .map_err(|e| e.to_string())?;
+        let label = |v: &f64| format!("{}", (v * 1e6).round() / 1e6);
         let mut mesh = chart.configure_mesh();
         if labels {
-            mesh.x_desc("generation").y_desc("E");
+            mesh.x_desc("generation")
+                .y_desc("E")
+                .y_label_formatter(&label);
         } else {
             mesh.disable_x_axis().disable_y_axis();
         }
@@ -166,20 +160,8 @@ pub fn lines_plot(
             |(a, b, c, d), (x, y)| (a.min(*x), b.max(*x), c.min(*y), d.max(*y)),
         );
         let (x0, x1) = if x0 < x1 { (x0, x1) } else { (1.0, 10.0) };
-        let (y0, y1) = if y0 < y1 {
-            (y0 * 0.9, y1 * 1.1)
-        } else {
-            (0.5, 2.0)
-        };
-        let mut builder = ChartBuilder::on(root);
-        builder.margin(12);
-        if labels {
-            builder
-                .caption(title, ("sans-serif", 18))
-                .x_label_area_size(36)
-                .y_label_area_size(56);
-        }
-        let mut chart = builder
+        let (y0, y1) = log_range(y0, y1, (0.5, 2.0));
+        let mut chart = chart_builder(root, title, labels)
             .build_cartesian_2d(
                 (x0..x1).log_scale().with_key_points(log_ticks(x0, x1)),
                 (y0..y1).log_scale().with_key_points(log_ticks(y0, y1)),
@@ -223,6 +205,29 @@ pub fn lines_plot(
         }
         Ok(())
     })
+}
+
+/// [lo, hi] widened by 10% each way for a log axis, or `empty` when it holds no range.
+fn log_range(lo: f64, hi: f64, empty: (f64, f64)) -> (f64, f64) {
+    if lo < hi { (lo * 0.9, hi * 1.1) } else { empty }
+}
+
+/// A chart on `root` with the house margins, and a caption and label areas when there is
+/// a font for them.
+fn chart_builder<'a, 'b>(
+    root: &'a DrawingArea<BitMapBackend<'b>, plotters::coord::Shift>,
+    title: &str,
+    labels: bool,
+) -> ChartBuilder<'a, 'b, BitMapBackend<'b>> {
+    let mut builder = ChartBuilder::on(root);
+    builder.margin(12);
+    if labels {
+        builder
+            .caption(title, ("sans-serif", 18))
+            .x_label_area_size(36)
+            .y_label_area_size(56);
+    }
+    builder
 }
 
 /// Tick values for a log axis over [lo, hi]: 1, 2, 5 times powers of ten, or every
