@@ -21,8 +21,8 @@ use serde::{Deserialize, Serialize};
 use crate::detect::DetectError;
 use crate::eval::{Backend, CpuEvaluator, EvalError, Evaluator};
 use crate::ga::{
-    GaParams, GaProblem, GaResult, GenerationStats, PolishParams, PolishResult, Projection, polish,
-    run_ga,
+    Codec, GaParams, GaProblem, GaResult, GenerationStats, PolishParams, PolishResult, Projection,
+    polish, run_ga,
 };
 use crate::mesh::{AxisConvention, MeshError, TriMesh};
 use crate::rbf::{RbfError, RbfNetwork, RbfOptions};
@@ -121,7 +121,7 @@ impl FitParams {
         let g = &self.ga;
         let s = &self.sampling;
         let fine = |x: f64| x.is_finite();
-        let rules: [(bool, &str, String, &str); 14] = [
+        let rules = [
             (
                 g.population >= 2,
                 "--population",
@@ -452,7 +452,12 @@ pub fn fit_prepared(
     let ga = run_ga(&problem, &params.ga, evaluator.as_mut(), on_generation)?;
     let t_ga = t1.elapsed().as_secs_f64();
     let t_polish = Instant::now();
-    let quantum = problem.cube_side / ((1u64 << params.ga.bits.min(62)) - 1) as f64;
+    let quantum = Codec {
+        centers: Vec::new(),
+        side: problem.cube_side,
+        bits: params.ga.bits,
+    }
+    .quantum();
     let polished = polish(
         &problem,
         &PolishParams {

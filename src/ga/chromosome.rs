@@ -29,6 +29,11 @@ impl Codec {
         ((1u64 << self.bits) - 1) as f64
     }
 
+    /// The lattice step of a coordinate: the cube side over the largest code.
+    pub fn quantum(&self) -> f64 {
+        self.side / self.max_code()
+    }
+
     /// The points a chromosome stands for.
     pub fn decode(&self, bits: &[u8]) -> Vec<DVec3> {
         let n = self.bits;
