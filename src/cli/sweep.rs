@@ -274,8 +274,8 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
             series.push(s.series());
         }
     }
-    let color = |s: &Setting| {
-        let i = series.iter().position(|x| *x == s.series()).unwrap_or(0);
+    let color = |name: &str| {
+        let i = series.iter().position(|x| x == name).unwrap_or(0);
         PALETTE[i % PALETTE.len()]
     };
     // Fig. 7 across runs: best objective against evaluations.
@@ -289,7 +289,7 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
                 labelled.push(setting.series());
                 setting.series()
             },
-            color: color(setting),
+            color: color(&setting.series()),
             points: hist
                 .iter()
                 .map(|g| (g.evaluations as f64, g.best))
@@ -325,12 +325,7 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
                 (p as f64, mean, lo, hi)
             })
             .collect();
-        let c = color(
-            settings
-                .iter()
-                .find(|s| s.series() == *name)
-                .expect("a setting"),
-        );
+        let c = color(name);
         let light = (c.0 / 2 + 110, c.1 / 2 + 110, c.2 / 2 + 110);
         finals.push(Curve {
             label: format!("{name}: mean over seeds"),
