@@ -223,7 +223,7 @@ fn outputs_are_written_and_the_rig_loads_with_the_morphed_face() {
 }
 
 #[test]
-fn a_target_tilted_by_ten_degrees_lands_where_the_plain_one_does_and_fits_within_5_percent() {
+fn a_target_tilted_by_ten_degrees_lands_where_the_plain_one_does_and_fits_alike() {
     let (p, t) = case();
     let plain = run(&quick(4));
     let tilt = Similarity {
@@ -237,27 +237,30 @@ fn a_target_tilted_by_ten_degrees_lands_where_the_plain_one_does_and_fits_within
     let tilted = t.mesh.transformed(&tilt);
     let r = fit(p, &tilted, &quick(4), &Backend::Cpu, &mut |_| {}).unwrap();
     // The frame undid the tilt: the tilted copy lands where the plain target lands,
-    // turned, placed and sized alike.
+    // turned, placed and sized alike, to rounding (the overlay settles on a smooth
+    // surface to 1e-11 breadths).
     let copy = r.target_frame.to_frame.after(&tilt);
     let own = plain.target_frame.to_frame;
-    let m = copy.rotation * own.rotation.transpose();
-    let residual = ((m.x_axis.x + m.y_axis.y + m.z_axis.z - 1.0) / 2.0)
-        .clamp(-1.0, 1.0)
-        .acos()
-        .to_degrees();
+    // The angle of the rotation between the two, from |M − I| (an acos of the trace
+    // cannot resolve angles under about 1e-6°).
+    let m = copy.rotation * own.rotation.transpose() - glam::DMat3::IDENTITY;
+    let residual =
+        ((m.x_axis.length_squared() + m.y_axis.length_squared() + m.z_axis.length_squared()) / 2.0)
+            .sqrt()
+            .to_degrees();
     assert!(
-        residual < 0.1,
-        "the tilt was undone to within {residual:.3}°"
+        residual < 1e-6,
+        "the tilt was undone to within {residual:.3e}°"
     );
     assert!(
-        (copy.scale / own.scale - 1.0).abs() < 1e-3,
+        (copy.scale / own.scale - 1.0).abs() < 1e-9,
         "scale {} vs {}",
         copy.scale,
         own.scale
     );
     let p0 = t.mesh.positions[0];
     assert!(
-        copy.apply(p0).distance(own.apply(p0)) < 1e-2,
+        copy.apply(p0).distance(own.apply(p0)) < 1e-7,
         "a vertex lands {} frame units apart",
         copy.apply(p0).distance(own.apply(p0))
     );
@@ -272,5 +275,7 @@ fn a_target_tilted_by_ten_degrees_lands_where_the_plain_one_does_and_fits_within
     )
     .face_mean;
     let b = score(&r.morphed.positions, &truth, &face, None, &tilted).face_mean;
-    assert!((b / a - 1.0).abs() < 0.05, "tilted {b} vs plain {a}");
+    // So the GA sees the same problem and ends alike: a pose 0.01° off, as before the
+    // settling, was enough for its tournaments to part and end 5% apart.
+    assert!((b / a - 1.0).abs() < 1e-3, "tilted {b} vs plain {a}");
 }

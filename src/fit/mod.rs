@@ -7,6 +7,7 @@
 //! and range image ([`PreparedTarget`]).
 
 mod outputs;
+mod overlay;
 mod prepare;
 
 pub use outputs::{FitReport, write_outputs};

@@ -73,6 +73,30 @@ impl PointGrid {
     }
 }
 
+impl PointGrid {
+    /// Calls `f(index, squared distance)` for every point within `radius` of `q`, in
+    /// no particular order.
+    pub fn for_each_within(&self, q: DVec3, radius: f64, mut f: impl FnMut(usize, f64)) {
+        let (ci, cj, ck) = key(q, self.cell);
+        let r = (radius / self.cell).ceil() as i64;
+        let r2 = radius * radius;
+        for i in -r..=r {
+            for j in -r..=r {
+                for k in -r..=r {
+                    if let Some(ids) = self.cells.get(&(ci + i, cj + j, ck + k)) {
+                        for &id in ids {
+                            let d = self.points[id as usize].distance_squared(q);
+                            if d <= r2 {
+                                f(id as usize, d);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
 fn key(p: DVec3, cell: f64) -> (i64, i64, i64) {
     (
         (p.x / cell).floor() as i64,
@@ -105,6 +129,30 @@ mod tests {
                 .min_by(|a, b| a.distance(q).total_cmp(&b.distance(q)))
                 .unwrap();
             assert_eq!(grid.nearest(q).unwrap(), brute);
+        }
+    }
+
+    #[test]
+    fn within_finds_exactly_the_points_inside_the_radius() {
+        let pts: Vec<DVec3> = (0..800)
+            .map(|i| {
+                let t = i as f64 * 0.29;
+                DVec3::new(t.cos() * 4.0, (t * 0.9).sin() * 3.0, (t * 1.7).cos() * 2.0)
+            })
+            .collect();
+        let grid = PointGrid::new(pts.clone(), 0.4);
+        for (q, radius) in [(DVec3::ZERO, 1.3), (DVec3::new(2.0, -1.0, 0.5), 0.35)] {
+            let mut found = Vec::new();
+            grid.for_each_within(q, radius, |i, d| {
+                assert!((d - pts[i].distance_squared(q)).abs() < 1e-12);
+                found.push(i);
+            });
+            found.sort();
+            let brute: Vec<usize> = (0..pts.len())
+                .filter(|&i| pts[i].distance(q) <= radius)
+                .collect();
+            assert!(!brute.is_empty());
+            assert_eq!(found, brute);
         }
     }
 }
