@@ -95,6 +95,9 @@ impl SurfaceSamples {
             let mid = edges.len() / 2;
             *edges.select_nth_unstable_by(mid, f64::total_cmp).1
         };
+        // Cells no smaller than the settling radius keep its queries to 27 cells
+        // whatever the mesh (a coarse box once took minutes).
+        let cell = cell.max(SETTLE_RADIUS_EDGES * median_edge);
         SurfaceSamples {
             grid: PointGrid::new(points.clone(), cell),
             points,

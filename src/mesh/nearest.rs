@@ -75,7 +75,8 @@ impl PointGrid {
 
 impl PointGrid {
     /// Calls `f(index, squared distance)` for every point within `radius` of `q`, in
-    /// no particular order.
+    /// no particular order. It looks in (2⌈radius / cell⌉ + 1)³ cells: keep the radius
+    /// within a cell or two.
     pub fn for_each_within(&self, q: DVec3, radius: f64, mut f: impl FnMut(usize, f64)) {
         let (ci, cj, ck) = key(q, self.cell);
         let r = (radius / self.cell).ceil() as i64;
