@@ -761,6 +761,7 @@ fn preset_paper_sets_the_papers_choices_and_the_report_records_them() {
     assert_eq!(p["anchor"], 0.0);
     assert_eq!(p["polish"], 0);
     assert_eq!(p["start"], "detected");
+    assert_eq!(r["start"], "detected");
     assert_eq!(p["ga"]["selection"], "roulette");
     assert_eq!(r["polish_evaluations"], 0);
     assert_eq!(r["evaluations"], 8 * 3);

@@ -5,7 +5,7 @@
 use std::sync::OnceLock;
 
 use facemorph::eval::Backend;
-use facemorph::fit::{FitParams, FitResult, fit, write_outputs};
+use facemorph::fit::{FitParams, FitResult, Start, fit, write_outputs};
 use facemorph::ga::Projection;
 use facemorph::mesh::{Axis, AxisConvention, Similarity};
 use facemorph::rig::Prototype;
@@ -166,30 +166,7 @@ fn outputs_are_written_and_the_rig_loads_with_the_morphed_face() {
     params.ga.generations = 5;
     let r = run(&params);
     let dir = tempfile::tempdir().unwrap();
-    let report = facemorph::fit::FitReport {
-        facemorph_version: "test".into(),
-        prototype: "built-in".into(),
-        target: "synthetic".into(),
-        seed: 2,
-        params,
-        evaluator: r.evaluator.clone(),
-        target_frame: r.target_frame,
-        detected: Default::default(),
-        skull_breadth_frame_units: r.target_points.breadth,
-        initial_e: r.error_e.0,
-        final_e: r.error_e.1,
-        initial_objective: r.ga.initial_error,
-        final_objective: r.polish.best_error,
-        ga_objective: r.ga.best_error,
-        generations: r.ga.history.len() - 1,
-        evaluations: r.ga.evaluations + r.polish.evaluations,
-        polish_rounds: r.polish.rounds,
-        polish_evaluations: r.polish.evaluations,
-        searched: vec![],
-        stop: r.ga.stop,
-        timings_s: Default::default(),
-        history: r.ga.history.clone(),
-    };
+    let report = facemorph::fit::FitReport::new(&r, &params, "built-in", "synthetic");
     write_outputs(dir.path(), &r, &report).unwrap();
     for f in [
         "morphed.obj",
@@ -278,4 +255,30 @@ fn a_target_tilted_by_ten_degrees_lands_where_the_plain_one_does_and_fits_alike(
     // So the GA sees the same problem and ends alike: a pose 0.01° off, as before the
     // settling, was enough for its tournaments to part and end 5% apart.
     assert!((b / a - 1.0).abs() < 1e-3, "tilted {b} vs plain {a}");
+}
+
+#[test]
+fn the_auto_start_is_the_lower_e_of_the_two_and_the_result_says_which() {
+    let mut params = quick(1);
+    let auto = run(&params);
+    assert_ne!(auto.start, Start::Auto);
+    let other = if auto.start == Start::Overlay {
+        Start::Detected
+    } else {
+        Start::Overlay
+    };
+    params.start = auto.start;
+    let same = run(&params);
+    assert_eq!(same.start, auto.start);
+    assert_eq!(same.initial_points_frame, auto.initial_points_frame);
+    params.start = other;
+    let not_taken = run(&params);
+    assert_eq!(not_taken.start, other);
+    assert_ne!(not_taken.initial_points_frame, auto.initial_points_frame);
+    assert!(
+        auto.error_e.0 <= not_taken.error_e.0,
+        "auto took E {} over {}",
+        auto.error_e.0,
+        not_taken.error_e.0
+    );
 }

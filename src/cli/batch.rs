@@ -13,12 +13,14 @@ use serde_json::json;
 
 use super::args::{BatchArgs, FrameArgs, Prefetch};
 use super::commands::{
-    convention, fit_params, load_prototype, open_backend, report, truth_from_correspondence,
+    convention, fit_params, load_prototype, open_backend, truth_from_correspondence,
     write_expressions, write_figures,
 };
 use crate::batch::{Entry, parse_shard, read_targets, shard};
 use crate::eval::Backend;
-use crate::fit::{FitParams, PreparedPrototype, PreparedTarget, fit_prepared, write_outputs};
+use crate::fit::{
+    FitParams, FitReport, PreparedPrototype, PreparedTarget, fit_prepared, write_outputs,
+};
 use crate::mesh::{LoadOptions, TriMesh, load_obj};
 use crate::rig::Prototype;
 
@@ -181,7 +183,7 @@ fn fit_one(
         std::fs::remove_dir_all(&partial)
             .with_context(|| format!("removing {}", partial.display()))?;
     }
-    let rep = report(
+    let rep = FitReport::new(
         &result,
         &params,
         proto_name,

@@ -17,7 +17,7 @@ use crate::mesh::{Axis, AxisConvention, HeadFrame, LoadOptions, Similarity, load
 use crate::rbf::RbfOptions;
 use crate::rig::Prototype;
 use crate::rig::prototype::builtin_prototype;
-use crate::rig::{RigOptions, detector_name, read_landmarks_csv, rig_from_landmarks};
+use crate::rig::{RigOptions, read_landmarks_csv, rig_from_landmarks};
 use crate::sampling::SamplingParams;
 
 pub fn run(cli: Cli) -> Result<()> {
@@ -354,53 +354,6 @@ fn progress(generations: usize) -> impl FnMut(&GenerationStats) {
     }
 }
 
-pub(super) fn report(
-    result: &FitResult,
-    params: &FitParams,
-    prototype: &str,
-    target: &str,
-) -> FitReport {
-    let back = result.target_frame.to_frame.inverse();
-    let p = &result.target_points;
-    let detected = crate::detect::DETECTED
-        .iter()
-        .map(|&d| {
-            (
-                detector_name(d).to_string(),
-                back.apply(p.point(d)).to_array(),
-            )
-        })
-        .collect();
-    FitReport {
-        facemorph_version: env!("CARGO_PKG_VERSION").into(),
-        prototype: prototype.into(),
-        target: target.into(),
-        seed: params.ga.seed,
-        params: *params,
-        evaluator: result.evaluator.clone(),
-        target_frame: result.target_frame,
-        detected,
-        skull_breadth_frame_units: p.breadth,
-        initial_e: result.error_e.0,
-        final_e: result.error_e.1,
-        initial_objective: result.ga.initial_error,
-        final_objective: result.polish.best_error,
-        ga_objective: result.ga.best_error,
-        polish_rounds: result.polish.rounds,
-        polish_evaluations: result.polish.evaluations,
-        generations: result.ga.history.len().saturating_sub(1),
-        evaluations: result.ga.evaluations + result.polish.evaluations,
-        searched: result
-            .searched
-            .iter()
-            .map(|&k| result.rig.feature_points[k].name.clone())
-            .collect(),
-        stop: result.ga.stop,
-        timings_s: result.timings.iter().cloned().collect(),
-        history: result.ga.history.clone(),
-    }
-}
-
 pub(super) fn load_prototype(path: Option<&Path>) -> Result<(Prototype, String)> {
     Ok(match path {
         Some(p) => (
@@ -660,7 +613,7 @@ fn fit_command(a: &FitArgs) -> Result<()> {
         &mut progress(params.ga.generations),
     )
     .with_context(|| format!("fitting {}", a.target.display()))?;
-    let mut rep = report(
+    let mut rep = FitReport::new(
         &result,
         &params,
         &proto_name,
@@ -709,7 +662,7 @@ fn demo(a: &DemoArgs) -> Result<()> {
         &backend,
         &mut progress(params.ga.generations),
     )?;
-    let mut rep = report(
+    let mut rep = FitReport::new(
         &result,
         &params,
         "built-in",

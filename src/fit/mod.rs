@@ -250,6 +250,8 @@ pub struct FitResult {
     pub feature_points_frame: Vec<DVec3>,
     /// The initial guess (#K, target frame), before the GA.
     pub initial_points_frame: Vec<DVec3>,
+    /// Which start the initial guess is (what `--start auto` picked).
+    pub start: Start,
     /// Feature points the GA searched (rig indices).
     pub searched: Vec<usize>,
     /// The RBF morph of the initial guess (target's own coordinates): the baseline
@@ -314,6 +316,9 @@ pub struct SearchSpace {
     pub detected: usize,
     /// Initial guess of every feature point (where the GA starts), target frame.
     pub initial: Vec<DVec3>,
+    /// Which start `initial` is: [`Start::Overlay`] or [`Start::Detected`], never
+    /// [`Start::Auto`] (which picks one of them).
+    pub start: Start,
     /// Every feature point as the RBF trained on the detected pairs places it (paper
     /// §2), projected: the baseline "RBF from the detected points only".
     pub detected_only: Vec<DVec3>,
@@ -363,9 +368,9 @@ impl SearchSpace {
                 .map(|(k, c)| guess(k, *c, true))
                 .collect()
         };
-        let initial: Vec<DVec3> = match params.start {
-            Start::Detected => detected_only.clone(),
-            Start::Overlay => overlay(),
+        let (initial, start): (Vec<DVec3>, Start) = match params.start {
+            Start::Detected => (detected_only.clone(), Start::Detected),
+            Start::Overlay => (overlay(), Start::Overlay),
             Start::Auto => {
                 // E of both starts, every non-detected point free: the lower one wins.
                 let both = [overlay(), detected_only.clone()];
@@ -376,7 +381,11 @@ impl SearchSpace {
                     CpuEvaluator::new(reduced.clone(), proto.triangles.clone(), tgt.setup.clone())
                         .evaluate(&[free(&both[0]), free(&both[1])])?;
                 let [over, det] = both;
-                if e[0] <= e[1] { over } else { det }
+                if e[0] <= e[1] {
+                    (over, Start::Overlay)
+                } else {
+                    (det, Start::Detected)
+                }
             }
         };
         // The GA searches the points E can see (in the sampled band, in front of the
@@ -400,6 +409,7 @@ impl SearchSpace {
             fixed,
             detected,
             initial,
+            start,
             detected_only,
             reduced,
             free_initial,
@@ -425,6 +435,7 @@ pub fn fit_prepared(
         fixed,
         detected,
         initial,
+        start,
         detected_only,
         reduced,
         free_initial,
@@ -527,6 +538,7 @@ pub fn fit_prepared(
         feature_points,
         feature_points_frame: y,
         initial_points_frame: initial,
+        start,
         searched: reduced.free.clone(),
         initial_morph,
         placed_prototype,

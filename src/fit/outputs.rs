@@ -8,9 +8,11 @@ use std::path::Path;
 use glam::DVec3;
 use serde::Serialize;
 
-use super::{FitParams, FitResult, PreparedPrototype, PreparedTarget};
+use super::{FitParams, FitResult, PreparedPrototype, PreparedTarget, Start};
+use crate::detect::DETECTED;
 use crate::ga::{GenerationStats, StopReason};
 use crate::mesh::{HeadFrame, write_obj};
+use crate::rig::detector_name;
 use crate::rig::{Muscle, Rig};
 
 /// Carries the prototype's rig to the morphed face: same vertices, feature points and
@@ -97,6 +99,8 @@ pub struct FitReport {
     /// Detected points on the target, its own coordinates.
     pub detected: BTreeMap<String, [f64; 3]>,
     pub skull_breadth_frame_units: f64,
+    /// Where the GA started: `overlay` or `detected` (what `--start auto` picked).
+    pub start: Start,
     /// The paper's E of the initial guess and of the answer.
     pub initial_e: f64,
     pub final_e: f64,
@@ -115,6 +119,53 @@ pub struct FitReport {
     pub stop: StopReason,
     pub timings_s: BTreeMap<String, f64>,
     pub history: Vec<GenerationStats>,
+}
+
+impl FitReport {
+    /// The report of `result`, fitted with `params`; `prototype` and `target` say
+    /// where they came from (paths, or "built-in").
+    pub fn new(result: &FitResult, params: &FitParams, prototype: &str, target: &str) -> FitReport {
+        let back = result.target_frame.to_frame.inverse();
+        let p = &result.target_points;
+        let detected = DETECTED
+            .iter()
+            .map(|&d| {
+                (
+                    detector_name(d).to_string(),
+                    back.apply(p.point(d)).to_array(),
+                )
+            })
+            .collect();
+        FitReport {
+            facemorph_version: env!("CARGO_PKG_VERSION").into(),
+            prototype: prototype.into(),
+            target: target.into(),
+            seed: params.ga.seed,
+            params: *params,
+            evaluator: result.evaluator.clone(),
+            target_frame: result.target_frame,
+            detected,
+            skull_breadth_frame_units: p.breadth,
+            start: result.start,
+            initial_e: result.error_e.0,
+            final_e: result.error_e.1,
+            initial_objective: result.ga.initial_error,
+            final_objective: result.polish.best_error,
+            ga_objective: result.ga.best_error,
+            polish_rounds: result.polish.rounds,
+            polish_evaluations: result.polish.evaluations,
+            generations: result.ga.history.len().saturating_sub(1),
+            evaluations: result.ga.evaluations + result.polish.evaluations,
+            searched: result
+                .searched
+                .iter()
+                .map(|&k| result.rig.feature_points[k].name.clone())
+                .collect(),
+            stop: result.ga.stop,
+            timings_s: result.timings.iter().cloned().collect(),
+            history: result.ga.history.clone(),
+        }
+    }
 }
 
 /// Writes the five outputs into `dir` (created if needed).

@@ -198,6 +198,8 @@ fn settle_stage(
     let mut x = Vec7::zeros();
     let (mut dxs, mut dgs): (Vec<Vec7>, Vec<Vec7>) = (Vec::new(), Vec::new());
     let mut last: Option<(Vec7, Vec7)> = None;
+    // Unconverged (not seen on a head), the answer is the step that moved least.
+    let mut best = (f64::INFINITY, start);
     for _ in 0..SETTLE_ROUNDS {
         let s = coords.pose(&x);
         let Some(next) = step(&s) else {
@@ -209,6 +211,9 @@ fn settle_stage(
         }
         if moved < SETTLE_TOLERANCE * b * s.scale {
             return next;
+        }
+        if moved < best.0 {
+            best = (moved, next);
         }
         let g = coords.of(&next) - x;
         if let Some((xl, gl)) = last {
@@ -235,7 +240,7 @@ fn settle_stage(
             }
         }
     }
-    coords.pose(&x)
+    best.1
 }
 
 /// Steps Anderson acceleration remembers.
@@ -277,18 +282,21 @@ impl PoseCoords {
     }
 
     fn pose(&self, x: &Vec7) -> Similarity {
-        let omega = DVec3::new(x[1], x[2], x[3]) / self.b;
-        let rotation = if omega.length() > 0.0 {
-            DMat3::from_axis_angle(omega.normalize(), omega.length())
-        } else {
-            DMat3::IDENTITY
-        };
         Similarity {
-            rotation,
+            rotation: rotation_from_vector(DVec3::new(x[1], x[2], x[3]) / self.b),
             scale: (x[0] / self.b).exp(),
             translation: DVec3::new(x[4], x[5], x[6]),
         }
         .after(&self.base)
+    }
+}
+
+/// The rotation by |ω| radians about ω.
+fn rotation_from_vector(omega: DVec3) -> DMat3 {
+    if omega.length() > 0.0 {
+        DMat3::from_axis_angle(omega.normalize(), omega.length())
+    } else {
+        DMat3::IDENTITY
     }
 }
 
@@ -323,12 +331,7 @@ fn gauss_newton_step(rows: &[Row]) -> Option<Similarity> {
         jtr += w * j * dist;
     }
     let x = jtj.cholesky()?.solve(&(-jtr));
-    let omega = DVec3::new(x[1], x[2], x[3]);
-    let rotation = if omega.length() > 0.0 {
-        DMat3::from_axis_angle(omega.normalize(), omega.length())
-    } else {
-        DMat3::IDENTITY
-    };
+    let rotation = rotation_from_vector(DVec3::new(x[1], x[2], x[3]));
     let scale = 1.0 + x[0];
     Some(Similarity {
         rotation,
