@@ -109,7 +109,7 @@ fn the_same_seed_gives_the_same_fit_and_another_seed_another() {
 }
 
 #[test]
-fn a_z_up_millimetre_target_fits_as_well_and_comes_back_in_its_own_units() {
+fn a_z_up_millimetre_target_fits_alike_and_comes_back_in_its_own_units() {
     let (p, t) = case();
     let plain = run(&quick(5));
     let conv = AxisConvention::new(Axis::PosZ, Axis::NegY).unwrap();
@@ -134,9 +134,11 @@ fn a_z_up_millimetre_target_fits_as_well_and_comes_back_in_its_own_units() {
         &t.mesh,
     );
     let s_moved = score(&r.morphed.positions, &truth_moved, &face, None, &moved);
+    // The frame takes the convention, the units and the place out, and the overlay
+    // settles to the same pose, so the GA sees the same problem: the same fit.
     let ratio = (s_moved.face_mean / 10.0) / s_plain.face_mean;
     assert!(
-        (ratio - 1.0).abs() < 0.05,
+        (ratio - 1.0).abs() < 1e-3,
         "face error {} mm vs {} mm (ratio {ratio})",
         s_moved.face_mean,
         10.0 * s_plain.face_mean
