@@ -13,7 +13,7 @@ use crate::eval::Backend;
 use crate::fit::{FitParams, FitReport, FitResult, fit, write_outputs};
 use crate::ga::{GaParams, GenerationStats};
 use crate::gpu::{GpuContext, GpuEvaluatorOptions, GpuOptions, transform_points};
-use crate::mesh::{Axis, AxisConvention, HeadFrame, LoadOptions, Similarity, load_obj};
+use crate::mesh::{Axis, AxisConvention, HeadFrame, LoadOptions, Similarity, TriMesh, load_obj};
 use crate::rbf::RbfOptions;
 use crate::rig::Prototype;
 use crate::rig::prototype::builtin_prototype;
@@ -613,21 +613,16 @@ fn fit_command(a: &FitArgs) -> Result<()> {
         &mut progress(params.ga.generations),
     )
     .with_context(|| format!("fitting {}", a.target.display()))?;
-    let mut rep = FitReport::new(
+    let names = (proto_name.as_str(), a.target.display().to_string());
+    let rep = write_fit(
+        &a.out,
+        &a.search,
+        (&proto, &target),
         &result,
         &params,
-        &proto_name,
-        &a.target.display().to_string(),
-    );
-    rep.timings_s
-        .insert("total".into(), start.elapsed().as_secs_f64());
-    write_outputs(&a.out, &result, &rep)?;
-    if a.search.expressions {
-        write_expressions(&a.out, &result)?;
-    }
-    if a.search.render {
-        write_figures(&a.out, &proto, &target, &result, &params)?;
-    }
+        names,
+        start,
+    )?;
     println!(
         "fitted {} in {:.1} s: E {:.4} -> {:.4} after {} generations ({} evaluations, stopped on {:?}); outputs in {}",
         a.target.display(),
@@ -640,6 +635,31 @@ fn fit_command(a: &FitArgs) -> Result<()> {
         a.out.display()
     );
     Ok(())
+}
+
+/// Writes a fit's outputs into `out`, with its expressions and figures where `search`
+/// asks; `names` are the prototype's and the target's for the report, whose total time
+/// runs from `start`.
+fn write_fit(
+    out: &Path,
+    search: &SearchArgs,
+    (proto, target): (&Prototype, &TriMesh),
+    result: &FitResult,
+    params: &FitParams,
+    names: (&str, String),
+    start: std::time::Instant,
+) -> Result<FitReport> {
+    let mut rep = FitReport::new(result, params, names.0, &names.1);
+    rep.timings_s
+        .insert("total".into(), start.elapsed().as_secs_f64());
+    write_outputs(out, result, &rep)?;
+    if search.expressions {
+        write_expressions(out, result)?;
+    }
+    if search.render {
+        write_figures(out, proto, target, result, params)?;
+    }
+    Ok(rep)
 }
 
 fn demo(a: &DemoArgs) -> Result<()> {
@@ -662,21 +682,19 @@ fn demo(a: &DemoArgs) -> Result<()> {
         &backend,
         &mut progress(params.ga.generations),
     )?;
-    let mut rep = FitReport::new(
+    let names = (
+        "built-in",
+        "demo target (built-in head remeshed and warped)".into(),
+    );
+    let rep = write_fit(
+        &a.out,
+        &a.search,
+        (&proto, &synth.mesh),
         &result,
         &params,
-        "built-in",
-        "demo target (built-in head remeshed and warped)",
-    );
-    rep.timings_s
-        .insert("total".into(), start.elapsed().as_secs_f64());
-    write_outputs(&a.out, &result, &rep)?;
-    if a.search.expressions {
-        write_expressions(&a.out, &result)?;
-    }
-    if a.search.render {
-        write_figures(&a.out, &proto, &synth.mesh, &result, &params)?;
-    }
+        names,
+        start,
+    )?;
     let face = proto
         .rig
         .region_mask("face")
