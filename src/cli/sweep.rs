@@ -17,21 +17,44 @@ use crate::ga::{Projection, Selection};
 use crate::mesh::{LoadOptions, Similarity, load_obj};
 use crate::render::{Curve, lines_plot};
 
-/// The GA options `--vary` takes (the ones that need no new preparation of the heads).
-pub const VARIABLE_OPTIONS: [&str; 13] = [
-    "bits",
-    "cube",
-    "selection",
-    "crossover-points",
-    "crossover-rate",
-    "mutation-min",
-    "mutation-max",
-    "mutation-step",
-    "flips",
-    "elitism",
-    "stagnation",
-    "anchor",
-    "polish",
+/// Sets one option from its text, or says why the text is no value for it.
+type Setter = fn(&mut FitParams, &str) -> Result<(), String>;
+
+/// Parses `value` into `slot`.
+fn parse_into<T: std::str::FromStr>(slot: &mut T, value: &str) -> Result<(), String>
+where
+    T::Err: std::fmt::Display,
+{
+    *slot = value.parse().map_err(|e: T::Err| e.to_string())?;
+    Ok(())
+}
+
+/// The GA options `--vary` takes (the ones that need no new preparation of the heads),
+/// by name, with how each is set: one table, so the names a sweep accepts and the
+/// names its error lists cannot part.
+const VARIABLE_OPTIONS: [(&str, Setter); 13] = [
+    ("bits", |p, v| parse_into(&mut p.ga.bits, v)),
+    ("cube", |p, v| parse_into(&mut p.ga.cube, v)),
+    ("selection", |p, v| {
+        p.ga.selection = Selection::from_str(v, true)?;
+        Ok(())
+    }),
+    ("crossover-points", |p, v| {
+        parse_into(&mut p.ga.crossover_points, v)
+    }),
+    ("crossover-rate", |p, v| {
+        parse_into(&mut p.ga.crossover_rate, v)
+    }),
+    ("mutation-min", |p, v| parse_into(&mut p.ga.mutation_min, v)),
+    ("mutation-max", |p, v| parse_into(&mut p.ga.mutation_max, v)),
+    ("mutation-step", |p, v| {
+        parse_into(&mut p.ga.mutation_step, v)
+    }),
+    ("flips", |p, v| parse_into(&mut p.ga.flips_per_mutation, v)),
+    ("elitism", |p, v| parse_into(&mut p.ga.elitism, v)),
+    ("stagnation", |p, v| parse_into(&mut p.ga.stagnation, v)),
+    ("anchor", |p, v| parse_into(&mut p.anchor, v)),
+    ("polish", |p, v| parse_into(&mut p.polish, v)),
 ];
 
 /// Sets one GA option by its `--vary` name.
@@ -39,39 +62,15 @@ pub const VARIABLE_OPTIONS: [&str; 13] = [
 /// # Errors
 /// An unknown option or a value that does not parse, named.
 pub fn set_option(p: &mut FitParams, key: &str, value: &str) -> Result<()> {
-    fn num<T: std::str::FromStr>(key: &str, value: &str) -> Result<T>
-    where
-        T::Err: std::fmt::Display,
-    {
-        value
-            .trim()
-            .parse()
-            .map_err(|e| anyhow::anyhow!("--vary {key}: {value:?} is not a valid value: {e}"))
-    }
-    let g = &mut p.ga;
-    match key {
-        "bits" => g.bits = num(key, value)?,
-        "cube" => g.cube = num(key, value)?,
-        "selection" => {
-            g.selection = Selection::from_str(value.trim(), true)
-                .map_err(|e| anyhow::anyhow!("--vary selection: {e}"))?;
-        }
-        "crossover-points" => g.crossover_points = num(key, value)?,
-        "crossover-rate" => g.crossover_rate = num(key, value)?,
-        "mutation-min" => g.mutation_min = num(key, value)?,
-        "mutation-max" => g.mutation_max = num(key, value)?,
-        "mutation-step" => g.mutation_step = num(key, value)?,
-        "flips" => g.flips_per_mutation = num(key, value)?,
-        "elitism" => g.elitism = num(key, value)?,
-        "stagnation" => g.stagnation = num(key, value)?,
-        "anchor" => p.anchor = num(key, value)?,
-        "polish" => p.polish = num(key, value)?,
-        _ => bail!(
+    let Some((_, set)) = VARIABLE_OPTIONS.iter().find(|(name, _)| *name == key) else {
+        let names: Vec<&str> = VARIABLE_OPTIONS.iter().map(|(name, _)| *name).collect();
+        bail!(
             "--vary {key}: not an option a sweep can vary (it takes {})",
-            VARIABLE_OPTIONS.join(", ")
-        ),
-    }
-    Ok(())
+            names.join(", ")
+        );
+    };
+    set(p, value.trim())
+        .map_err(|e| anyhow::anyhow!("--vary {key}: {value:?} is not a valid value: {e}"))
 }
 
 /// `--vary` arguments as (option, values), checked against `base`.
