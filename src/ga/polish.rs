@@ -2,11 +2,10 @@
 //! the GA's best, every point tried a step each way along each axis in one population,
 //! so it runs on the same evaluator as the GA.
 //!
-//! The GA stops somewhere in the basin it found, and where depends on the seed: on the
-//! ICT targets two seeds' fits differed by up to 7% in face error, so a copy of a target
-//! turned by a fraction of a degree (which perturbs E and so the GA's path) came back as
-//! if fitted with another seed. Walking down to the basin's floor takes most of that
-//! spread out and usually lowers E too.
+//! The GA stops somewhere in the basin it found, not at its floor. Walking down to the
+//! floor lowers the objective by 0.4–11% on the ICT targets and removes the worst fits
+//! (`identity_04` 2.65 → 2.39 mm face error); it does not take out the spread between
+//! seeds, which lands the GA in different basins.
 
 use glam::DVec3;
 
