@@ -114,8 +114,9 @@ pub struct BatchArgs {
     pub shard: Option<String>,
     /// Prepare each target (read, frame, align, detect, sample) on a second thread
     /// while the one before it is fitted, overlapping that CPU work with the GPU's;
-    /// `auto` (the default) does so with the GPU evaluator (lavapipe included, where it
-    /// measured 9–11% less time per target), not with the CPU evaluator.
+    /// `auto` (the default) does so with the GPU evaluator, not with the CPU evaluator.
+    /// On lavapipe, whose GPU is the same CPU cores, it measured from 15% less to 7%
+    /// more time per target (benches/ict_batch.sh).
     #[arg(long, value_enum, default_value = "auto")]
     pub prefetch: Prefetch,
     /// Axes of targets whose manifest entry does not say.
@@ -383,7 +384,8 @@ pub struct SearchArgs {
     pub preset: Option<Preset>,
     /// Rounds of compass search after the GA (0 = the GA's answer as it is): every
     /// searched point tried a step each way along each axis, the step halved when none
-    /// helps. It takes most of the seed-to-seed spread out of a fit.
+    /// helps. It lowers the objective by 0.4–11% on the ICT heads and removes the
+    /// worst fits; the spread between seeds stays.
     #[arg(long, default_value_t = FitParams::default().polish)]
     pub polish: usize,
     /// Seed of every random choice; the report records it.

@@ -13,14 +13,11 @@ use serde_json::json;
 
 use super::args::{BatchArgs, FrameArgs, Prefetch};
 use super::commands::{
-    convention, fit_params, load_prototype, open_backend, truth_from_correspondence,
-    write_expressions, write_figures,
+    convention, fit_params, load_prototype, open_backend, truth_from_correspondence, write_fit,
 };
 use crate::batch::{Entry, parse_shard, read_targets, shard};
 use crate::eval::Backend;
-use crate::fit::{
-    FitParams, FitReport, PreparedPrototype, PreparedTarget, fit_prepared, write_outputs,
-};
+use crate::fit::{FitParams, PreparedPrototype, PreparedTarget, fit_prepared};
 use crate::mesh::{LoadOptions, TriMesh, load_obj};
 use crate::rig::Prototype;
 
@@ -64,8 +61,9 @@ pub fn batch(a: &BatchArgs) -> Result<()> {
     let prefetch = match a.prefetch {
         Prefetch::On => true,
         Prefetch::Off => false,
-        // Measured with lavapipe (benches/ict_batch.sh): 9–11% less time per target
-        // than without, even though that GPU is the CPU.
+        // Where the evaluator is a GPU the preparation overlaps its work. On lavapipe
+        // (benches/ict_batch.sh), whose GPU is the same CPU cores, it measured from 15%
+        // less to 7% more time per target than separate fits over two runs.
         Prefetch::Auto => matches!(backend, Backend::Gpu { .. }),
     };
     std::thread::scope(|scope| -> Result<()> {
@@ -183,19 +181,16 @@ fn fit_one(
         std::fs::remove_dir_all(&partial)
             .with_context(|| format!("removing {}", partial.display()))?;
     }
-    let rep = FitReport::new(
+    let names = (proto_name, e.target.display().to_string());
+    let rep = write_fit(
+        &partial,
+        &a.search,
+        (proto, &target),
         &result,
         &params,
-        proto_name,
-        &e.target.display().to_string(),
-    );
-    write_outputs(&partial, &result, &rep)?;
-    if a.search.expressions {
-        write_expressions(&partial, &result)?;
-    }
-    if a.search.render {
-        write_figures(&partial, proto, &target, &result, &params)?;
-    }
+        names,
+        None,
+    )?;
     let score = match &e.correspondence {
         Some(c) => {
             let truth = truth_from_correspondence(c, &target, proto.mesh.vertex_count())?;

@@ -496,7 +496,7 @@ fn animate(a: &AnimateArgs) -> Result<()> {
 
 /// With `--expressions`, the morphed face with each expression of its rig, as
 /// `DIR/expressions/NAME.obj`.
-pub(super) fn write_expressions(dir: &Path, result: &FitResult) -> Result<()> {
+fn write_expressions(dir: &Path, result: &FitResult) -> Result<()> {
     let out = dir.join("expressions");
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     for e in &result.rig.expressions {
@@ -516,7 +516,7 @@ pub(super) fn write_expressions(dir: &Path, result: &FitResult) -> Result<()> {
 }
 
 /// With `--render`, the paper's figures for one fit (see `SearchArgs::render`).
-pub(super) fn write_figures(
+fn write_figures(
     dir: &Path,
     proto: &Prototype,
     target: &crate::mesh::TriMesh,
@@ -621,7 +621,7 @@ fn fit_command(a: &FitArgs) -> Result<()> {
         &result,
         &params,
         names,
-        start,
+        Some(start),
     )?;
     println!(
         "fitted {} in {:.1} s: E {:.4} -> {:.4} after {} generations ({} evaluations, stopped on {:?}); outputs in {}",
@@ -639,19 +639,21 @@ fn fit_command(a: &FitArgs) -> Result<()> {
 
 /// Writes a fit's outputs into `out`, with its expressions and figures where `search`
 /// asks; `names` are the prototype's and the target's for the report, whose total time
-/// runs from `start`.
-fn write_fit(
+/// runs from `start` where one is given.
+pub(super) fn write_fit(
     out: &Path,
     search: &SearchArgs,
     (proto, target): (&Prototype, &TriMesh),
     result: &FitResult,
     params: &FitParams,
     names: (&str, String),
-    start: std::time::Instant,
+    start: Option<std::time::Instant>,
 ) -> Result<FitReport> {
     let mut rep = FitReport::new(result, params, names.0, &names.1);
-    rep.timings_s
-        .insert("total".into(), start.elapsed().as_secs_f64());
+    if let Some(start) = start {
+        rep.timings_s
+            .insert("total".into(), start.elapsed().as_secs_f64());
+    }
     write_outputs(out, result, &rep)?;
     if search.expressions {
         write_expressions(out, result)?;
@@ -693,7 +695,7 @@ fn demo(a: &DemoArgs) -> Result<()> {
         &result,
         &params,
         names,
-        start,
+        Some(start),
     )?;
     let face = proto
         .rig
