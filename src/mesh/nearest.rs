@@ -71,9 +71,7 @@ impl PointGrid {
         }
         best.map(|b| b.1)
     }
-}
 
-impl PointGrid {
     /// Calls `f(index, squared distance)` for every point within `radius` of `q`, in
     /// no particular order. It looks in (2⌈radius / cell⌉ + 1)³ cells: keep the radius
     /// within a cell or two.
