@@ -319,13 +319,7 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
         ..d
     };
     if s.preset == Some(super::args::Preset::Paper) {
-        p.rbf.affine = false;
-        p.rbf.displacement = false;
-        p.anchor = 0.0;
-        p.polish = 0;
-        p.start = crate::fit::Start::Detected;
-        p.ga.selection = crate::ga::Selection::Roulette;
-        p.refine = crate::fit::Refine::None;
+        p = p.paper_method();
     }
     p.check()?;
     Ok(p)

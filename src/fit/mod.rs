@@ -114,6 +114,20 @@ impl Default for FitParams {
 }
 
 impl FitParams {
+    /// These parameters with the paper's method as published in place of what this
+    /// crate adds (`--preset paper`): RBF of positions, no anchor, no polish, the start
+    /// from the detected pairs, roulette selection, no refinement.
+    pub fn paper_method(mut self) -> FitParams {
+        self.rbf.affine = false;
+        self.rbf.displacement = false;
+        self.anchor = 0.0;
+        self.polish = 0;
+        self.start = Start::Detected;
+        self.ga.selection = crate::ga::Selection::Roulette;
+        self.refine = Refine::None;
+        self
+    }
+
     /// Every option inside the range it works in.
     ///
     /// # Errors
