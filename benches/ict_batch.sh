@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Fits the 8 ICT identity targets both ways in one run, as 8 separate `facemorph fit`
-# runs and as one `facemorph batch` over the same folder, REPEATS times alternating, and
-# prints seconds per target for each round; then a scored batch's summary table.
+# Fits the 8 ICT identity targets three ways in one run, as 8 separate `facemorph fit`
+# runs, as one `facemorph batch --prefetch off` and as one `--prefetch on` over the same
+# folder, REPEATS times alternating, and prints seconds per target for each round; then
+# a scored batch's summary table.
 # Needs ../shared.   bash benches/ict_batch.sh [OUT_DIR] [extra fit flags...]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -27,7 +28,9 @@ for r in $(seq 1 "${REPEATS:-2}"); do
     start=$(date +%s.%N)
     $B batch --prototype "$OUT/ict.rig.json" --targets $S/targets --out "$OUT/batch" --prefetch on "$@" >/dev/null 2>&1
     pre=$(echo "$(date +%s.%N) - $start" | bc)
-    python3 -c "print('round $r: separate fits %.2f s per target; batch %.2f s per target (%.1f%% less); batch preparing the next target on a second thread %.2f s (%.1f%% less)' % ($sep/8, $bat/8, 100*(1-$bat/$sep), $pre/8, 100*(1-$pre/$sep)))"
+    python3 -c "
+d = lambda x: '%.1f%% %s' % (abs(100 * (1 - x / $sep)), 'less' if x <= $sep else 'more')
+print('round $r: separate fits %.2f s per target; batch %.2f s per target (%s); batch preparing the next target on a second thread %.2f s (%s)' % ($sep/8, $bat/8, d($bat), $pre/8, d($pre)))"
 done
 # Then the summary table: a batch over a manifest that gives each target its ground
 # truth, so the summary has the scores (scoring is not part of the timing above).
