@@ -13,6 +13,7 @@
 pub mod batch;
 pub mod bench;
 pub mod cli;
+pub mod dense;
 pub mod detect;
 pub mod eval;
 pub mod fit;

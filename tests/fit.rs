@@ -41,11 +41,9 @@ fn the_ga_beats_its_starting_point_and_the_unchanged_prototype() {
     let face = face_mask(p);
     let lm = p.rig.landmarks68.as_deref();
     let s = |m: &[DVec3]| score(m, &t.ground_truth, &face, lm, &t.mesh);
-    let (ga, init, unchanged) = (
-        s(&r.morphed.positions),
-        s(&r.initial_morph),
-        s(&r.placed_prototype),
-    );
+    // The GA's own result is its RBF morph (the dense stage after it is tested in
+    // tests/dense.rs).
+    let (ga, init, unchanged) = (s(&r.ga_morph), s(&r.initial_morph), s(&r.placed_prototype));
     eprintln!(
         "face mean: GA {:.3} cm, detected-only RBF {:.3}, unchanged {:.3}",
         ga.face_mean, init.face_mean, unchanged.face_mean
@@ -177,6 +175,7 @@ fn outputs_are_written_and_the_rig_loads_with_the_morphed_face() {
         "report.json",
         "convergence.csv",
         "initial_morph.obj",
+        "ga_morph.obj",
         "placed_prototype.obj",
         "similarity_prototype.obj",
     ] {

@@ -3,6 +3,7 @@
 mod support;
 
 mod cli;
+mod dense;
 mod detect;
 mod evaluator;
 mod fit;

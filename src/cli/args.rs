@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
+use crate::dense::DenseParams;
 use crate::fit::FitParams;
 use crate::ga::GaParams;
 use crate::rbf::RbfOptions;
@@ -303,9 +304,18 @@ pub struct ScoreArgs {
     #[arg(long, conflicts_with = "correspondence")]
     pub ground_truth: Option<PathBuf>,
     /// Ground truth as a correspondence CSV (ICT FaceKit style: prototype_vertex,
-    /// head_triangle, b0, b1, b2) over the triangles of --target.
+    /// head_triangle, b0, b1, b2) over the triangles of --truth-mesh.
     #[arg(long)]
     pub correspondence: Option<PathBuf>,
+    /// The mesh whose triangles --correspondence indexes, in the target's coordinates
+    /// (the target before it was remeshed, holed or cut). --target when omitted.
+    #[arg(long, requires = "correspondence")]
+    pub truth_mesh: Option<PathBuf>,
+    /// Also score the face part of the truth mesh: the prototype vertices whose
+    /// correspondence triangle has all three corners below this vertex index (ICT
+    /// FaceKit: 9409, its face area; wider than the rig's `face` region).
+    #[arg(long, requires = "correspondence", value_name = "N")]
+    pub face_part_vertices: Option<u32>,
     /// The prototype's rig: its `face` region and landmarks select what is scored.
     /// The built-in head when omitted.
     #[arg(long)]
@@ -376,10 +386,45 @@ pub struct SearchArgs {
     /// detected pairs (detected).
     #[arg(long, value_enum, default_value_t = FitParams::default().start)]
     pub start: crate::fit::Start,
+    /// The dense stage after the GA: optimal-step non-rigid ICP of the prototype as
+    /// overlaid onto the target, with the GA's feature points as landmarks (nicp), or
+    /// the GA's RBF morph as it is (none: the paper's result, also written as
+    /// ga_morph.obj beside every fit).
+    #[arg(long, value_enum, default_value_t = FitParams::default().dense)]
+    pub dense: crate::fit::Dense,
+    /// Dense stage: stiffness of its first step (coordinates in skull breadths); the
+    /// steps are spaced geometrically down to --stiffness-end.
+    #[arg(long, default_value_t = DenseParams::default().stiffness_start)]
+    pub stiffness_start: f64,
+    /// Dense stage: stiffness of its last step.
+    #[arg(long, default_value_t = DenseParams::default().stiffness_end)]
+    pub stiffness_end: f64,
+    /// Dense stage: number of stiffness steps.
+    #[arg(long, default_value_t = DenseParams::default().steps)]
+    pub dense_steps: usize,
+    /// Dense stage: weight of the GA's points as landmarks at the first step (it falls
+    /// with the stiffness; 0 = no landmarks).
+    #[arg(long, default_value_t = DenseParams::default().landmark_weight)]
+    pub landmark_weight: f64,
+    /// Dense stage: matches farther than this (skull breadths) are not trusted at the
+    /// first step; the limit shrinks geometrically to --match-distance-end.
+    #[arg(long, default_value_t = DenseParams::default().max_distance)]
+    pub match_distance: f64,
+    /// Dense stage: the match limit at the last step (skull breadths).
+    #[arg(long, default_value_t = DenseParams::default().max_distance_end)]
+    pub match_distance_end: f64,
+    /// Dense stage: weight of the backward matches (each target vertex pulling the
+    /// nearest prototype vertex), relative to the forward ones; 0 = forward only.
+    #[arg(long, default_value_t = DenseParams::default().backward_weight)]
+    pub backward_weight: f64,
+    /// Dense stage: matches whose normals differ by more than this (degrees) are not
+    /// trusted.
+    #[arg(long, default_value_t = DenseParams::default().max_angle_deg)]
+    pub match_angle: f64,
     /// `paper`: the paper's method as published, overriding the options it fixes:
     /// RBF of positions (--rbf positions), no anchor (--anchor 0), no polish
     /// (--polish 0), start from the detected pairs (--start detected), roulette
-    /// selection, no refinement.
+    /// selection, no refinement, no dense stage (--dense none).
     #[arg(long, value_enum)]
     pub preset: Option<Preset>,
     /// Rounds of compass search after the GA (0 = the GA's answer as it is): every

@@ -9,6 +9,7 @@ use super::args::{
     AnimateArgs, Cli, Command, DemoArgs, FitArgs, FrameArgs, InspectArgs, PrototypeArgs,
     RenderArgs, RenderView, RigArgs, ScoreArgs, SearchArgs,
 };
+use crate::dense::DenseParams;
 use crate::eval::Backend;
 use crate::fit::{FitParams, FitReport, FitResult, fit, write_outputs};
 use crate::ga::{GaParams, GenerationStats};
@@ -316,6 +317,18 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
         anchor: s.anchor,
         polish: s.polish,
         start: s.start,
+        dense: s.dense,
+        dense_params: DenseParams {
+            stiffness_start: s.stiffness_start,
+            stiffness_end: s.stiffness_end,
+            steps: s.dense_steps,
+            landmark_weight: s.landmark_weight,
+            max_distance: s.match_distance,
+            max_distance_end: s.match_distance_end,
+            backward_weight: s.backward_weight,
+            max_angle_deg: s.match_angle,
+            ..d.dense_params
+        },
         ..d
     };
     if s.preset == Some(super::args::Preset::Paper) {
@@ -711,11 +724,15 @@ fn demo(a: &DemoArgs) -> Result<()> {
         "{:<28} {:>10} {:>10} {:>10} {:>10} {:>10}",
         "correspondence error (mm)", "face mean", "face p95", "all mean", "landmarks", "surface"
     );
-    for (name, m) in [
+    let mut rows = vec![
         ("prototype unchanged", unchanged),
         ("RBF, detected points only", detected_only),
-        ("GA fit", &result.morphed.positions),
-    ] {
+        ("GA fit (paper's RBF morph)", &result.ga_morph),
+    ];
+    if !result.dense_steps.is_empty() {
+        rows.push(("dense stage (the answer)", &result.morphed.positions));
+    }
+    for (name, m) in rows {
         let s = score(m);
         println!(
             "{:<28} {:>10.2} {:>10.2} {:>10.2} {:>10.2} {:>10.2}",
@@ -744,9 +761,20 @@ pub(super) fn truth_from_correspondence(
     target: &crate::mesh::TriMesh,
     vertices: usize,
 ) -> Result<Vec<DVec3>> {
+    Ok(correspondence_table(path, target, vertices)?.0)
+}
+
+/// The ground truth of [`truth_from_correspondence`] and each prototype vertex's
+/// triangle of `target`.
+pub(super) fn correspondence_table(
+    path: &Path,
+    target: &crate::mesh::TriMesh,
+    vertices: usize,
+) -> Result<(Vec<DVec3>, Vec<usize>)> {
     let mut rdr =
         csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
     let mut out = vec![DVec3::NAN; vertices];
+    let mut triangle = vec![usize::MAX; vertices];
     for (row, rec) in rdr.records().enumerate() {
         let rec = rec?;
         let num = |i: usize| -> Result<f64> {
@@ -771,11 +799,12 @@ pub(super) fn truth_from_correspondence(
         }
         let [a, b, c] = target.corners(t);
         out[v] = num(2)? * a + num(3)? * b + num(4)? * c;
+        triangle[v] = t;
     }
     if let Some(v) = out.iter().position(|p| p.is_nan()) {
         bail!("{}: no row for prototype vertex {v}", path.display());
     }
-    Ok(out)
+    Ok((out, triangle))
 }
 
 fn score_command(a: &ScoreArgs) -> Result<()> {
@@ -792,6 +821,7 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
             morphed.vertex_count()
         );
     }
+    let mut face_part: Option<Vec<bool>> = None;
     let truth = match (&a.ground_truth, &a.correspondence) {
         (Some(g), None) => {
             let (gt, _) = load_obj(g, &LoadOptions { weld: false })
@@ -805,7 +835,25 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
             }
             gt.positions
         }
-        (None, Some(c)) => truth_from_correspondence(c, &target, n)?,
+        (None, Some(c)) => {
+            let truth_mesh = match &a.truth_mesh {
+                Some(p) => {
+                    load_obj(p, &LoadOptions { weld: false })
+                        .with_context(|| format!("reading {}", p.display()))?
+                        .0
+                }
+                None => target.clone(),
+            };
+            let (truth, tri) = correspondence_table(c, &truth_mesh, n)?;
+            if let Some(limit) = a.face_part_vertices {
+                face_part = Some(
+                    tri.iter()
+                        .map(|&t| truth_mesh.triangles[t].iter().all(|&v| v < limit))
+                        .collect(),
+                );
+            }
+            truth
+        }
         _ => bail!("give the ground truth with --ground-truth OBJ or --correspondence CSV"),
     };
     let face = proto
@@ -820,6 +868,8 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
         &target,
     );
     let regions = crate::score::region_errors(&morphed.positions, &truth, &proto.rig);
+    let part =
+        face_part.map(|f| crate::score::score(&morphed.positions, &truth, &f, None, &target));
     let mm = |x: f64| x * a.mm_per_unit;
     if a.json {
         println!(
@@ -828,6 +878,7 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
                 "face_mean_mm": mm(s.face_mean), "face_p95_mm": mm(s.face_p95),
                 "all_mean_mm": mm(s.all_mean), "all_p95_mm": mm(s.all_p95),
                 "landmark_mean_mm": s.landmark_mean.map(mm), "surface_mean_mm": mm(s.surface_mean),
+                "face_part_mean_mm": part.map(|p| mm(p.face_mean)), "face_part_p95_mm": part.map(|p| mm(p.face_p95)),
                 "region_mean_mm": regions.iter().map(|(n, e)| (n.clone(), serde_json::json!(mm(*e)))).collect::<serde_json::Map<_, _>>(),
             })
         );
@@ -841,6 +892,14 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
             s.landmark_mean.map_or(f64::NAN, mm),
             mm(s.surface_mean)
         );
+        if let Some(p) = part {
+            println!(
+                "face part (first {} truth vertices) mean {:.2} mm, p95 {:.2} mm",
+                a.face_part_vertices.unwrap_or_default(),
+                mm(p.face_mean),
+                mm(p.face_p95)
+            );
+        }
         let parts: Vec<String> = regions
             .iter()
             .map(|(n, e)| format!("{n} {:.2}", mm(*e)))

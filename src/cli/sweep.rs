@@ -161,8 +161,10 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
     let mut base = fit_params(&one_mode, convention(&a.frame)?)?;
     // Equal budgets: no run stops early on stagnation.
     base.ga.stagnation = usize::MAX;
-    // The GA alone, unless the polish is one of the varied options.
+    // The GA alone, unless the polish is one of the varied options; no dense stage, so
+    // the face error is the GA's morph's.
     base.polish = 0;
+    base.dense = crate::fit::Dense::None;
     let vary = parse_vary(&a.vary, &base)?;
     let (proto, _) = load_prototype(a.prototype.as_deref())?;
     let (target, target_name) = match &a.target {

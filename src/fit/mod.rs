@@ -1,6 +1,7 @@
 //! The whole fit (DESIGN §2): frame both heads, detect the easy points on the target,
 //! guess the rest with an RBF trained on the detected pairs, search them with the GA,
-//! morph, optionally refine onto the surface, and carry the rig over.
+//! morph, register the prototype densely onto the target with those points as
+//! landmarks (the dense stage), and carry the rig over.
 //!
 //! Everything the GA needs is computed once before its loop: the prototype's morph
 //! operator ([`PreparedPrototype`], reusable across targets), and the target's samples
@@ -19,6 +20,7 @@ use std::time::Instant;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
+use crate::dense::{DenseError, DenseParams, DisplacementField, StepStats, register_nicp};
 use crate::detect::DetectError;
 use crate::eval::{Backend, CpuEvaluator, EvalError, Evaluator};
 use crate::ga::{
@@ -41,6 +43,18 @@ pub enum Refine {
     Cylindrical,
 }
 
+/// The dense stage after the GA (DESIGN §2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Dense {
+    /// The paper's result: the RBF morph from the GA's points.
+    None,
+    /// Optimal-step non-rigid ICP of the overlaid prototype onto the target, with the
+    /// GA's points as landmarks ([`crate::dense`]).
+    #[default]
+    Nicp,
+}
+
 /// Where the GA starts the feature points it searches.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
@@ -55,6 +69,11 @@ pub enum Start {
     /// then they are projected onto it.
     Detected,
 }
+
+/// Radius over which the rig's points blend the dense stage's vertex displacements,
+/// skull breadths (about 1.5 cm on an adult head; muscle attachments lie up to about
+/// 1 cm under the skin).
+const RIG_FIELD_RADIUS: f64 = 0.1;
 
 /// Everything a fit can be told; `Default` is `facemorph fit` without options.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -82,6 +101,11 @@ pub struct FitParams {
     /// Where the searched points start.
     #[serde(default)]
     pub start: Start,
+    /// The dense stage after the GA.
+    #[serde(default)]
+    pub dense: Dense,
+    #[serde(default)]
+    pub dense_params: DenseParams,
 }
 
 impl Default for FitParams {
@@ -109,6 +133,8 @@ impl Default for FitParams {
             anchor: 0.5,
             polish: 40,
             start: Start::Auto,
+            dense: Dense::Nicp,
+            dense_params: DenseParams::default(),
         }
     }
 }
@@ -125,6 +151,7 @@ impl FitParams {
         self.start = Start::Detected;
         self.ga.selection = crate::ga::Selection::Roulette;
         self.refine = Refine::None;
+        self.dense = Dense::None;
         self
     }
 
@@ -245,6 +272,8 @@ pub enum FitError {
     Rbf(#[from] RbfError),
     #[error(transparent)]
     Eval(#[from] EvalError),
+    #[error("the dense stage failed")]
+    Dense(#[from] DenseError),
     #[error("{0}")]
     BadParameter(String),
     #[error(
@@ -256,8 +285,13 @@ pub enum FitError {
 /// The result of a fit, in the target's frame and in its own coordinates.
 #[derive(Debug, Clone)]
 pub struct FitResult {
-    /// Morphed prototype in the target's own coordinates and units, prototype order.
+    /// Morphed prototype in the target's own coordinates and units, prototype order:
+    /// the dense stage's result, or the GA's RBF morph without it.
     pub morphed: TriMesh,
+    /// The RBF morph of the GA's points (the paper's result), target's own coordinates.
+    pub ga_morph: Vec<DVec3>,
+    /// What each step of the dense stage did (empty without it).
+    pub dense_steps: Vec<StepStats>,
     /// Target feature points (#K, rig order), target's own coordinates.
     pub feature_points: Vec<DVec3>,
     /// The same in the target's frame.
@@ -509,7 +543,28 @@ pub fn fit_prepared(
     for (j, &k) in reduced.free.iter().enumerate() {
         y[k] = polished.best[j];
     }
-    let mut morphed_frame = proto.operator.apply(&y);
+    let ga_frame = proto.operator.apply(&y);
+    let t_dense = Instant::now();
+    let (mut morphed_frame, dense_steps) = match params.dense {
+        Dense::None => (ga_frame.clone(), Vec::new()),
+        Dense::Nicp => {
+            // From the prototype as overlaid, undistorted (DESIGN §2), with the GA's
+            // points as landmarks on their rig vertices.
+            let landmarks: Vec<(usize, DVec3)> = (proto.prototype.rig.feature_points.iter())
+                .zip(&y)
+                .map(|(f, p)| (f.vertex as usize, *p))
+                .collect();
+            let r = register_nicp(
+                &proto.framed,
+                &tgt.matcher,
+                &landmarks,
+                tgt.points.breadth,
+                &params.dense_params,
+            )?;
+            (r.positions, r.steps)
+        }
+    };
+    let t_dense = t_dense.elapsed().as_secs_f64();
     if params.refine == Refine::Cylindrical {
         let limit = params.refine_max * tgt.points.breadth;
         for p in &mut morphed_frame {
@@ -525,7 +580,22 @@ pub fn fit_prepared(
         proto.prototype.mesh.triangles.clone(),
     );
     let feature_points = y.iter().map(|p| back.apply(*p)).collect();
-    let rig = outputs::transfer_rig(proto, tgt, &y, params);
+    // The rig follows the final mesh: through the RBF network without the dense stage,
+    // through the dense stage's displacement field with it.
+    let rig = match params.dense {
+        Dense::None => {
+            outputs::transfer_rig(proto, tgt, params, &|q| proto.network.map_point(q, &y))
+        }
+        Dense::Nicp => {
+            let field = DisplacementField::new(
+                &proto.framed.positions,
+                &morphed_frame,
+                RIG_FIELD_RADIUS * tgt.points.breadth,
+            );
+            outputs::transfer_rig(proto, tgt, params, &|q| field.apply(q))
+        }
+    };
+    let ga_morph = ga_frame.iter().map(|p| back.apply(*p)).collect();
     let initial_morph = proto
         .operator
         .apply(&detected_only)
@@ -549,6 +619,8 @@ pub fn fit_prepared(
     let t_final = t2.elapsed().as_secs_f64();
     Ok(FitResult {
         morphed,
+        ga_morph,
+        dense_steps,
         feature_points,
         feature_points_frame: y,
         initial_points_frame: initial,
@@ -567,7 +639,8 @@ pub fn fit_prepared(
             ("setup".into(), t_setup),
             ("ga".into(), t_ga),
             ("polish".into(), t_polish),
-            ("finish".into(), t_final),
+            ("dense".into(), t_dense),
+            ("finish".into(), t_final - t_dense),
         ],
         evaluator: evaluator.describe(),
     })

@@ -16,19 +16,20 @@ use crate::rig::detector_name;
 use crate::rig::{Muscle, Rig};
 
 /// Carries the prototype's rig to the morphed face: same vertices, feature points and
-/// regions; tag pivots and muscle points mapped through the fitted RBF networks into the
-/// target's own coordinates; distances scaled by the map's local scale.
+/// regions; tag pivots and muscle points mapped by `map_frame` (the fit's map from the
+/// prototype's frame to the target's: the RBF networks, or the dense stage's field) into
+/// the target's own coordinates; distances scaled by the map's local scale.
 pub fn transfer_rig(
     proto: &PreparedPrototype,
     tgt: &PreparedTarget,
-    y: &[DVec3],
     params: &FitParams,
+    map_frame: &dyn Fn(DVec3) -> DVec3,
 ) -> Rig {
     let to_proto_frame = proto.frame.to_frame;
     let from_target_frame = tgt.frame.to_frame.inverse();
     let map = |p: [f64; 3]| -> DVec3 {
         let q = to_proto_frame.apply(DVec3::from_array(p));
-        from_target_frame.apply(proto.network.map_point(q, y))
+        from_target_frame.apply(map_frame(q))
     };
     // Local scale at a point: how much a small step in prototype units grows.
     let eps = 1e-3;
@@ -119,6 +120,8 @@ pub struct FitReport {
     pub stop: StopReason,
     pub timings_s: BTreeMap<String, f64>,
     pub history: Vec<GenerationStats>,
+    /// What each stiffness step of the dense stage did (empty without it).
+    pub dense_steps: Vec<crate::dense::StepStats>,
 }
 
 impl FitReport {
@@ -164,6 +167,7 @@ impl FitReport {
             stop: result.ga.stop,
             timings_s: result.timings.iter().cloned().collect(),
             history: result.ga.history.clone(),
+            dense_steps: result.dense_steps.clone(),
         }
     }
 }
@@ -206,8 +210,13 @@ pub fn write_outputs(dir: &Path, result: &FitResult, report: &FitReport) -> anyh
         );
     }
     write("convergence.csv", csv)?;
-    // The baselines the GA must beat, beside the answer.
+    // The baselines the fit must beat, beside the answer.
     for (file, positions, what) in [
+        (
+            "ga_morph.obj",
+            &result.ga_morph,
+            "the RBF morph from the GA's feature points (the paper's result, before the dense stage)",
+        ),
         (
             "initial_morph.obj",
             &result.initial_morph,

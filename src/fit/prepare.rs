@@ -7,6 +7,7 @@ use glam::DVec3;
 
 use super::overlay::align_to_prototype;
 use super::{FitError, FitParams};
+use crate::dense::SurfaceMatcher;
 use crate::detect::{HeadPoints, detect_head_points};
 use crate::mesh::{HeadFrame, TriMesh};
 use crate::rbf::{MorphOperator, RbfNetwork, RbfOptions};
@@ -71,6 +72,8 @@ pub struct PreparedTarget {
     pub points: HeadPoints,
     pub setup: Arc<SamplingSetup>,
     pub range: RangeImage,
+    /// Closest points on the framed target, for the dense stage.
+    pub matcher: Arc<SurfaceMatcher>,
 }
 
 impl PreparedTarget {
@@ -123,7 +126,9 @@ impl PreparedTarget {
             720,
             400,
         );
+        let matcher = Arc::new(SurfaceMatcher::new(&framed));
         Ok(PreparedTarget {
+            matcher,
             frame,
             framed,
             points,

@@ -1,0 +1,314 @@
+#!/usr/bin/env python3
+"""The held-out evaluation (DESIGN §6): ICT heads drawn fresh from the identity and
+expression modes, in a *tune* set (seed 71, the only one defaults are chosen on) and a
+*test* set (seed 1009, reported), each with the same 15 kinds of case: identities at
+sigma 1 and 1.8, a smile, the jaw open 0.3 and 0.6, another expression, noise with holes,
+the front half only, mm and moved, m and tilted, tilted, remeshed coarser and finer.
+
+Every case is fitted with `facemorph fit` (prototype_5k rigged from landmarks68.csv) and
+scored with `facemorph score` against the ground truth, on ICT's face part (prototype
+vertices whose ground-truth triangle has all corners below vertex 9409) and on the whole
+head, beside the baselines the fit writes (the GA's RBF morph before the dense stage, the
+prototype as overlaid) and the peer, trimesh's nricp_amberg with its defaults, run on the
+same target file as a user would.
+
+    python3 benches/heldout.py [--set test|tune] [--out DIR] [--flags "FIT FLAGS"] [--label NAME] [--no-peer]
+
+Cases, fits and peer results are kept under DIR (default target/heldout) and reused;
+a fit is redone when its flags differ (each label has its own folder). Prints a table
+per case and the median, p95 and worst over the set, and writes DIR/SET/LABEL.json.
+Needs ../shared; installs trimesh into target/peer-venv the first time; never run in CI.
+"""
+import argparse
+import json
+import os
+import shlex
+import subprocess
+import sys
+import time
+import venv
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SHARED = os.path.join(ROOT, "..", "shared", "data", "ict-facekit")
+VENV = os.path.join(ROOT, "target", "peer-venv")
+SEEDS = {"tune": 71, "test": 1009}
+FACE_PART = 9409
+
+
+def ensure_venv():
+    py = os.path.join(VENV, "bin", "python")
+    marker = os.path.join(VENV, "heldout-ready")
+    if not os.path.exists(py):
+        venv.create(VENV, with_pip=True)
+    if not os.path.exists(marker):
+        subprocess.check_call([py, "-m", "pip", "install", "-q", "trimesh==5.2.5", "numpy", "scipy", "rtree",
+                               "fast-simplification"])
+        open(marker, "w").write("trimesh 5.2.5, numpy, scipy, rtree, fast-simplification\n")
+    return py
+
+
+# --- cases -------------------------------------------------------------------------
+
+def load_modes(np):
+    n = 11248
+    ident = np.fromfile(os.path.join(SHARED, "identity_modes.f32"), dtype="<f4").reshape(-1, n, 3)
+    expr = np.fromfile(os.path.join(SHARED, "expression_modes.f32"), dtype="<f4").reshape(-1, n, 3)
+    names = json.load(open(os.path.join(SHARED, "modes.json")))["expression_modes"]["names"]
+    return ident.astype(np.float64), expr.astype(np.float64), names
+
+
+def rotation(np, axis, deg):
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    a = np.radians(deg)
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(a) * k + (1 - np.cos(a)) * k @ k
+
+
+def compact(np, verts, faces):
+    used = np.unique(faces)
+    remap = -np.ones(len(verts), dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    return verts[used], remap[faces]
+
+
+def write_obj(path, verts, faces, comment):
+    with open(path, "w") as f:
+        f.write("# %s\n" % comment)
+        for v in verts:
+            f.write("v %.7f %.7f %.7f\n" % (v[0], v[1], v[2]))
+        for t in faces:
+            f.write("f %d %d %d\n" % (t[0] + 1, t[1] + 1, t[2] + 1))
+
+
+KINDS = ["identity_a", "identity_b", "identity_c", "wide_a", "wide_b", "smile", "jaw_0.3", "jaw_0.6",
+         "expression", "noise_holes", "front_half", "mm_moved", "m_tilted", "tilted", "remesh_coarse",
+         "remesh_fine"]
+
+
+def make_cases(np, trimesh, out, seed):
+    """Writes DIR/NAME/{target,truth}.obj and case.json for every kind; returns the list."""
+    import fast_simplification
+
+    rng = np.random.default_rng(seed)
+    neutral = trimesh.load(os.path.join(SHARED, "head_neutral.obj"), process=False)
+    base, faces = np.asarray(neutral.vertices, float), np.asarray(neutral.faces)
+    ident, expr, names = load_modes(np)
+    ex = {n: i for i, n in enumerate(names)}
+    cases = []
+    for kind in KINDS:
+        sigma = 1.8 if kind.startswith("wide") else 1.0
+        w = rng.normal(0.0, sigma, len(ident))
+        v = base + np.tensordot(w, ident, axes=1)
+        expression = {}
+        if kind == "smile":
+            expression = {"mouthSmile_L": 0.7, "mouthSmile_R": 0.7, "cheekSquint_L": 0.3, "cheekSquint_R": 0.3}
+        elif kind.startswith("jaw"):
+            expression = {"jawOpen": float(kind.split("_")[1])}
+        elif kind == "expression":
+            pool = ["browInnerUp_L", "browInnerUp_R", "mouthFunnel", "mouthPucker", "mouthFrown_L", "mouthFrown_R",
+                    "eyeBlink_L", "eyeBlink_R", "cheekPuff_L", "cheekPuff_R", "noseSneer_L", "noseSneer_R",
+                    "mouthStretch_L", "mouthStretch_R", "browDown_L", "browDown_R"]
+            for name in rng.choice(pool, size=4, replace=False):
+                expression[str(name)] = float(rng.uniform(0.3, 0.8))
+        for name, e in expression.items():
+            v = v + e * expr[ex[name]]
+        # Similarity into the case's units and pose: p -> s R p + t.
+        scale, rot, shift = 1.0, np.eye(3), np.zeros(3)
+        if kind == "mm_moved":
+            scale, shift = 10.0, rng.uniform(-300, 300, 3)
+        elif kind == "m_tilted":
+            scale, rot = 0.01, rotation(np, rng.normal(size=3), 10.0)
+            shift = rng.uniform(-0.5, 0.5, 3)
+        elif kind == "tilted":
+            rot = rotation(np, rng.normal(size=3), 10.0)
+        truth = scale * v @ rot.T + shift
+        tv, tf = truth, faces
+        if kind == "noise_holes":
+            tv = truth + rng.normal(0.0, 0.04 * scale, truth.shape)
+            centres = rng.choice(FACE_PART, size=12, replace=False)
+            d = np.linalg.norm(truth[:, None, :] - truth[centres][None, :, :], axis=2).min(axis=1)
+            gone = d < 0.3 * scale
+            tf = faces[~gone[faces].any(axis=1)]
+            tv, tf = compact(np, tv, tf)
+        elif kind == "front_half":
+            zmid = 0.5 * (v[:, 2].min() + v[:, 2].max())
+            tf = faces[(v[faces][:, :, 2] > zmid).all(axis=1)]
+            tv, tf = compact(np, tv, tf)
+        elif kind == "remesh_coarse":
+            tv, tf = fast_simplification.simplify(truth, faces.astype(np.int32), target_reduction=1 - 6000 / len(faces))
+        elif kind == "remesh_fine":
+            tv, tf = trimesh.remesh.subdivide_to_size(truth, faces, max_edge=0.25 * scale)
+        name = "%s" % kind
+        d = os.path.join(out, name)
+        os.makedirs(d, exist_ok=True)
+        write_obj(os.path.join(d, "target.obj"), tv, tf, "facemorph heldout case %s, seed %d" % (kind, seed))
+        write_obj(os.path.join(d, "truth.obj"), truth, faces, "ground truth mesh (head_neutral topology)")
+        meta = {"name": name, "kind": kind, "seed": seed, "sigma": sigma, "expression": expression,
+                "mm_per_unit": 10.0 / scale, "triangles": int(len(tf)), "identity_weights": w.tolist()}
+        json.dump(meta, open(os.path.join(d, "case.json"), "w"))
+        cases.append(meta)
+    return cases
+
+
+# --- fitting and scoring -----------------------------------------------------------
+
+def score(fm, rig, morphed, case_dir, mm_per_unit):
+    s = json.loads(subprocess.check_output([
+        fm, "score", "--json", "--prototype", rig, "--morphed", morphed,
+        "--target", os.path.join(case_dir, "target.obj"),
+        "--correspondence", os.path.join(SHARED, "prototype_5k_correspondence.csv"),
+        "--truth-mesh", os.path.join(case_dir, "truth.obj"), "--face-part-vertices", str(FACE_PART),
+        "--mm-per-unit", str(mm_per_unit)]))
+    return {"face": s["face_part_mean_mm"], "face_p95": s["face_part_p95_mm"], "whole": s["all_mean_mm"],
+            "whole_p95": s["all_p95_mm"], "landmarks": s["landmark_mean_mm"], "surface": s["surface_mean_mm"]}
+
+
+def point_errors(np, fit_dir, case_dir, mm_per_unit):
+    """Mean distance (mm) of the fit's feature points from where their rig vertices belong."""
+    rig = json.load(open(os.path.join(fit_dir, "rig.json")))
+    points = json.load(open(os.path.join(fit_dir, "feature_points.json")))
+    truth_v = np.loadtxt([l for l in open(os.path.join(case_dir, "truth.obj")) if l.startswith("v ")],
+                         usecols=(1, 2, 3))
+    truth_f = np.loadtxt([l for l in open(os.path.join(case_dir, "truth.obj")) if l.startswith("f ")],
+                         usecols=(1, 2, 3), dtype=np.int64) - 1
+    corr = np.loadtxt(os.path.join(SHARED, "prototype_5k_correspondence.csv"), delimiter=",", skiprows=1)
+    errs = []
+    for fp in rig["feature_points"]:
+        row = corr[fp["vertex"]]
+        tri = truth_f[int(row[1])]
+        gt = row[2] * truth_v[tri[0]] + row[3] * truth_v[tri[1]] + row[4] * truth_v[tri[2]]
+        errs.append(np.linalg.norm(np.asarray(points[fp["name"]]) - gt) * mm_per_unit)
+    return float(np.mean(errs))
+
+
+def run_ours(fm, rig, case_dir, fit_dir, flags):
+    stamp = os.path.join(fit_dir, "flags.txt")
+    if os.path.exists(stamp) and open(stamp).read() == flags and os.path.exists(os.path.join(fit_dir, "report.json")):
+        return json.load(open(os.path.join(fit_dir, "report.json")))["timings_s"]["total"]
+    os.makedirs(fit_dir, exist_ok=True)
+    start = time.time()
+    p = subprocess.run([fm, "fit", "--prototype", rig, "--target", os.path.join(case_dir, "target.obj"),
+                        "--out", fit_dir] + shlex.split(flags), capture_output=True, text=True)
+    secs = time.time() - start
+    if p.returncode != 0:
+        open(os.path.join(fit_dir, "error.txt"), "w").write(p.stderr)
+        return None
+    open(stamp, "w").write(flags)
+    return secs
+
+
+def run_peer(np, trimesh, case_dir, out_obj):
+    meta = out_obj + ".json"
+    if os.path.exists(meta):
+        return json.load(open(meta))
+    proto = trimesh.load(os.path.join(SHARED, "prototype_5k.obj"), process=False)
+    target = trimesh.load(os.path.join(case_dir, "target.obj"), process=False)
+    start = time.time()
+    try:
+        verts = trimesh.registration.nricp_amberg(proto.copy(), target.copy())
+        trimesh.Trimesh(np.asarray(verts), proto.faces, process=False).export(out_obj)
+        r = {"ok": True, "seconds": time.time() - start}
+    except BaseException as e:  # MemoryError on metre-sized heads, among others
+        r = {"ok": False, "seconds": time.time() - start, "error": "%s: %s" % (type(e).__name__, str(e)[:200])}
+    json.dump(r, open(meta, "w"))
+    return r
+
+
+def summary(np, values):
+    v = np.asarray([x for x in values if x is not None and np.isfinite(x)])
+    if len(v) == 0:
+        return None
+    return {"median": float(np.median(v)), "p95": float(np.percentile(v, 95)), "worst": float(v.max()), "n": len(v)}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--set", choices=["tune", "test"], default="test")
+    ap.add_argument("--out", default=os.path.join(ROOT, "target", "heldout"))
+    ap.add_argument("--flags", default="", help="extra flags for facemorph fit")
+    ap.add_argument("--label", default="default")
+    ap.add_argument("--no-peer", action="store_true")
+    ap.add_argument("--only", default="", help="comma-separated kinds to run (default all)")
+    a = ap.parse_args()
+    py = os.path.join(VENV, "bin", "python")
+    if os.environ.get("HELDOUT_INNER") != "1":
+        py = ensure_venv()
+        os.execve(py, [py, os.path.abspath(__file__)] + sys.argv[1:], dict(os.environ, HELDOUT_INNER="1"))
+    import numpy as np
+    import trimesh
+
+    subprocess.check_call(["cargo", "build", "--release", "--quiet"], cwd=ROOT)
+    fm = os.path.join(ROOT, "target", "release", "facemorph")
+    base = os.path.join(os.path.abspath(a.out), a.set)
+    cases_dir = os.path.join(base, "cases")
+    os.makedirs(cases_dir, exist_ok=True)
+    rig = os.path.join(base, "ict.rig.json")
+    subprocess.check_call([fm, "rig", "--mesh", os.path.join(SHARED, "prototype_5k.obj"), "--landmarks",
+                           os.path.join(SHARED, "landmarks68.csv"), "--vertex-column", "prototype_vertex",
+                           "--out", rig], stdout=subprocess.DEVNULL)
+    if not os.path.exists(os.path.join(cases_dir, KINDS[-1], "case.json")):
+        make_cases(np, trimesh, cases_dir, SEEDS[a.set])
+    kinds = a.only.split(",") if a.only else KINDS
+    rows = []
+    print("| case | tris | ours face | ours p95 | ours whole | GA (paper) face | overlay face | peer face | peer whole | points | ours s | peer s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for kind in kinds:
+        cd = os.path.join(cases_dir, kind)
+        meta = json.load(open(os.path.join(cd, "case.json")))
+        mm = meta["mm_per_unit"]
+        fit_dir = os.path.join(base, "fits", a.label, kind)
+        secs = run_ours(fm, rig, cd, fit_dir, a.flags)
+        row = {"case": kind, "triangles": meta["triangles"], "seconds": secs}
+        if secs is not None:
+            row["ours"] = score(fm, rig, os.path.join(fit_dir, "morphed.obj"), cd, mm)
+            row["ga"] = score(fm, rig, os.path.join(fit_dir, "ga_morph.obj"), cd, mm)
+            row["overlay"] = score(fm, rig, os.path.join(fit_dir, "placed_prototype.obj"), cd, mm)
+            row["points"] = point_errors(np, fit_dir, cd, mm)
+        else:
+            row["error"] = open(os.path.join(fit_dir, "error.txt")).read().strip().splitlines()[-1]
+        if not a.no_peer:
+            peer_obj = os.path.join(base, "peer", kind + ".obj")
+            os.makedirs(os.path.dirname(peer_obj), exist_ok=True)
+            p = run_peer(np, trimesh, cd, peer_obj)
+            row["peer_seconds"] = p["seconds"]
+            if p["ok"]:
+                try:
+                    row["peer"] = score(fm, rig, peer_obj, cd, mm)
+                except subprocess.CalledProcessError:
+                    row["peer_error"] = "its output is not a mesh (vertices collapsed)"
+            else:
+                row["peer_error"] = p["error"]
+        rows.append(row)
+        f = lambda m, k: ("%.2f" % row[m][k]) if m in row else "fails"
+        print("| %s | %d | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s |" % (
+            kind, meta["triangles"], f("ours", "face"), f("ours", "face_p95"), f("ours", "whole"), f("ga", "face"),
+            f("overlay", "face"), f("peer", "face") if not a.no_peer else "-", f("peer", "whole") if not a.no_peer else "-",
+            "%.2f" % row["points"] if "points" in row else "-", "%.1f" % secs if secs else "-",
+            "%.1f" % row["peer_seconds"] if "peer_seconds" in row else "-"))
+        sys.stdout.flush()
+    print()
+    print("| over %d cases (%s set) | metric | median | p95 | worst | cases |" % (len(rows), a.set))
+    print("|---|---|---|---|---|---|")
+    out = {"set": a.set, "seed": SEEDS[a.set], "flags": a.flags, "rows": rows, "summary": {}}
+    for method in ["ours", "ga", "overlay", "peer"]:
+        for metric in ["face", "face_p95", "whole", "landmarks", "surface"]:
+            s = summary(np, [r[method][metric] for r in rows if method in r])
+            out["summary"]["%s.%s" % (method, metric)] = s
+            if s:
+                print("| %s | %s | %.2f | %.2f | %.2f | %d |" % (method, metric, s["median"], s["p95"], s["worst"], s["n"]))
+    for name, key in [("ours", "seconds"), ("peer", "peer_seconds")]:
+        s = summary(np, [r.get(key) for r in rows])
+        if s:
+            print("| %s | seconds | %.1f | %.1f | %.1f | %d |" % (name, s["median"], s["p95"], s["worst"], s["n"]))
+    wins = [r for r in rows if "ours" in r and "peer" in r]
+    if wins:
+        better = sum(r["ours"]["face"] < r["peer"]["face"] for r in wins)
+        print("\nours better than the peer on face: %d of %d cases where both ran; peer failed on %d" % (
+            better, len(wins), sum("peer_error" in r for r in rows)))
+    worse = [r["case"] for r in rows if "ours" in r and r["ours"]["face"] > r["overlay"]["face"]]
+    print("ours worse than the overlay on face: %s" % (", ".join(worse) or "none"))
+    json.dump(out, open(os.path.join(base, a.label + ".json"), "w"), indent=1)
+
+
+if __name__ == "__main__":
+    main()

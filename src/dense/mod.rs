@@ -1,0 +1,15 @@
+//! The dense stage after the GA (DESIGN §2): optimal-step non-rigid ICP (Amberg,
+//! Romdhani and Vetter 2007) of the prototype, as overlaid and undistorted, onto the
+//! target, with the GA's feature points as landmarks. The paper's sparse points cannot
+//! carry every vertex's correspondence; this stage moves every vertex onto the target
+//! while a stiffness term, loosened step by step, keeps neighbouring transforms alike.
+
+mod field;
+mod matching;
+mod nicp;
+mod system;
+
+pub use field::DisplacementField;
+pub use matching::{Match, SurfaceMatcher};
+pub use nicp::{DenseError, DenseParams, DenseResult, StepStats, register_nicp};
+pub use system::StiffnessSystem;

@@ -1,0 +1,260 @@
+//! Optimal-step non-rigid ICP (Amberg, Romdhani, Vetter 2007): for each stiffness of a
+//! schedule from stiff to soft, match every template vertex to the target, solve for
+//! the per-vertex affine transforms, and repeat until the vertices stop moving.
+
+use glam::DVec3;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::matching::SurfaceMatcher;
+use super::system::{StiffnessSystem, SystemError};
+use crate::mesh::TriMesh;
+
+/// The dense stage's schedule and match rules. Lengths are in skull breadths, so they
+/// hold in any units.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DenseParams {
+    /// Stiffness α of the first (stiffest) step, with coordinates in breadths.
+    pub stiffness_start: f64,
+    /// Stiffness α of the last (softest) step.
+    pub stiffness_end: f64,
+    /// Steps from start to end, spaced geometrically.
+    pub steps: usize,
+    /// Most iterations (match, solve) per step.
+    pub iterations: usize,
+    /// A step ends when no vertex moves by more than this (breadths).
+    pub tolerance: f64,
+    /// Weight β of the landmarks (the GA's feature points) at the first step; it falls
+    /// in proportion to α, so the data decides at the end.
+    pub landmark_weight: f64,
+    /// Matches farther than this are not trusted at the first step (breadths)...
+    pub max_distance: f64,
+    /// ...and at the last: the limit shrinks with the stiffness, so the stiff steps can
+    /// reach parts of the target far from the overlay and the soft ones trust only
+    /// close matches.
+    pub max_distance_end: f64,
+    /// Matches whose normals differ by more than this are not trusted (degrees).
+    pub max_angle_deg: f64,
+    /// Weight of the backward matches (each target vertex pulling the nearest template
+    /// vertex, which reaches protrusions such as ears that forward matches slide off),
+    /// relative to the forward ones in total; 0 = forward matches only.
+    pub backward_weight: f64,
+    /// Weight of the translation part in the stiffness (Amberg's γ).
+    pub gamma: f64,
+}
+
+impl Default for DenseParams {
+    fn default() -> Self {
+        DenseParams {
+            stiffness_start: 50.0,
+            stiffness_end: 0.5,
+            steps: 8,
+            iterations: 10,
+            tolerance: 2e-4,
+            landmark_weight: 3.0,
+            max_distance: 0.06,
+            max_distance_end: 0.06,
+            max_angle_deg: 60.0,
+            backward_weight: 0.0,
+            gamma: 1.0,
+        }
+    }
+}
+
+impl DenseParams {
+    /// The stiffness and the match distance of each step, stiff to soft.
+    pub fn schedule(&self) -> Vec<(f64, f64)> {
+        let n = self.steps.max(1);
+        let between = |a: f64, b: f64, t: f64| a * (b / a).powf(t);
+        (0..n)
+            .map(|s| {
+                let t = if n == 1 {
+                    1.0
+                } else {
+                    s as f64 / (n - 1) as f64
+                };
+                (
+                    between(self.stiffness_start, self.stiffness_end, t),
+                    between(self.max_distance, self.max_distance_end, t),
+                )
+            })
+            .collect()
+    }
+}
+
+/// What one stiffness step did.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct StepStats {
+    pub stiffness: f64,
+    pub iterations: usize,
+    /// Fraction of vertices with a trusted match at the step's last iteration.
+    pub trusted: f64,
+    /// Mean distance of the trusted matches at the last iteration (target units of the
+    /// frame).
+    pub mean_distance: f64,
+}
+
+/// The registered template.
+#[derive(Debug, Clone)]
+pub struct DenseResult {
+    /// Every template vertex's final position (#V, the caller's units).
+    pub positions: Vec<DVec3>,
+    pub steps: Vec<StepStats>,
+}
+
+/// Why the dense stage failed.
+#[derive(Debug, thiserror::Error)]
+pub enum DenseError {
+    #[error(transparent)]
+    System(#[from] SystemError),
+    #[error("no prototype vertex has a trusted match on the target (is it overlaid?)")]
+    NoMatches,
+}
+
+/// Registers `template` (its vertices where it starts, its triangles) onto the target
+/// behind `matcher`, pulled towards `landmarks` (template vertex, target position).
+/// `breadth` is the skull breadth in these units: every length in `params` is a
+/// multiple of it.
+///
+/// # Errors
+/// [`DenseError::NoMatches`] when no vertex finds a trusted match, and
+/// [`DenseError::System`] when a solve fails.
+pub fn register_nicp(
+    template: &TriMesh,
+    matcher: &SurfaceMatcher,
+    landmarks: &[(usize, DVec3)],
+    breadth: f64,
+    params: &DenseParams,
+) -> Result<DenseResult, DenseError> {
+    let center = template.bbox().center();
+    let to_unit = |p: DVec3| (p - center) / breadth;
+    let from_unit = |p: DVec3| center + p * breadth;
+    let rest: Vec<DVec3> = template.positions.iter().map(|p| to_unit(*p)).collect();
+    let system = StiffnessSystem::new(rest, &template.triangles)?;
+    let max_angle = params.max_angle_deg.to_radians();
+    let unit_landmarks: Vec<(usize, DVec3)> =
+        landmarks.iter().map(|&(i, y)| (i, to_unit(y))).collect();
+    let schedule = params.schedule();
+    let template_boundary = boundary_vertices(template);
+    let mut current = template.positions.clone();
+    let mut steps = Vec::with_capacity(schedule.len());
+    for &(alpha, max_distance) in &schedule {
+        let max_distance = max_distance * breadth;
+        let beta = params.landmark_weight * alpha / params.stiffness_start;
+        let lm: Vec<(usize, DVec3, f64)> =
+            unit_landmarks.iter().map(|&(i, y)| (i, y, beta)).collect();
+        let mut stats = StepStats {
+            stiffness: alpha,
+            iterations: 0,
+            trusted: 0.0,
+            mean_distance: 0.0,
+        };
+        for _ in 0..params.iterations.max(1) {
+            let normals =
+                TriMesh::new(current.clone(), template.triangles.clone()).vertex_normals();
+            let matches: Vec<Option<super::Match>> = current
+                .par_iter()
+                .zip(normals.par_iter())
+                .map(|(p, n)| matcher.trusted(*p, *n, max_distance, max_angle))
+                .collect();
+            let trusted = matches.iter().flatten().count();
+            if trusted == 0 {
+                return Err(DenseError::NoMatches);
+            }
+            // Σ w|x − u|² over several targets u of one vertex is (Σ w)|x − ū|² plus a
+            // constant, ū their weighted mean: forward and backward matches add up so.
+            let mut weights: Vec<f64> = matches
+                .iter()
+                .map(|m| f64::from(m.is_some() as u8))
+                .collect();
+            let mut sums: Vec<DVec3> = (matches.iter().zip(&current))
+                .map(|(m, p)| m.map_or(*p * 0.0, |m| m.point))
+                .collect();
+            if params.backward_weight > 0.0 {
+                let pulls = backward_matches(
+                    &current,
+                    &normals,
+                    &template_boundary,
+                    matcher.samples(),
+                    max_distance,
+                    max_angle,
+                );
+                let w = params.backward_weight * current.len() as f64 / pulls.len().max(1) as f64;
+                for (i, t) in pulls {
+                    weights[i] += w;
+                    sums[i] += w * t;
+                }
+            }
+            let targets: Vec<DVec3> = (sums.iter().zip(&weights).zip(&current))
+                .map(|((s, w), p)| to_unit(if *w > 0.0 { *s / *w } else { *p }))
+                .collect();
+            let next: Vec<DVec3> = system
+                .solve(&targets, &weights, alpha, params.gamma, &lm)?
+                .into_iter()
+                .map(from_unit)
+                .collect();
+            let moved = next
+                .iter()
+                .zip(&current)
+                .map(|(a, b)| a.distance(*b))
+                .fold(0.0, f64::max);
+            current = next;
+            stats.iterations += 1;
+            stats.trusted = trusted as f64 / current.len() as f64;
+            stats.mean_distance =
+                matches.iter().flatten().map(|m| m.distance).sum::<f64>() / trusted as f64;
+            if moved <= params.tolerance * breadth {
+                break;
+            }
+        }
+        steps.push(stats);
+    }
+    Ok(DenseResult {
+        positions: current,
+        steps,
+    })
+}
+
+/// Vertices on the mesh's open edges.
+fn boundary_vertices(mesh: &TriMesh) -> Vec<bool> {
+    let mut count: std::collections::HashMap<(u32, u32), u32> = Default::default();
+    for t in &mesh.triangles {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            *count.entry((a.min(b), a.max(b))).or_default() += 1;
+        }
+    }
+    let mut on = vec![false; mesh.positions.len()];
+    for ((a, b), c) in count {
+        if c == 1 {
+            on[a as usize] = true;
+            on[b as usize] = true;
+        }
+    }
+    on
+}
+
+/// For each target sample (position, normal), the nearest template vertex it may pull:
+/// within `max_distance`, normals within `max_angle`, and not on the template's
+/// boundary (where the template ends, the target may go on: a longer neck, shoulders).
+fn backward_matches(
+    template: &[DVec3],
+    normals: &[DVec3],
+    template_boundary: &[bool],
+    samples: &[(DVec3, DVec3)],
+    max_distance: f64,
+    max_angle: f64,
+) -> Vec<(usize, DVec3)> {
+    let grid = crate::mesh::PointGrid::new(template.to_vec(), max_distance.max(1e-12));
+    let cos = max_angle.cos();
+    samples
+        .par_iter()
+        .filter_map(|&(p, n)| {
+            let i = grid.nearest_index(p)?;
+            let ok = !template_boundary[i]
+                && template[i].distance(p) <= max_distance
+                && normals[i].dot(n) >= cos;
+            ok.then_some((i, p))
+        })
+        .collect()
+}

@@ -1,0 +1,246 @@
+//! The dense stage (optimal-step NICP after the GA) on the built-in head and synthetic
+//! targets with known ground truth: it beats the GA's RBF morph and the overlaid
+//! prototype on a warped, remeshed target and on the same target with holes, a
+//! front-half target leaves the uncovered back following the prototype's shape
+//! smoothly, and the rig follows the final mesh.
+
+use std::sync::OnceLock;
+
+use facemorph::dense::{DenseParams, SurfaceMatcher, register_nicp};
+use facemorph::eval::Backend;
+use facemorph::fit::{Dense, FitResult, fit};
+use facemorph::mesh::{Similarity, TriMesh};
+use facemorph::rig::Prototype;
+use facemorph::rig::prototype::builtin_prototype;
+use facemorph::score::{distance_to_mesh, score};
+use facemorph::synthetic::{SyntheticTarget, Warp, synthetic_target};
+use glam::DVec3;
+
+use crate::support::quick;
+
+fn case() -> &'static (Prototype, SyntheticTarget) {
+    static CASE: OnceLock<(Prototype, SyntheticTarget)> = OnceLock::new();
+    CASE.get_or_init(|| {
+        let p = builtin_prototype();
+        let t = synthetic_target(&p.mesh, &Warp::default(), &Similarity::IDENTITY);
+        (p, t)
+    })
+}
+
+/// `mesh` without the triangles that touch any vertex within `radius` of one of
+/// `centres` (holes in a scan), unreferenced vertices dropped.
+fn with_holes(mesh: &TriMesh, centres: &[DVec3], radius: f64) -> TriMesh {
+    let gone: Vec<bool> = (mesh.positions.iter())
+        .map(|p| centres.iter().any(|c| c.distance(*p) < radius))
+        .collect();
+    let kept: Vec<[u32; 3]> = (mesh.triangles.iter())
+        .filter(|t| !t.iter().any(|&v| gone[v as usize]))
+        .copied()
+        .collect();
+    compact(mesh, kept)
+}
+
+fn compact(mesh: &TriMesh, triangles: Vec<[u32; 3]>) -> TriMesh {
+    let mut map = vec![u32::MAX; mesh.positions.len()];
+    let mut positions = Vec::new();
+    let triangles = triangles
+        .iter()
+        .map(|t| {
+            t.map(|v| {
+                if map[v as usize] == u32::MAX {
+                    map[v as usize] = positions.len() as u32;
+                    positions.push(mesh.positions[v as usize]);
+                }
+                map[v as usize]
+            })
+        })
+        .collect();
+    TriMesh::new(positions, triangles)
+}
+
+fn fit_case(target: &TriMesh, seed: u64) -> FitResult {
+    let (p, _) = case();
+    fit(p, target, &quick(seed), &Backend::Cpu, &mut |_| {}).unwrap()
+}
+
+#[test]
+fn the_dense_stage_beats_the_ga_morph_and_the_overlay_on_a_warped_remeshed_target() {
+    let (p, t) = case();
+    let r = fit_case(&t.mesh, 8);
+    assert!(
+        !r.dense_steps.is_empty(),
+        "the dense stage is on by default"
+    );
+    let face = p.rig.region_mask("face").unwrap();
+    let lm = p.rig.landmarks68.as_deref();
+    let s = |m: &[DVec3]| score(m, &t.ground_truth, &face, lm, &t.mesh);
+    let (dense, ga, overlay) = (
+        s(&r.morphed.positions),
+        s(&r.ga_morph),
+        s(&r.placed_prototype),
+    );
+    eprintln!(
+        "face mean: dense {:.3} cm, GA morph {:.3}, overlay {:.3}; whole {:.3} / {:.3} / {:.3}; surface {:.3}",
+        dense.face_mean,
+        ga.face_mean,
+        overlay.face_mean,
+        dense.all_mean,
+        ga.all_mean,
+        overlay.all_mean,
+        dense.surface_mean
+    );
+    assert!(
+        dense.face_mean < 0.7 * ga.face_mean && dense.face_mean < 0.7 * overlay.face_mean,
+        "face: dense {} vs GA {} and overlay {}",
+        dense.face_mean,
+        ga.face_mean,
+        overlay.face_mean
+    );
+    assert!(dense.all_mean < ga.all_mean && dense.all_p95 < ga.all_p95);
+    // On the surface: well under a millimetre from the target on average.
+    assert!(
+        dense.surface_mean < 0.05,
+        "surface {} cm",
+        dense.surface_mean
+    );
+    // `none` is the paper's result: the GA's morph, bit for bit.
+    let mut paper = quick(8);
+    paper.dense = Dense::None;
+    let plain = fit(p, &t.mesh, &paper, &Backend::Cpu, &mut |_| {}).unwrap();
+    assert!(plain.dense_steps.is_empty());
+    assert_eq!(plain.morphed.positions, r.ga_morph);
+}
+
+#[test]
+fn holes_in_the_target_are_not_matched_and_the_fit_stays_close() {
+    let (p, t) = case();
+    // Twelve holes of 6 mm radius spread over the face and the skull.
+    let centres: Vec<DVec3> = (0..12)
+        .map(|k| t.mesh.positions[(k * 997 + 131) % t.mesh.positions.len()])
+        .collect();
+    let holed = with_holes(&t.mesh, &centres, 0.6);
+    assert!(holed.triangle_count() < t.mesh.triangle_count() - 50);
+    let whole = fit_case(&t.mesh, 9);
+    let r = fit_case(&holed, 9);
+    let face = p.rig.region_mask("face").unwrap();
+    let s = |m: &[DVec3], mesh: &TriMesh| score(m, &t.ground_truth, &face, None, mesh);
+    let (a, b) = (
+        s(&whole.morphed.positions, &t.mesh),
+        s(&r.morphed.positions, &holed),
+    );
+    let ga = s(&r.ga_morph, &holed);
+    eprintln!(
+        "face: whole target {:.3} cm, holed {:.3}, the holed fit's GA morph {:.3}",
+        a.face_mean, b.face_mean, ga.face_mean
+    );
+    assert!(b.face_mean < 0.7 * ga.face_mean);
+    assert!(
+        b.face_mean < 1.3 * a.face_mean,
+        "holed {} vs whole {}",
+        b.face_mean,
+        a.face_mean
+    );
+    // No vertex was dragged into a hole's rim: every vertex near a hole's centre stays
+    // near where it belongs (within 3 mm), not pulled to the rim 6 mm away.
+    for c in &centres {
+        for (i, g) in t.ground_truth.iter().enumerate() {
+            if g.distance(*c) < 0.3 {
+                let e = r.morphed.positions[i].distance(*g);
+                assert!(e < 0.3, "vertex {i} near a hole is {e} cm off");
+            }
+        }
+    }
+}
+
+#[test]
+fn on_a_front_half_target_the_back_follows_the_prototype_smoothly() {
+    let (p, t) = case();
+    let b = t.mesh.bbox();
+    let mid = 0.5 * (b.min.z + b.max.z);
+    let kept: Vec<[u32; 3]> = (t.mesh.triangles.iter())
+        .filter(|tri| tri.iter().all(|&v| t.mesh.positions[v as usize].z > mid))
+        .copied()
+        .collect();
+    let front = compact(&t.mesh, kept);
+    let breadth = p.mesh.bbox().size().x;
+    // True landmarks on the covered part, so the test is about the dense stage alone.
+    let landmarks: Vec<(usize, DVec3)> = (p.rig.feature_points.iter())
+        .map(|f| f.vertex as usize)
+        .filter(|&v| t.ground_truth[v].z > mid)
+        .map(|v| (v, t.ground_truth[v]))
+        .collect();
+    let matcher = SurfaceMatcher::new(&front);
+    let r = register_nicp(
+        &p.mesh,
+        &matcher,
+        &landmarks,
+        breadth,
+        &DenseParams::default(),
+    )
+    .unwrap();
+    let err = |i: usize| r.positions[i].distance(t.ground_truth[i]);
+    let start = |i: usize| p.mesh.positions[i].distance(t.ground_truth[i]);
+    let covered: Vec<usize> = (0..p.mesh.positions.len())
+        .filter(|&i| t.ground_truth[i].z > mid + 0.1 * breadth)
+        .collect();
+    let mean = |f: &dyn Fn(usize) -> f64| {
+        covered.iter().map(|&i| f(i)).sum::<f64>() / covered.len() as f64
+    };
+    eprintln!(
+        "covered part: {:.3} cm from {:.3}",
+        mean(&err),
+        mean(&start)
+    );
+    assert!(mean(&err) < 0.3 * mean(&start) && mean(&err) < 0.15);
+    // Where nothing is matched the stiffness carries the vertices: neighbouring
+    // displacements differ little, and nothing is flung away.
+    let d: Vec<DVec3> = (r.positions.iter().zip(&p.mesh.positions))
+        .map(|(a, b)| *a - *b)
+        .collect();
+    let mut worst: f64 = 0.0;
+    for tri in &p.mesh.triangles {
+        for k in 0..3 {
+            let (a, b) = (tri[k] as usize, tri[(k + 1) % 3] as usize);
+            worst =
+                worst.max(d[a].distance(d[b]) / p.mesh.positions[a].distance(p.mesh.positions[b]));
+        }
+    }
+    assert!(worst < 1.5, "an edge stretched by {worst}");
+    let far = d.iter().map(|v| v.length()).fold(0.0, f64::max);
+    assert!(far < 0.2 * breadth, "a vertex moved {far} cm");
+}
+
+#[test]
+fn the_rig_follows_the_final_mesh() {
+    let (p, t) = case();
+    let r = fit_case(&t.mesh, 10);
+    let morphed = &r.morphed;
+    // Each linear muscle's insertion lies on the skin in the prototype; on the fit it
+    // lies as near the morphed skin (the dense stage's mesh, not the RBF morph).
+    for (m0, m1) in p.rig.muscles.iter().zip(&r.rig.muscles) {
+        if let (
+            facemorph::rig::Muscle::Linear { insertion: a, .. },
+            facemorph::rig::Muscle::Linear { insertion: b, .. },
+        ) = (m0, m1)
+        {
+            let d0 = distance_to_mesh(DVec3::from_array(*a), &p.mesh);
+            let d1 = distance_to_mesh(DVec3::from_array(*b), morphed);
+            assert!(
+                d1 < d0 + 0.1,
+                "insertion {d0} cm from the prototype's skin, {d1} from the fit's"
+            );
+        }
+    }
+    // Every expression poses the fitted face: finite, and moving it.
+    for e in &r.rig.expressions {
+        let posed =
+            facemorph::muscle::deform(&morphed.positions, &r.rig, &e.contractions, 1.0).unwrap();
+        assert!(posed.iter().all(|q| q.is_finite()));
+        let moved = posed
+            .iter()
+            .zip(&morphed.positions)
+            .map(|(a, b)| a.distance(*b))
+            .fold(0.0, f64::max);
+        assert!(moved > 0.1, "{}: the face moves at most {moved} cm", e.name);
+    }
+}
