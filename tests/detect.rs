@@ -197,3 +197,40 @@ fn ict_heads_with_holes_and_shoulders_detect_consistently() {
         );
     }
 }
+
+#[test]
+fn a_front_half_head_has_no_back_and_says_so() {
+    use facemorph::detect::detect_head_points_partial;
+    let head = builtin_head();
+    let full = detect_head_points(&head.mesh).unwrap();
+    assert_eq!(full.missing, [false; 6]);
+    // The front half: triangles wholly in front of the box's middle.
+    let b = head.mesh.bbox();
+    let mid = 0.5 * (b.min.z + b.max.z);
+    let front = TriMesh::new(
+        head.mesh.positions.clone(),
+        (head.mesh.triangles.iter())
+            .filter(|t| t.iter().all(|&v| head.mesh.positions[v as usize].z > mid))
+            .copied()
+            .collect(),
+    );
+    let strict = detect_head_points(&front).unwrap_err().to_string();
+    assert!(strict.contains("back of the head"), "{strict}");
+    // With a fallback, the back comes from it and is marked; the rest is found as on
+    // the whole head.
+    let fallback = facemorph::detect::HeadPoints {
+        back_of_head: DVec3::new(0.0, 1.0, -9.0),
+        ..full
+    };
+    let p = detect_head_points_partial(&front, &fallback).unwrap();
+    assert_eq!(p.missing, [false, false, false, false, false, true]);
+    assert_eq!(p.back_of_head, fallback.back_of_head);
+    assert_eq!(p.nose_tip, full.nose_tip);
+    assert!(p.chin.distance(full.chin) < 1e-9);
+    assert!(
+        (p.breadth / full.breadth - 1.0).abs() < 0.05,
+        "breadth {} vs {}",
+        p.breadth,
+        full.breadth
+    );
+}

@@ -45,15 +45,20 @@ pub struct DenseParams {
 
 impl Default for DenseParams {
     fn default() -> Self {
+        // Chosen on the held-out tune set (benches/heldout.py --set tune, docs/dense-stage.md):
+        // softer ends and a wider match limit took the worst cases (a wide head, the
+        // jaw open) from 6.2 and 4.5 mm to 5.8 and 3.1; the GA's points as landmarks
+        // changed no case by more than 0.1 mm but a front-half scan, which they
+        // spoiled (9.0 mm with them, 2.2 without), so they are off.
         DenseParams {
             stiffness_start: 50.0,
-            stiffness_end: 0.5,
-            steps: 8,
+            stiffness_end: 0.1,
+            steps: 10,
             iterations: 10,
             tolerance: 2e-4,
-            landmark_weight: 3.0,
-            max_distance: 0.06,
-            max_distance_end: 0.06,
+            landmark_weight: 0.0,
+            max_distance: 0.15,
+            max_distance_end: 0.15,
             max_angle_deg: 60.0,
             backward_weight: 0.0,
             gamma: 1.0,

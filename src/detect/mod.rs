@@ -38,6 +38,9 @@ pub struct HeadPoints {
     pub breadth: f64,
     /// The mesh vertex nearest each point, in the order above.
     pub vertices: [u32; 6],
+    /// Points the mesh does not have (a face-only or front-half scan), in the order
+    /// above: [`detect_head_points_partial`] took them from its fallback.
+    pub missing: [bool; 6],
 }
 
 /// The order of [`HeadPoints::vertices`], as rig detector names.
@@ -131,6 +134,25 @@ fn slice_center(vs: &[(u32, DVec3)], y: f64, half: f64) -> (f64, f64) {
 /// # Errors
 /// [`DetectError`] when the mesh does not look like a head in the frame.
 pub fn detect_head_points(mesh: &TriMesh) -> Result<HeadPoints, DetectError> {
+    detect(mesh, None)
+}
+
+/// As [`detect_head_points`], for a scan that may cover only part of the head: where a
+/// ray from the skull's centre finds no surface (the back of a front-half scan, the
+/// top or sides of a face-only one), the point is taken from `fallback` (the
+/// prototype's point, where the prototype laid over the target has it) and marked in
+/// [`HeadPoints::missing`]. The nose and chin must be there.
+///
+/// # Errors
+/// [`DetectError`] when the mesh does not look like a head's front in the frame.
+pub fn detect_head_points_partial(
+    mesh: &TriMesh,
+    fallback: &HeadPoints,
+) -> Result<HeadPoints, DetectError> {
+    detect(mesh, Some(fallback))
+}
+
+fn detect(mesh: &TriMesh, fallback: Option<&HeadPoints>) -> Result<HeadPoints, DetectError> {
     let vs = used_vertices(mesh);
     let bbox = mesh.bbox();
     let pick = |what: &str, filter: &dyn Fn(DVec3) -> bool, key: &dyn Fn(DVec3) -> f64| {
@@ -194,21 +216,33 @@ pub fn detect_head_points(mesh: &TriMesh) -> Result<HeadPoints, DetectError> {
     let center_y = top.y - 0.35 * b;
     let (cx, cz) = slice_center(&vs, center_y, 0.05 * b);
     let center = DVec3::new(cx, center_y, cz);
-    let ray = |what: &str, origin: DVec3, dir: DVec3| {
-        cast_ray(mesh, origin, dir)
-            .map(|h| (h.nearest_corner(mesh), h.point))
-            .ok_or_else(|| {
-                DetectError::NotAHead(format!(
-                    "a ray from the skull's centre {origin:.3} along {dir} finds no {what}"
-                ))
-            })
+    let mut missing = [false; 6];
+    let mut ray = |slot: usize, what: &str, origin: DVec3, dir: DVec3| {
+        if let Some(h) = cast_ray(mesh, origin, dir) {
+            return Ok((h.nearest_corner(mesh), h.point));
+        }
+        match fallback {
+            Some(f) => {
+                missing[slot] = true;
+                let p = f.point(DETECTED[slot]);
+                let nearest = vs
+                    .iter()
+                    .min_by(|a, b| a.1.distance(p).total_cmp(&b.1.distance(p)))
+                    .map_or(0, |v| v.0);
+                Ok((nearest, p))
+            }
+            None => Err(DetectError::NotAHead(format!(
+                "a ray from the skull's centre {origin:.3} along {dir} finds no {what}"
+            ))),
+        }
     };
-    let (top_i, top) = ray("top of the head", center, DVec3::Y)?;
-    let (left_i, left) = ray("left side", center, DVec3::X)?;
-    let (right_i, right) = ray("right side", center, DVec3::NEG_X)?;
+    let (top_i, top) = ray(0, "top of the head", center, DVec3::Y)?;
+    let (left_i, left) = ray(3, "left side", center, DVec3::X)?;
+    let (right_i, right) = ray(4, "right side", center, DVec3::NEG_X)?;
     let back_origin = DVec3::new(center.x, top.y - 0.45 * b, center.z);
-    let (back_i, back) = ray("back of the head", back_origin, DVec3::NEG_Z)?;
+    let (back_i, back) = ray(5, "back of the head", back_origin, DVec3::NEG_Z)?;
     Ok(HeadPoints {
+        missing,
         top_of_head: top,
         nose_tip: nose,
         chin,

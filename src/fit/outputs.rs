@@ -99,6 +99,9 @@ pub struct FitReport {
     pub target_frame: HeadFrame,
     /// Detected points on the target, its own coordinates.
     pub detected: BTreeMap<String, [f64; 3]>,
+    /// Detected points the target does not have (a partial scan): taken from the
+    /// prototype laid over it.
+    pub not_found: Vec<String>,
     pub skull_breadth_frame_units: f64,
     /// Where the GA started: `overlay` or `detected` (what `--start auto` picked).
     pub start: Start,
@@ -139,7 +142,12 @@ impl FitReport {
                 )
             })
             .collect();
+        let not_found = (DETECTED.iter().zip(p.missing))
+            .filter(|(_, m)| *m)
+            .map(|(&d, _)| detector_name(d).to_string())
+            .collect();
         FitReport {
+            not_found,
             facemorph_version: env!("CARGO_PKG_VERSION").into(),
             prototype: prototype.into(),
             target: target.into(),

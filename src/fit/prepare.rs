@@ -8,7 +8,7 @@ use glam::DVec3;
 use super::overlay::align_to_prototype;
 use super::{FitError, FitParams};
 use crate::dense::SurfaceMatcher;
-use crate::detect::{HeadPoints, detect_head_points};
+use crate::detect::{HeadPoints, detect_head_points, detect_head_points_partial};
 use crate::mesh::{HeadFrame, TriMesh};
 use crate::rbf::{MorphOperator, RbfNetwork, RbfOptions};
 use crate::rig::Prototype;
@@ -112,7 +112,9 @@ impl PreparedTarget {
             frame.to_frame = overlay.inverse().after(&frame.to_frame);
         }
         let framed = frame.to_frame_mesh(target);
-        let points = detect_head_points(&framed)?;
+        // A scan may cover part of the head: points it does not have come from the
+        // prototype laid over it (the report names them).
+        let points = detect_head_points_partial(&framed, reference)?;
         let setup = SamplingSetup::new(&points, params.sampling, |g| {
             g.scatter(&framed.positions, &framed.triangles)
         });
