@@ -221,6 +221,36 @@ def summary(np, values):
     return {"median": float(np.median(v)), "p95": float(np.percentile(v, 95)), "worst": float(v.max()), "n": len(v)}
 
 
+def tessellation(np, trimesh, fm, rig, base, cases_dir, flags):
+    """One surface at five tessellations, each fitted and scored against the same truth."""
+    import fast_simplification
+
+    src = os.path.join(cases_dir, "identity_a")
+    truth = trimesh.load(os.path.join(src, "truth.obj"), process=False)
+    v, f = np.asarray(truth.vertices), np.asarray(truth.faces)
+    levels = [("decimated", fast_simplification.simplify(v, f.astype(np.int32), target_reduction=1 - 6000 / len(f)))]
+    levels.append(("original", (v, f)))
+    for k in range(1, 4):
+        v, f = trimesh.remesh.subdivide(v, f)
+        levels.append(("subdivided x%d" % k, (v, f)))
+    print("| identity_a | triangles | face | face p95 | whole | seconds |")
+    print("|---|---|---|---|---|---|")
+    faces = []
+    for name, (lv, lf) in levels:
+        d = os.path.join(base, "tessellation", name.replace(" ", "_"))
+        os.makedirs(d, exist_ok=True)
+        write_obj(os.path.join(d, "target.obj"), lv, lf, "identity_a, %s" % name)
+        os.link(os.path.join(src, "truth.obj"), os.path.join(d, "truth.obj")) if not os.path.exists(
+            os.path.join(d, "truth.obj")) else None
+        secs = run_ours(fm, rig, d, os.path.join(d, "fit"), flags)
+        s = score(fm, rig, os.path.join(d, "fit", "morphed.obj"), d, 10.0)
+        faces.append(s["face"])
+        print("| %s | %d | %.2f | %.2f | %.2f | %.1f |" % (name, len(lf), s["face"], s["face_p95"], s["whole"], secs))
+        sys.stdout.flush()
+    print("\nspread of the face error over the tessellations: %.2f mm (%.2f to %.2f)" % (
+        max(faces) - min(faces), min(faces), max(faces)))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--set", choices=["tune", "test"], default="test")
@@ -229,6 +259,9 @@ def main():
     ap.add_argument("--label", default="default")
     ap.add_argument("--no-peer", action="store_true")
     ap.add_argument("--only", default="", help="comma-separated kinds to run (default all)")
+    ap.add_argument("--tessellation", action="store_true",
+                    help="instead: fit the set's identity_a decimated to 6k and subdivided 1-3 times (to 1.4M "
+                         "triangles) and print how far apart the fits of one surface land")
     a = ap.parse_args()
     py = os.path.join(VENV, "bin", "python")
     if os.environ.get("HELDOUT_INNER") != "1":
@@ -248,6 +281,8 @@ def main():
                            "--out", rig], stdout=subprocess.DEVNULL)
     if not os.path.exists(os.path.join(cases_dir, KINDS[-1], "case.json")):
         make_cases(np, trimesh, cases_dir, SEEDS[a.set])
+    if a.tessellation:
+        return tessellation(np, trimesh, fm, rig, base, cases_dir, a.flags)
     kinds = a.only.split(",") if a.only else KINDS
     rows = []
     print("| case | tris | ours face | ours p95 | ours whole | GA (paper) face | overlay face | peer face | peer whole | points | ours s | peer s |")

@@ -417,6 +417,14 @@ pub struct SearchArgs {
     /// nearest prototype vertex), relative to the forward ones; 0 = forward only.
     #[arg(long, default_value_t = DenseParams::default().backward_weight)]
     pub backward_weight: f64,
+    /// Dense stage: match the prototype's rims (mouth, eyes; not the neck) to the
+    /// target's nearest rim that runs out the same way (`--rims false`: to its surface,
+    /// like every other vertex).
+    #[arg(long, default_value_t = DenseParams::default().rims, action = clap::ArgAction::Set)]
+    pub rims: bool,
+    /// Dense stage: most iterations (match, solve) per stiffness step.
+    #[arg(long, default_value_t = DenseParams::default().iterations)]
+    pub dense_iterations: usize,
     /// Dense stage: matches whose normals differ by more than this (degrees) are not
     /// trusted.
     #[arg(long, default_value_t = DenseParams::default().max_angle_deg)]

@@ -326,6 +326,8 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
             max_distance: s.match_distance,
             max_distance_end: s.match_distance_end,
             backward_weight: s.backward_weight,
+            rims: s.rims,
+            iterations: s.dense_iterations,
             max_angle_deg: s.match_angle,
             ..d.dense_params
         },

@@ -1,6 +1,7 @@
 //! Closest points on the target's triangles (parry's BVH), with the matches that would
 //! pull a vertex the wrong way rejected: at the target's boundaries and holes, where the
-//! normals disagree, and where the target is far.
+//! normals disagree, and where the target is far. And the nearest point of the target's
+//! rims, for the prototype's own rims (mouth, eyes, neck).
 
 use std::collections::HashSet;
 
@@ -9,7 +10,7 @@ use parry3d_f64::math::Vector as PVec;
 use parry3d_f64::query::PointQueryWithLocation;
 use parry3d_f64::shape::{TriMesh as PTriMesh, TrianglePointLocation};
 
-use crate::mesh::TriMesh;
+use crate::mesh::{PointGrid, TriMesh};
 
 /// A trusted match of one prototype vertex.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -32,6 +33,11 @@ pub struct SurfaceMatcher {
     /// The target's vertices off its boundary, with unit normals: the samples the
     /// backward matches start from.
     samples: Vec<(DVec3, DVec3)>,
+    /// The target's open edges (end points, and the unit direction in which the
+    /// surface ends there), and points along them bucketed for the nearest-rim query.
+    rim: Vec<(DVec3, DVec3, DVec3)>,
+    rim_grid: Option<PointGrid>,
+    rim_owner: Vec<u32>,
 }
 
 impl std::fmt::Debug for SurfaceMatcher {
@@ -45,6 +51,14 @@ impl std::fmt::Debug for SurfaceMatcher {
 
 fn edge(a: u32, b: u32) -> (u32, u32) {
     (a.min(b), a.max(b))
+}
+
+/// The unit direction, in the plane of triangle (a, b, c), perpendicular to its edge ab
+/// and away from c: where the surface ends at a rim.
+pub(crate) fn outward(a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
+    let ab = (b - a).normalize_or_zero();
+    let away = 0.5 * (a + b) - c;
+    (away - ab * away.dot(ab)).normalize_or_zero()
 }
 
 impl SurfaceMatcher {
@@ -86,7 +100,38 @@ impl SurfaceMatcher {
         .filter(|&(i, _)| referenced[i] && !boundary_vertices.contains(&(i as u32)))
         .map(|(_, (p, n))| (*p, n))
         .collect();
+        // Rim samples: four pieces of every open edge, each knowing its edge, and the
+        // edge's outward direction (in the surface, away from its triangle).
+        let third: std::collections::HashMap<(u32, u32), u32> = target
+            .triangles
+            .iter()
+            .flat_map(|t| (0..3).map(move |k| (edge(t[k], t[(k + 1) % 3]), t[(k + 2) % 3])))
+            .filter(|(e, _)| boundary_edges.contains(e))
+            .collect();
+        let rim: Vec<(DVec3, DVec3, DVec3)> = boundary_edges
+            .iter()
+            .map(|&(a, b)| {
+                let (pa, pb) = (target.positions[a as usize], target.positions[b as usize]);
+                let c = target.positions[third[&(a, b)] as usize];
+                (pa, pb, outward(pa, pb, c))
+            })
+            .collect();
+        let mut rim_points = Vec::with_capacity(5 * rim.len());
+        let mut rim_owner = Vec::with_capacity(5 * rim.len());
+        for (e, (a, b, _)) in rim.iter().enumerate() {
+            for k in 0..=4 {
+                rim_points.push(a.lerp(*b, k as f64 / 4.0));
+                rim_owner.push(e as u32);
+            }
+        }
+        let rim_grid = (!rim_points.is_empty()).then(|| {
+            let cell = target.bbox().diagonal() / 100.0;
+            PointGrid::new(rim_points, cell.max(1e-12))
+        });
         SurfaceMatcher {
+            rim,
+            rim_grid,
+            rim_owner,
             samples,
             bvh,
             triangles: target.triangles.clone(),
@@ -125,6 +170,41 @@ impl SurfaceMatcher {
             },
             on_boundary,
         )
+    }
+
+    /// The point of the target's boundary (its holes' and cuts' rims) nearest `p`
+    /// whose rim runs out the same way (`out`: the unit direction, in the surface, in
+    /// which a prototype's rim vertex leaves its surface; within `max_angle`), if one
+    /// lies within `max_distance`: where a prototype's own rim (the mouth, the eyes)
+    /// belongs. The direction keeps an upper lip off a lower one.
+    pub fn nearest_rim(
+        &self,
+        p: DVec3,
+        out: DVec3,
+        max_distance: f64,
+        max_angle: f64,
+    ) -> Option<Match> {
+        let grid = self.rim_grid.as_ref()?;
+        let cos = max_angle.cos();
+        let mut best: Option<Match> = None;
+        grid.for_each_within(p, max_distance, |i, _| {
+            let (a, b, dir) = self.rim[self.rim_owner[i] as usize];
+            if dir.dot(out) < cos {
+                return;
+            }
+            let ab = b - a;
+            let t = ((p - a).dot(ab) / ab.length_squared().max(1e-300)).clamp(0.0, 1.0);
+            let q = a + t * ab;
+            let d = p.distance(q);
+            if d <= max_distance && best.is_none_or(|m| d < m.distance) {
+                best = Some(Match {
+                    point: q,
+                    normal: dir,
+                    distance: d,
+                });
+            }
+        });
+        best
     }
 
     /// The target's vertices off its boundary, with their unit normals.
@@ -185,5 +265,26 @@ mod tests {
             m.trusted(DVec3::new(0.5, 0.4, 0.1), DVec3::X, 10.0, 1.0)
                 .is_none()
         );
+    }
+
+    #[test]
+    fn rims_match_rims_that_run_out_the_same_way() {
+        let m = SurfaceMatcher::new(&square());
+        // Near the right side, running out along +x: the right side's rim.
+        let r = m
+            .nearest_rim(DVec3::new(1.1, 0.3, 0.0), DVec3::X, 0.5, 0.5)
+            .unwrap();
+        assert!((r.point - DVec3::new(1.0, 0.3, 0.0)).length() < 1e-12);
+        assert!((r.normal - DVec3::X).length() < 1e-12);
+        // Running out along −x, the right side does not match, and the left is too far.
+        assert!(
+            m.nearest_rim(DVec3::new(1.1, 0.3, 0.0), -DVec3::X, 0.5, 0.5)
+                .is_none()
+        );
+        // Near the bottom side running out along −y.
+        let r = m
+            .nearest_rim(DVec3::new(0.4, 0.05, 0.1), -DVec3::Y, 0.5, 0.5)
+            .unwrap();
+        assert!((r.point - DVec3::new(0.4, 0.0, 0.0)).length() < 1e-12);
     }
 }

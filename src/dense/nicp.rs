@@ -39,6 +39,11 @@ pub struct DenseParams {
     /// vertex, which reaches protrusions such as ears that forward matches slide off),
     /// relative to the forward ones in total; 0 = forward matches only.
     pub backward_weight: f64,
+    /// Match the prototype's own rims (mouth, eyes; not the neck) to the target's
+    /// nearest rim that runs out the same way, instead of its surface (where their closest points would lie on the rim and be
+    /// rejected, leaving the mouth corners to the stiffness).
+    #[serde(default)]
+    pub rims: bool,
     /// Weight of the translation part in the stiffness (Amberg's γ).
     pub gamma: f64,
 }
@@ -49,7 +54,9 @@ impl Default for DenseParams {
         // softer ends and a wider match limit took the worst cases (a wide head, the
         // jaw open) from 6.2 and 4.5 mm to 5.8 and 3.1; the GA's points as landmarks
         // changed no case by more than 0.1 mm but a front-half scan, which they
-        // spoiled (9.0 mm with them, 2.2 without), so they are off.
+        // spoiled (9.0 mm with them, 2.2 without), so they are off. Matching the
+        // prototype's rims to the target's took the median from 1.82 to 1.77 mm, the
+        // worst case from 5.84 to 4.75 and the whole head from 2.54 to 2.24.
         DenseParams {
             stiffness_start: 50.0,
             stiffness_end: 0.1,
@@ -61,6 +68,7 @@ impl Default for DenseParams {
             max_distance_end: 0.15,
             max_angle_deg: 60.0,
             backward_weight: 0.0,
+            rims: true,
             gamma: 1.0,
         }
     }
@@ -157,10 +165,20 @@ pub fn register_nicp(
         for _ in 0..params.iterations.max(1) {
             let normals =
                 TriMesh::new(current.clone(), template.triangles.clone()).vertex_normals();
-            let matches: Vec<Option<super::Match>> = current
-                .par_iter()
-                .zip(normals.par_iter())
-                .map(|(p, n)| matcher.trusted(*p, *n, max_distance, max_angle))
+            let rim_out = if params.rims {
+                rim_directions(&current, &template.triangles)
+            } else {
+                vec![None; current.len()]
+            };
+            let matches: Vec<Option<super::Match>> = (current.par_iter().zip(normals.par_iter()))
+                .zip(rim_out.par_iter())
+                .map(|((p, n), out)| {
+                    if let Some(out) = out {
+                        matcher.nearest_rim(*p, *out, max_distance, max_angle)
+                    } else {
+                        matcher.trusted(*p, *n, max_distance, max_angle)
+                    }
+                })
                 .collect();
             let trusted = matches.iter().flatten().count();
             if trusted == 0 {
@@ -261,5 +279,74 @@ fn backward_matches(
                 && normals[i].dot(n) >= cos;
             ok.then_some((i, p))
         })
+        .collect()
+}
+
+/// For each vertex on the mesh's open edges, except the lowest loop (the neck: where
+/// a scan's neck ends is arbitrary, and a front-half scan's cut would pull the back of
+/// the neck forward), the unit direction in which the surface ends there (the mean
+/// outward direction of its open edges); `None` elsewhere. The mesh is in the head
+/// frame (+Y up).
+fn rim_directions(positions: &[DVec3], triangles: &[[u32; 3]]) -> Vec<Option<DVec3>> {
+    let mut third: std::collections::HashMap<(u32, u32), Option<u32>> = Default::default();
+    for t in triangles {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            third
+                .entry((a.min(b), a.max(b)))
+                .and_modify(|c| *c = None)
+                .or_insert(Some(t[(k + 2) % 3]));
+        }
+    }
+    let open: Vec<(u32, u32, u32)> = third
+        .into_iter()
+        .filter_map(|((a, b), c)| c.map(|c| (a, b, c)))
+        .collect();
+    // Loops: the connected pieces of the open edges (union-find on their vertices).
+    let mut parent: std::collections::HashMap<u32, u32> = Default::default();
+    fn root(parent: &mut std::collections::HashMap<u32, u32>, v: u32) -> u32 {
+        let p = *parent.entry(v).or_insert(v);
+        if p == v {
+            return v;
+        }
+        let r = root(parent, p);
+        parent.insert(v, r);
+        r
+    }
+    for &(a, b, _) in &open {
+        let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
+        if ra != rb {
+            parent.insert(ra.max(rb), ra.min(rb));
+        }
+    }
+    let mut height: std::collections::HashMap<u32, (f64, usize)> = Default::default();
+    let vertices: Vec<u32> = parent.keys().copied().collect();
+    for v in vertices {
+        let r = root(&mut parent, v);
+        let h = height.entry(r).or_insert((0.0, 0));
+        h.0 += positions[v as usize].y;
+        h.1 += 1;
+    }
+    let neck = height
+        .iter()
+        .map(|(r, (sum, n))| (*r, sum / *n as f64))
+        .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))
+        .map(|(r, _)| r);
+    let mut out = vec![DVec3::ZERO; positions.len()];
+    for (a, b, c) in open {
+        if Some(root(&mut parent, a)) == neck {
+            continue;
+        }
+        let (pa, pb, pc) = (
+            positions[a as usize],
+            positions[b as usize],
+            positions[c as usize],
+        );
+        let d = super::matching::outward(pa, pb, pc);
+        out[a as usize] += d;
+        out[b as usize] += d;
+    }
+    out.into_iter()
+        .map(|d| (d != DVec3::ZERO).then(|| d.normalize_or_zero()))
         .collect()
 }
