@@ -15,7 +15,8 @@ same target file as a user would.
     python3 benches/heldout.py [--set test|tune] [--out DIR] [--flags "FIT FLAGS"] [--label NAME] [--no-peer]
 
 Cases, fits and peer results are kept under DIR (default target/heldout) and reused;
-a fit is redone when its flags differ (each label has its own folder). Prints a table
+a fit is redone when its flags differ (each label has its own folder; a fit made by an
+older build with the same flags is reused, so give a new label after changing defaults). Prints a table
 per case and the median, p95 and worst over the set, and writes DIR/SET/LABEL.json.
 Needs ../shared; installs trimesh into target/peer-venv the first time; never run in CI.
 """
@@ -243,6 +244,10 @@ def tessellation(np, trimesh, fm, rig, base, cases_dir, flags):
         os.link(os.path.join(src, "truth.obj"), os.path.join(d, "truth.obj")) if not os.path.exists(
             os.path.join(d, "truth.obj")) else None
         secs = run_ours(fm, rig, d, os.path.join(d, "fit"), flags)
+        if secs is None:
+            why = open(os.path.join(d, "fit", "error.txt")).read().strip().splitlines()[-1]
+            print("| %s | %d | refused: %s | | | |" % (name, len(lf), why.split(": ")[-1]))
+            continue
         s = score(fm, rig, os.path.join(d, "fit", "morphed.obj"), d, 10.0)
         faces.append(s["face"])
         print("| %s | %d | %.2f | %.2f | %.2f | %.1f |" % (name, len(lf), s["face"], s["face_p95"], s["whole"], secs))

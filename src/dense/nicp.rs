@@ -50,18 +50,17 @@ pub struct DenseParams {
 
 impl Default for DenseParams {
     fn default() -> Self {
-        // Chosen on the held-out tune set (benches/heldout.py --set tune, docs/dense-stage.md):
-        // softer ends and a wider match limit took the worst cases (a wide head, the
-        // jaw open) from 6.2 and 4.5 mm to 5.8 and 3.1; the GA's points as landmarks
-        // changed no case by more than 0.1 mm but a front-half scan, which they
-        // spoiled (9.0 mm with them, 2.2 without), so they are off. Matching the
-        // prototype's rims to the target's took the median from 1.82 to 1.77 mm, the
-        // worst case from 5.84 to 4.75 and the whole head from 2.54 to 2.24.
+        // Chosen on the held-out tune set (benches/heldout.py --set tune; the steps in
+        // docs/dense-stage.md): softer ends and a wider match limit for the worst cases
+        // (a wide head, the jaw open), no GA landmarks (they spoiled a front-half scan
+        // and moved nothing else), the rims matched to rims, and iterations enough to
+        // converge (10 -> 40 took the median face error from 1.81 to 1.65 mm and the
+        // worst from 4.59 to 3.52).
         DenseParams {
             stiffness_start: 50.0,
             stiffness_end: 0.1,
             steps: 10,
-            iterations: 10,
+            iterations: 40,
             tolerance: 2e-4,
             landmark_weight: 0.0,
             max_distance: 0.15,
