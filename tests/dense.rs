@@ -4,28 +4,15 @@
 //! front-half target leaves the uncovered back following the prototype's shape
 //! smoothly, and the rig follows the final mesh.
 
-use std::sync::OnceLock;
-
 use facemorph::dense::{DenseParams, SurfaceMatcher, register_nicp};
 use facemorph::eval::Backend;
 use facemorph::fit::{Dense, FitResult, fit};
-use facemorph::mesh::{Similarity, TriMesh};
-use facemorph::rig::Prototype;
-use facemorph::rig::prototype::builtin_prototype;
+use facemorph::mesh::TriMesh;
 use facemorph::score::{distance_to_mesh, score};
-use facemorph::synthetic::{SyntheticTarget, Warp, synthetic_target};
 use glam::DVec3;
 
 use crate::support::quick;
-
-fn case() -> &'static (Prototype, SyntheticTarget) {
-    static CASE: OnceLock<(Prototype, SyntheticTarget)> = OnceLock::new();
-    CASE.get_or_init(|| {
-        let p = builtin_prototype();
-        let t = synthetic_target(&p.mesh, &Warp::default(), &Similarity::IDENTITY);
-        (p, t)
-    })
-}
+use crate::support::warped_case as case;
 
 /// `mesh` without the triangles that touch any vertex within `radius` of one of
 /// `centres` (holes in a scan), unreferenced vertices dropped.
@@ -56,6 +43,18 @@ fn compact(mesh: &TriMesh, triangles: Vec<[u32; 3]>) -> TriMesh {
         })
         .collect();
     TriMesh::new(positions, triangles)
+}
+
+/// The triangles of `mesh` wholly in front of its box's middle (a front-half scan), and
+/// that middle's z.
+fn front_half(mesh: &TriMesh) -> (TriMesh, f64) {
+    let b = mesh.bbox();
+    let mid = 0.5 * (b.min.z + b.max.z);
+    let kept: Vec<[u32; 3]> = (mesh.triangles.iter())
+        .filter(|tri| tri.iter().all(|&v| mesh.positions[v as usize].z > mid))
+        .copied()
+        .collect();
+    (compact(mesh, kept), mid)
 }
 
 fn fit_case(target: &TriMesh, seed: u64) -> FitResult {
@@ -155,13 +154,7 @@ fn holes_in_the_target_are_not_matched_and_the_fit_stays_close() {
 #[test]
 fn on_a_front_half_target_the_back_follows_the_prototype_smoothly() {
     let (p, t) = case();
-    let b = t.mesh.bbox();
-    let mid = 0.5 * (b.min.z + b.max.z);
-    let kept: Vec<[u32; 3]> = (t.mesh.triangles.iter())
-        .filter(|tri| tri.iter().all(|&v| t.mesh.positions[v as usize].z > mid))
-        .copied()
-        .collect();
-    let front = compact(&t.mesh, kept);
+    let (front, mid) = front_half(&t.mesh);
     let breadth = p.mesh.bbox().size().x;
     // True landmarks on the covered part, so the test is about the dense stage alone.
     let landmarks: Vec<(usize, DVec3)> = (p.rig.feature_points.iter())
@@ -248,13 +241,7 @@ fn the_rig_follows_the_final_mesh() {
 #[test]
 fn a_front_half_target_fits_and_the_report_names_what_it_lacks() {
     let (p, t) = case();
-    let b = t.mesh.bbox();
-    let mid = 0.5 * (b.min.z + b.max.z);
-    let kept: Vec<[u32; 3]> = (t.mesh.triangles.iter())
-        .filter(|tri| tri.iter().all(|&v| t.mesh.positions[v as usize].z > mid))
-        .copied()
-        .collect();
-    let front = compact(&t.mesh, kept);
+    let (front, _) = front_half(&t.mesh);
     let r = fit_case(&front, 6);
     let whole = fit_case(&t.mesh, 6);
     assert!(

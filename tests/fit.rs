@@ -2,28 +2,16 @@
 //! own starting point, is reproducible from its seed, survives a change of frame and
 //! units, and writes its outputs.
 
-use std::sync::OnceLock;
-
 use facemorph::eval::Backend;
 use facemorph::fit::{FitParams, FitResult, Start, fit, write_outputs};
 use facemorph::ga::Projection;
 use facemorph::mesh::{Axis, AxisConvention, Similarity};
 use facemorph::rig::Prototype;
-use facemorph::rig::prototype::builtin_prototype;
 use facemorph::score::score;
-use facemorph::synthetic::{SyntheticTarget, Warp, synthetic_target};
 use glam::DVec3;
 
 use crate::support::quick;
-
-fn case() -> &'static (Prototype, SyntheticTarget) {
-    static CASE: OnceLock<(Prototype, SyntheticTarget)> = OnceLock::new();
-    CASE.get_or_init(|| {
-        let p = builtin_prototype();
-        let t = synthetic_target(&p.mesh, &Warp::default(), &Similarity::IDENTITY);
-        (p, t)
-    })
-}
+use crate::support::warped_case as case;
 
 fn face_mask(p: &Prototype) -> Vec<bool> {
     p.rig.region_mask("face").unwrap()

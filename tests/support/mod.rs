@@ -76,3 +76,25 @@ pub fn quick(seed: u64) -> facemorph::fit::FitParams {
         ..d
     }
 }
+
+/// The built-in prototype and the demo's target (the head remeshed and warped by the
+/// default warp, in the frame), built once per test binary.
+pub fn warped_case() -> &'static (
+    facemorph::rig::Prototype,
+    facemorph::synthetic::SyntheticTarget,
+) {
+    use facemorph::synthetic::{Warp, synthetic_target};
+    static CASE: std::sync::OnceLock<(
+        facemorph::rig::Prototype,
+        facemorph::synthetic::SyntheticTarget,
+    )> = std::sync::OnceLock::new();
+    CASE.get_or_init(|| {
+        let p = facemorph::rig::prototype::builtin_prototype();
+        let t = synthetic_target(
+            &p.mesh,
+            &Warp::default(),
+            &facemorph::mesh::Similarity::IDENTITY,
+        );
+        (p, t)
+    })
+}
