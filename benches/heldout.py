@@ -165,21 +165,26 @@ def score(fm, rig, morphed, case_dir, mm_per_unit):
 
 
 def point_errors(np, fit_dir, case_dir, mm_per_unit):
-    """Mean distance (mm) of the fit's feature points from where their rig vertices belong."""
+    """Mean distance (mm) of the fit's feature points from where their rig vertices belong:
+    all 49, and by group (the detected six, the ones the GA searched, the ones it held)."""
     rig = json.load(open(os.path.join(fit_dir, "rig.json")))
+    searched = set(json.load(open(os.path.join(fit_dir, "report.json")))["searched"])
     points = json.load(open(os.path.join(fit_dir, "feature_points.json")))
     truth_v = np.loadtxt([l for l in open(os.path.join(case_dir, "truth.obj")) if l.startswith("v ")],
                          usecols=(1, 2, 3))
     truth_f = np.loadtxt([l for l in open(os.path.join(case_dir, "truth.obj")) if l.startswith("f ")],
                          usecols=(1, 2, 3), dtype=np.int64) - 1
     corr = np.loadtxt(os.path.join(SHARED, "prototype_5k_correspondence.csv"), delimiter=",", skiprows=1)
-    errs = []
+    groups = {"all": [], "detected": [], "searched": [], "held": []}
     for fp in rig["feature_points"]:
         row = corr[fp["vertex"]]
         tri = truth_f[int(row[1])]
         gt = row[2] * truth_v[tri[0]] + row[3] * truth_v[tri[1]] + row[4] * truth_v[tri[2]]
-        errs.append(np.linalg.norm(np.asarray(points[fp["name"]]) - gt) * mm_per_unit)
-    return float(np.mean(errs))
+        e = np.linalg.norm(np.asarray(points[fp["name"]]) - gt) * mm_per_unit
+        group = "detected" if fp.get("detect") else ("searched" if fp["name"] in searched else "held")
+        groups["all"].append(e)
+        groups[group].append(e)
+    return {k: float(np.mean(v)) if v else None for k, v in groups.items()}
 
 
 def run_ours(fm, rig, case_dir, fit_dir, flags):
@@ -323,7 +328,7 @@ def main():
         print("| %s | %d | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s |" % (
             kind, meta["triangles"], f("ours", "face"), f("ours", "face_p95"), f("ours", "whole"), f("ga", "face"),
             f("overlay", "face"), f("peer", "face") if not a.no_peer else "-", f("peer", "whole") if not a.no_peer else "-",
-            "%.2f" % row["points"] if "points" in row else "-", "%.1f" % secs if secs else "-",
+            "%.2f" % row["points"]["all"] if "points" in row else "-", "%.1f" % secs if secs else "-",
             "%.1f" % row["peer_seconds"] if "peer_seconds" in row else "-"))
         sys.stdout.flush()
     print()
@@ -345,6 +350,10 @@ def main():
         better = sum(r["ours"]["face"] < r["peer"]["face"] for r in wins)
         print("\nours better than the peer on face: %d of %d cases where both ran; peer failed on %d" % (
             better, len(wins), sum("peer_error" in r for r in rows)))
+    for g in ["all", "detected", "searched", "held"]:
+        s = summary(np, [r["points"][g] for r in rows if "points" in r])
+        if s:
+            print("| points: %s | mean error | %.2f | %.2f | %.2f | %d |" % (g, s["median"], s["p95"], s["worst"], s["n"]))
     worse = [r["case"] for r in rows if "ours" in r and r["ours"]["face"] > r["overlay"]["face"]]
     print("ours worse than the overlay on face: %s" % (", ".join(worse) or "none"))
     json.dump(out, open(os.path.join(base, a.label + ".json"), "w"), indent=1)
