@@ -53,11 +53,8 @@ pub fn score(
     let (all_mean, all_p95) = mean_p95(err.clone());
     let landmark_mean =
         landmarks.map(|l| l.iter().map(|&v| err[v as usize]).sum::<f64>() / l.len() as f64);
-    let surface_mean = morphed
-        .iter()
-        .map(|p| distance_to_mesh(*p, target))
-        .sum::<f64>()
-        / morphed.len() as f64;
+    let surface_mean =
+        surface_distances(morphed, target).iter().sum::<f64>() / morphed.len() as f64;
     Score {
         face_mean,
         face_p95,
@@ -89,7 +86,22 @@ pub fn region_errors(
         .collect()
 }
 
-/// Distance from `p` to the nearest point of `mesh`.
+/// Distance from each of `points` to the nearest point of `target` (parry's BVH: a
+/// brute force over a 1.4M-triangle scan took minutes).
+pub fn surface_distances(points: &[DVec3], target: &TriMesh) -> Vec<f64> {
+    use rayon::prelude::*;
+    if target.triangle_count() == 0 {
+        return vec![f64::INFINITY; points.len()];
+    }
+    let matcher = crate::dense::SurfaceMatcher::new(target);
+    points
+        .par_iter()
+        .map(|p| matcher.closest(*p).0.distance)
+        .collect()
+}
+
+/// Distance from `p` to the nearest point of `mesh` (brute force: the reference
+/// [`surface_distances`] is tested against).
 pub fn distance_to_mesh(p: DVec3, mesh: &TriMesh) -> f64 {
     p.distance(closest_point_on_mesh(p, mesh))
 }
@@ -165,6 +177,42 @@ pub fn closest_point_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> DVec
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn surface_distances_agree_with_the_brute_force() {
+        // A bumpy open sheet, and points on both sides of it and beyond its rim.
+        let n = 12;
+        let mut v = Vec::new();
+        for j in 0..n {
+            for i in 0..n {
+                let (x, y) = (i as f64 * 0.3, j as f64 * 0.3);
+                v.push(DVec3::new(x, y, 0.2 * (x * 1.7).sin() * (y * 1.3).cos()));
+            }
+        }
+        let mut t = Vec::new();
+        for j in 0..n as u32 - 1 {
+            for i in 0..n as u32 - 1 {
+                let a = j * n as u32 + i;
+                t.push([a, a + 1, a + n as u32 + 1]);
+                t.push([a, a + n as u32 + 1, a + n as u32]);
+            }
+        }
+        let mesh = TriMesh::new(v, t);
+        let points: Vec<DVec3> = (0..200)
+            .map(|k| {
+                let a = k as f64 * 0.618;
+                DVec3::new(
+                    4.0 * (a % 1.0) - 0.5,
+                    4.0 * ((a * 7.3) % 1.0) - 0.5,
+                    (a * 3.1).sin(),
+                )
+            })
+            .collect();
+        let fast = surface_distances(&points, &mesh);
+        for (p, d) in points.iter().zip(&fast) {
+            assert!((d - distance_to_mesh(*p, &mesh)).abs() < 1e-9, "{p}: {d}");
+        }
+    }
 
     #[test]
     fn point_triangle_distance_in_every_region() {
