@@ -156,7 +156,8 @@ pub struct SweepArgs {
     /// selection=roulette,tournament` (repeat for more): every combination runs.
     /// Options: bits, cube, selection, crossover-points, crossover-rate, mutation-min,
     /// mutation-max, mutation-step, flips, elitism, stagnation, anchor, polish. A sweep
-    /// runs the GA alone (polish 0) unless `--vary polish=...` says otherwise.
+    /// runs the GA alone (polish 0 unless `--vary polish=...` says otherwise; no dense
+    /// stage).
     #[arg(long, value_name = "OPTION=V1,V2,...")]
     pub vary: Vec<String>,
     /// Output folder: runs.csv, convergence.png, final_e.png.
