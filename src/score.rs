@@ -93,11 +93,17 @@ pub fn surface_distances(points: &[DVec3], target: &TriMesh) -> Vec<f64> {
     if target.triangle_count() == 0 {
         return vec![f64::INFINITY; points.len()];
     }
-    let matcher = crate::dense::SurfaceMatcher::new(target);
-    points
-        .par_iter()
-        .map(|p| matcher.closest(*p).0.distance)
-        .collect()
+    match crate::dense::SurfaceMatcher::new(target) {
+        Ok(matcher) => points
+            .par_iter()
+            .map(|p| matcher.closest(*p).0.distance)
+            .collect(),
+        // Not edge-manifold: the brute force still answers.
+        Err(_) => points
+            .par_iter()
+            .map(|p| distance_to_mesh(*p, target))
+            .collect(),
+    }
 }
 
 /// Distance from `p` to the nearest point of `mesh` (brute force: the reference

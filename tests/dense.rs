@@ -162,7 +162,7 @@ fn on_a_front_half_target_the_back_follows_the_prototype_smoothly() {
         .filter(|&v| t.ground_truth[v].z > mid)
         .map(|v| (v, t.ground_truth[v]))
         .collect();
-    let matcher = SurfaceMatcher::new(&front);
+    let matcher = SurfaceMatcher::new(&front).unwrap();
     let r = register_nicp(
         &p.mesh,
         &matcher,

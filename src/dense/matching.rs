@@ -4,13 +4,14 @@
 //! rims, for the prototype's own rims (mouth, eyes, neck).
 
 use std::collections::HashSet;
+use std::path::{Path, PathBuf};
 
 use glam::DVec3;
 use parry3d_f64::math::Vector as PVec;
 use parry3d_f64::query::PointQueryWithLocation;
 use parry3d_f64::shape::{TriMesh as PTriMesh, TrianglePointLocation};
 
-use crate::mesh::{PointGrid, TriMesh};
+use crate::mesh::{MeshError, MeshTopology, NO_TRIANGLE, PointGrid, TriMesh};
 
 /// A trusted match of one prototype vertex.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -49,10 +50,6 @@ impl std::fmt::Debug for SurfaceMatcher {
     }
 }
 
-fn edge(a: u32, b: u32) -> (u32, u32) {
-    (a.min(b), a.max(b))
-}
-
 /// The unit direction, in the plane of triangle (a, b, c), perpendicular to its edge ab
 /// and away from c: where the surface ends at a rim.
 pub(crate) fn outward(a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
@@ -61,33 +58,42 @@ pub(crate) fn outward(a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
     (away - ab * away.dot(ab)).normalize_or_zero()
 }
 
+/// The open edges of a mesh as (smaller vertex, larger vertex, the third vertex of
+/// their one triangle), from its topology.
+pub(crate) fn open_edges(topology: &MeshTopology, triangles: &[[u32; 3]]) -> Vec<(u32, u32, u32)> {
+    (topology.edges.iter().zip(&topology.edge_triangles))
+        .filter(|(_, t)| t[1] == NO_TRIANGLE)
+        .map(|(&[a, b], t)| {
+            let tri = triangles[t[0] as usize];
+            let c = tri.into_iter().find(|&v| v != a && v != b).unwrap_or(a);
+            (a, b, c)
+        })
+        .collect()
+}
+
 impl SurfaceMatcher {
-    /// Indexes `target` (a checked mesh; its degenerate triangles are never matched).
+    /// Indexes `target` (its degenerate triangles are never matched).
     ///
-    /// # Panics
-    /// Never on a mesh that passed [`TriMesh::check`]; parry refuses only an empty one.
-    pub fn new(target: &TriMesh) -> SurfaceMatcher {
+    /// # Errors
+    /// [`MeshError`] when `target` is not an edge-manifold, consistently wound mesh
+    /// (a mesh that passed [`TriMesh::check`] is), or has no triangles.
+    pub fn new(target: &TriMesh) -> Result<SurfaceMatcher, MeshError> {
+        let topology = MeshTopology::build(target, Path::new("target"))?;
         let vertices: Vec<PVec> = target
             .positions
             .iter()
             .map(|p| PVec::new(p.x, p.y, p.z))
             .collect();
-        let bvh = PTriMesh::new(vertices, target.triangles.clone())
-            .expect("a checked target mesh has triangles");
-        // Undirected edges used once are the boundary (holes, cuts, the neck).
-        let mut count: std::collections::HashMap<(u32, u32), u32> = Default::default();
-        for t in &target.triangles {
-            for k in 0..3 {
-                *count.entry(edge(t[k], t[(k + 1) % 3])).or_default() += 1;
+        let bvh = PTriMesh::new(vertices, target.triangles.clone()).map_err(|_| {
+            MeshError::NoTriangles {
+                path: PathBuf::from("target"),
+                vertices: target.vertex_count(),
             }
-        }
-        let boundary_edges: HashSet<(u32, u32)> = count
-            .into_iter()
-            .filter(|&(_, c)| c == 1)
-            .map(|(e, _)| e)
-            .collect();
-        let boundary_vertices: HashSet<u32> =
-            boundary_edges.iter().flat_map(|&(a, b)| [a, b]).collect();
+        })?;
+        // Open edges are the boundary (holes, cuts, the neck).
+        let open = open_edges(&topology, &target.triangles);
+        let boundary_edges: HashSet<(u32, u32)> = open.iter().map(|&(a, b, _)| (a, b)).collect();
+        let boundary_vertices: HashSet<u32> = open.iter().flat_map(|&(a, b, _)| [a, b]).collect();
         let normals = (0..target.triangle_count())
             .map(|t| target.triangle_normal(t).normalize_or_zero())
             .collect();
@@ -102,18 +108,11 @@ impl SurfaceMatcher {
         .collect();
         // Rim samples: four pieces of every open edge, each knowing its edge, and the
         // edge's outward direction (in the surface, away from its triangle).
-        let third: std::collections::HashMap<(u32, u32), u32> = target
-            .triangles
+        let rim: Vec<(DVec3, DVec3, DVec3)> = open
             .iter()
-            .flat_map(|t| (0..3).map(move |k| (edge(t[k], t[(k + 1) % 3]), t[(k + 2) % 3])))
-            .filter(|(e, _)| boundary_edges.contains(e))
-            .collect();
-        let rim: Vec<(DVec3, DVec3, DVec3)> = boundary_edges
-            .iter()
-            .map(|&(a, b)| {
-                let (pa, pb) = (target.positions[a as usize], target.positions[b as usize]);
-                let c = target.positions[third[&(a, b)] as usize];
-                (pa, pb, outward(pa, pb, c))
+            .map(|&(a, b, c)| {
+                let [pa, pb, pc] = [a, b, c].map(|v| target.positions[v as usize]);
+                (pa, pb, outward(pa, pb, pc))
             })
             .collect();
         let mut rim_points = Vec::with_capacity(5 * rim.len());
@@ -128,7 +127,7 @@ impl SurfaceMatcher {
             let cell = target.bbox().diagonal() / 100.0;
             PointGrid::new(rim_points, cell.max(1e-12))
         });
-        SurfaceMatcher {
+        Ok(SurfaceMatcher {
             rim,
             rim_grid,
             rim_owner,
@@ -138,7 +137,7 @@ impl SurfaceMatcher {
             normals,
             boundary_edges,
             boundary_vertices,
-        }
+        })
     }
 
     /// The closest point of the target to `p`, and whether it lies on the target's
@@ -158,7 +157,7 @@ impl SurfaceMatcher {
                     1 => (tri[1], tri[2]),
                     _ => (tri[0], tri[2]),
                 };
-                self.boundary_edges.contains(&edge(a, b))
+                self.boundary_edges.contains(&(a.min(b), a.max(b)))
             }
             _ => false,
         };
@@ -241,7 +240,7 @@ mod tests {
 
     #[test]
     fn closest_points_and_rejections() {
-        let m = SurfaceMatcher::new(&square());
+        let m = SurfaceMatcher::new(&square()).unwrap();
         // Inside: the foot of the perpendicular.
         let (c, b) = m.closest(DVec3::new(0.3, 0.6, 0.5));
         assert!((c.point - DVec3::new(0.3, 0.6, 0.0)).length() < 1e-12);
@@ -269,7 +268,7 @@ mod tests {
 
     #[test]
     fn rims_match_rims_that_run_out_the_same_way() {
-        let m = SurfaceMatcher::new(&square());
+        let m = SurfaceMatcher::new(&square()).unwrap();
         // Near the right side, running out along +x: the right side's rim.
         let r = m
             .nearest_rim(DVec3::new(1.1, 0.3, 0.0), DVec3::X, 0.5, 0.5)

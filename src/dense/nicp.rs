@@ -6,9 +6,11 @@ use glam::DVec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::matching::SurfaceMatcher;
+use super::matching::{SurfaceMatcher, open_edges, outward};
 use super::system::{StiffnessSystem, SystemError};
-use crate::mesh::TriMesh;
+use std::path::Path;
+
+use crate::mesh::{MeshTopology, TriMesh};
 
 /// The dense stage's schedule and match rules. Lengths are in skull breadths, so they
 /// hold in any units.
@@ -119,6 +121,8 @@ pub struct DenseResult {
 pub enum DenseError {
     #[error(transparent)]
     System(#[from] SystemError),
+    #[error(transparent)]
+    Mesh(#[from] crate::mesh::MeshError),
     #[error("no prototype vertex has a trusted match on the target (is it overlaid?)")]
     NoMatches,
 }
@@ -142,13 +146,25 @@ pub fn register_nicp(
     let to_unit = |p: DVec3| (p - center) / breadth;
     let from_unit = |p: DVec3| center + p * breadth;
     let rest: Vec<DVec3> = template.positions.iter().map(|p| to_unit(*p)).collect();
-    let system = StiffnessSystem::new(rest, &template.triangles)?;
+    let topology = MeshTopology::build(template, Path::new("prototype"))?;
+    let system = StiffnessSystem::new(rest, &topology.edges)?;
+    let open = open_edges(&topology, &template.triangles);
     let max_angle = params.max_angle_deg.to_radians();
     let unit_landmarks: Vec<(usize, DVec3)> =
         landmarks.iter().map(|&(i, y)| (i, to_unit(y))).collect();
     let schedule = params.schedule();
-    let template_boundary = boundary_vertices(template);
-    let mut current = template.positions.clone();
+    let mut template_boundary = vec![false; template.positions.len()];
+    for &(a, b, _) in &open {
+        template_boundary[a as usize] = true;
+        template_boundary[b as usize] = true;
+    }
+    let rims = if params.rims {
+        rims_but_the_neck(&topology, &open, &template.positions)
+    } else {
+        Vec::new()
+    };
+    // The template as it moves: its positions are replaced after each solve.
+    let mut mesh = template.clone();
     let mut steps = Vec::with_capacity(schedule.len());
     for &(alpha, max_distance) in &schedule {
         let max_distance = max_distance * breadth;
@@ -162,13 +178,9 @@ pub fn register_nicp(
             mean_distance: 0.0,
         };
         for _ in 0..params.iterations.max(1) {
-            let normals =
-                TriMesh::new(current.clone(), template.triangles.clone()).vertex_normals();
-            let rim_out = if params.rims {
-                rim_directions(&current, &template.triangles)
-            } else {
-                vec![None; current.len()]
-            };
+            let current = &mesh.positions;
+            let normals = mesh.vertex_normals();
+            let rim_out = rim_directions(current, &rims);
             let matches: Vec<Option<super::Match>> = (current.par_iter().zip(normals.par_iter()))
                 .zip(rim_out.par_iter())
                 .map(|((p, n), out)| {
@@ -189,12 +201,13 @@ pub fn register_nicp(
                 .iter()
                 .map(|m| f64::from(m.is_some() as u8))
                 .collect();
-            let mut sums: Vec<DVec3> = (matches.iter().zip(&current))
-                .map(|(m, p)| m.map_or(*p * 0.0, |m| m.point))
+            let mut sums: Vec<DVec3> = matches
+                .iter()
+                .map(|m| m.map_or(DVec3::ZERO, |m| m.point))
                 .collect();
             if params.backward_weight > 0.0 {
                 let pulls = backward_matches(
-                    &current,
+                    current,
                     &normals,
                     &template_boundary,
                     matcher.samples(),
@@ -207,7 +220,7 @@ pub fn register_nicp(
                     sums[i] += w * t;
                 }
             }
-            let targets: Vec<DVec3> = (sums.iter().zip(&weights).zip(&current))
+            let targets: Vec<DVec3> = (sums.iter().zip(&weights).zip(current))
                 .map(|((s, w), p)| to_unit(if *w > 0.0 { *s / *w } else { *p }))
                 .collect();
             let next: Vec<DVec3> = system
@@ -217,14 +230,14 @@ pub fn register_nicp(
                 .collect();
             let moved = next
                 .iter()
-                .zip(&current)
+                .zip(current)
                 .map(|(a, b)| a.distance(*b))
                 .fold(0.0, f64::max);
-            current = next;
             stats.iterations += 1;
-            stats.trusted = trusted as f64 / current.len() as f64;
+            stats.trusted = trusted as f64 / next.len() as f64;
             stats.mean_distance =
                 matches.iter().flatten().map(|m| m.distance).sum::<f64>() / trusted as f64;
+            mesh.positions = next;
             if moved <= params.tolerance * breadth {
                 break;
             }
@@ -232,28 +245,9 @@ pub fn register_nicp(
         steps.push(stats);
     }
     Ok(DenseResult {
-        positions: current,
+        positions: mesh.positions,
         steps,
     })
-}
-
-/// Vertices on the mesh's open edges.
-fn boundary_vertices(mesh: &TriMesh) -> Vec<bool> {
-    let mut count: std::collections::HashMap<(u32, u32), u32> = Default::default();
-    for t in &mesh.triangles {
-        for k in 0..3 {
-            let (a, b) = (t[k], t[(k + 1) % 3]);
-            *count.entry((a.min(b), a.max(b))).or_default() += 1;
-        }
-    }
-    let mut on = vec![false; mesh.positions.len()];
-    for ((a, b), c) in count {
-        if c == 1 {
-            on[a as usize] = true;
-            on[b as usize] = true;
-        }
-    }
-    on
 }
 
 /// For each target sample (position, normal), the nearest template vertex it may pull:
@@ -281,67 +275,36 @@ fn backward_matches(
         .collect()
 }
 
-/// For each vertex on the mesh's open edges, except the lowest loop (the neck: where
-/// a scan's neck ends is arbitrary, and a front-half scan's cut would pull the back of
-/// the neck forward), the unit direction in which the surface ends there (the mean
-/// outward direction of its open edges); `None` elsewhere. The mesh is in the head
-/// frame (+Y up).
-fn rim_directions(positions: &[DVec3], triangles: &[[u32; 3]]) -> Vec<Option<DVec3>> {
-    let mut third: std::collections::HashMap<(u32, u32), Option<u32>> = Default::default();
-    for t in triangles {
-        for k in 0..3 {
-            let (a, b) = (t[k], t[(k + 1) % 3]);
-            third
-                .entry((a.min(b), a.max(b)))
-                .and_modify(|c| *c = None)
-                .or_insert(Some(t[(k + 2) % 3]));
-        }
-    }
-    let open: Vec<(u32, u32, u32)> = third
-        .into_iter()
-        .filter_map(|((a, b), c)| c.map(|c| (a, b, c)))
-        .collect();
-    // Loops: the connected pieces of the open edges (union-find on their vertices).
-    let mut parent: std::collections::HashMap<u32, u32> = Default::default();
-    fn root(parent: &mut std::collections::HashMap<u32, u32>, v: u32) -> u32 {
-        let p = *parent.entry(v).or_insert(v);
-        if p == v {
-            return v;
-        }
-        let r = root(parent, p);
-        parent.insert(v, r);
-        r
-    }
-    for &(a, b, _) in &open {
-        let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
-        if ra != rb {
-            parent.insert(ra.max(rb), ra.min(rb));
-        }
-    }
-    let mut height: std::collections::HashMap<u32, (f64, usize)> = Default::default();
-    let vertices: Vec<u32> = parent.keys().copied().collect();
-    for v in vertices {
-        let r = root(&mut parent, v);
-        let h = height.entry(r).or_insert((0.0, 0));
-        h.0 += positions[v as usize].y;
-        h.1 += 1;
-    }
-    let neck = height
+/// The open edges (as [`open_edges`] gives them) of every boundary loop but the lowest
+/// (the neck: where a scan's neck ends is arbitrary, and a front-half scan's cut would
+/// pull the back of the neck forward). `positions` are in the head frame (+Y up).
+fn rims_but_the_neck(
+    topology: &MeshTopology,
+    open: &[(u32, u32, u32)],
+    positions: &[DVec3],
+) -> Vec<(u32, u32, u32)> {
+    let height =
+        |l: &Vec<u32>| l.iter().map(|&v| positions[v as usize].y).sum::<f64>() / l.len() as f64;
+    let neck: std::collections::HashSet<u32> = topology
+        .boundary_loops
         .iter()
-        .map(|(r, (sum, n))| (*r, sum / *n as f64))
-        .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))
-        .map(|(r, _)| r);
+        .min_by(|a, b| height(a).total_cmp(&height(b)))
+        .map(|l| l.iter().copied().collect())
+        .unwrap_or_default();
+    open.iter()
+        .filter(|(a, b, _)| !(neck.contains(a) && neck.contains(b)))
+        .copied()
+        .collect()
+}
+
+/// For each vertex on one of `rims` (open edges with their triangle's third vertex),
+/// the unit direction in which the surface ends there (the mean outward direction of
+/// its rim edges); `None` elsewhere.
+fn rim_directions(positions: &[DVec3], rims: &[(u32, u32, u32)]) -> Vec<Option<DVec3>> {
     let mut out = vec![DVec3::ZERO; positions.len()];
-    for (a, b, c) in open {
-        if Some(root(&mut parent, a)) == neck {
-            continue;
-        }
-        let (pa, pb, pc) = (
-            positions[a as usize],
-            positions[b as usize],
-            positions[c as usize],
-        );
-        let d = super::matching::outward(pa, pb, pc);
+    for &(a, b, c) in rims {
+        let [pa, pb, pc] = [a, b, c].map(|v| positions[v as usize]);
+        let d = outward(pa, pb, pc);
         out[a as usize] += d;
         out[b as usize] += d;
     }

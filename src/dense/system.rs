@@ -54,18 +54,14 @@ const BLOCK: [(usize, usize); 10] = [
 ];
 
 impl StiffnessSystem {
-    /// The system of a template with vertices `rest` and the edges of `triangles`.
+    /// The system of a template with vertices `rest` and unique undirected `edges`
+    /// (a < b; [`crate::mesh::MeshTopology::edges`]).
     ///
     /// # Errors
     /// [`SystemError::Setup`] when faer cannot analyse the pattern (out of memory).
-    pub fn new(rest: Vec<DVec3>, triangles: &[[u32; 3]]) -> Result<StiffnessSystem, SystemError> {
+    pub fn new(rest: Vec<DVec3>, edges: &[[u32; 2]]) -> Result<StiffnessSystem, SystemError> {
         let n = rest.len();
-        let mut edges: Vec<[u32; 2]> = triangles
-            .iter()
-            .flat_map(|t| (0..3).map(move |k| [t[k].min(t[(k + 1) % 3]), t[k].max(t[(k + 1) % 3])]))
-            .collect();
-        edges.sort_unstable();
-        edges.dedup();
+        let edges = edges.to_vec();
         let mut degree = vec![0.0; n];
         for &[a, b] in &edges {
             degree[a as usize] += 1.0;
@@ -187,6 +183,13 @@ impl StiffnessSystem {
 mod tests {
     use super::*;
 
+    fn edges(v: &[DVec3], t: &[[u32; 3]]) -> Vec<[u32; 2]> {
+        let mesh = crate::mesh::TriMesh::new(v.to_vec(), t.to_vec());
+        crate::mesh::MeshTopology::build(&mesh, std::path::Path::new("grid"))
+            .unwrap()
+            .edges
+    }
+
     /// A 3×3 grid of vertices in z = 0, 8 triangles.
     fn grid() -> (Vec<DVec3>, Vec<[u32; 3]>) {
         let mut v = Vec::new();
@@ -211,7 +214,7 @@ mod tests {
         // Stiffness costs nothing when every vertex has the same transform, so targets
         // moved by one affine map are met exactly whatever α is.
         let (v, t) = grid();
-        let sys = StiffnessSystem::new(v.clone(), &t).unwrap();
+        let sys = StiffnessSystem::new(v.clone(), &edges(&v, &t)).unwrap();
         let map = |p: DVec3| {
             DVec3::new(
                 1.2 * p.x + 0.3 * p.y + 2.0,
@@ -233,7 +236,7 @@ mod tests {
         // One vertex pulled, the rest held: the stiff solution spreads the pull, the
         // soft one follows the data; both agree with the dense normal equations.
         let (v, t) = grid();
-        let sys = StiffnessSystem::new(v.clone(), &t).unwrap();
+        let sys = StiffnessSystem::new(v.clone(), &edges(&v, &t)).unwrap();
         let mut targets = v.clone();
         targets[4].z = 1.0;
         let mut weights = [1.0; 9];

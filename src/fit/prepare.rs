@@ -128,7 +128,7 @@ impl PreparedTarget {
             720,
             400,
         );
-        let matcher = Arc::new(SurfaceMatcher::new(&framed));
+        let matcher = Arc::new(SurfaceMatcher::new(&framed)?);
         Ok(PreparedTarget {
             matcher,
             frame,
