@@ -388,7 +388,8 @@ pub struct SearchArgs {
     #[arg(long, value_enum, default_value_t = FitParams::default().start)]
     pub start: crate::fit::Start,
     /// The dense stage after the GA: optimal-step non-rigid ICP of the prototype as
-    /// overlaid onto the target, with the GA's feature points as landmarks (nicp), or
+    /// overlaid onto the target (nicp; the GA's points as landmarks with
+    /// --landmark-weight), or
     /// the GA's RBF morph as it is (none: the paper's result, also written as
     /// ga_morph.obj beside every fit).
     #[arg(long, value_enum, default_value_t = FitParams::default().dense)]

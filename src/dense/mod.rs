@@ -1,8 +1,9 @@
 //! The dense stage after the GA (DESIGN §2): optimal-step non-rigid ICP (Amberg,
 //! Romdhani and Vetter 2007) of the prototype, as overlaid and undistorted, onto the
-//! target, with the GA's feature points as landmarks. The paper's sparse points cannot
-//! carry every vertex's correspondence; this stage moves every vertex onto the target
-//! while a stiffness term, loosened step by step, keeps neighbouring transforms alike.
+//! target, optionally pulled towards landmarks (the GA's feature points). The paper's
+//! sparse points cannot carry every vertex's correspondence; this stage moves every
+//! vertex onto the target while a stiffness term, loosened step by step, keeps
+//! neighbouring transforms alike.
 
 mod field;
 mod matching;

@@ -1,7 +1,7 @@
 //! The whole fit (DESIGN §2): frame both heads, detect the easy points on the target,
 //! guess the rest with an RBF trained on the detected pairs, search them with the GA,
-//! morph, register the prototype densely onto the target with those points as
-//! landmarks (the dense stage), and carry the rig over.
+//! morph, register the prototype densely onto the target (the dense stage; the GA's
+//! points as landmarks only when `--landmark-weight` asks), and carry the rig over.
 //!
 //! Everything the GA needs is computed once before its loop: the prototype's morph
 //! operator ([`PreparedPrototype`], reusable across targets), and the target's samples
@@ -49,8 +49,8 @@ pub enum Refine {
 pub enum Dense {
     /// The paper's result: the RBF morph from the GA's points.
     None,
-    /// Optimal-step non-rigid ICP of the overlaid prototype onto the target, with the
-    /// GA's points as landmarks ([`crate::dense`]).
+    /// Optimal-step non-rigid ICP of the overlaid prototype onto the target
+    /// ([`crate::dense`]; the GA's points are landmarks only with a landmark weight).
     #[default]
     Nicp,
 }
