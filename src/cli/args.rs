@@ -427,6 +427,10 @@ pub struct SearchArgs {
     /// Dense stage: most iterations (match, solve) per stiffness step.
     #[arg(long, default_value_t = DenseParams::default().iterations)]
     pub dense_iterations: usize,
+    /// Dense stage: share of each surface match's pull that is point-to-plane (free to
+    /// slide along the target), the rest point-to-point; 0 = point-to-point only.
+    #[arg(long, default_value_t = DenseParams::default().plane_share)]
+    pub plane_share: f64,
     /// Dense stage: matches whose normals differ by more than this (degrees) are not
     /// trusted.
     #[arg(long, default_value_t = DenseParams::default().max_angle_deg)]

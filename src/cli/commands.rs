@@ -328,6 +328,7 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
             backward_weight: s.backward_weight,
             rims: s.rims,
             iterations: s.dense_iterations,
+            plane_share: s.plane_share,
             max_angle_deg: s.match_angle,
             ..d.dense_params
         },

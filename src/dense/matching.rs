@@ -20,6 +20,9 @@ pub struct Match {
     pub point: DVec3,
     /// The target's unit normal there (its triangle's).
     pub normal: DVec3,
+    /// The target's vertex normals interpolated there: continuous across its edges, so
+    /// a plane through the match does not flip as the match crosses one.
+    pub smooth_normal: DVec3,
     /// Distance from the vertex to `point`.
     pub distance: f64,
 }
@@ -27,8 +30,10 @@ pub struct Match {
 /// The target surface, ready for closest-point queries.
 pub struct SurfaceMatcher {
     bvh: PTriMesh,
+    positions: Vec<DVec3>,
     triangles: Vec<[u32; 3]>,
     normals: Vec<DVec3>,
+    vertex_normals: Vec<DVec3>,
     boundary_edges: HashSet<(u32, u32)>,
     boundary_vertices: HashSet<u32>,
     /// The target's vertices off its boundary, with unit normals: the samples the
@@ -71,6 +76,21 @@ pub(crate) fn open_edges(topology: &MeshTopology, triangles: &[[u32; 3]]) -> Vec
         .collect()
 }
 
+/// The barycentric coordinates of `q` (in the plane of a, b, c) in triangle (a, b, c);
+/// (1, 0, 0) for a degenerate triangle.
+fn barycentric(q: DVec3, a: DVec3, b: DVec3, c: DVec3) -> [f64; 3] {
+    let (e0, e1, eq) = (b - a, c - a, q - a);
+    let (d00, d01, d11) = (e0.dot(e0), e0.dot(e1), e1.dot(e1));
+    let (d20, d21) = (eq.dot(e0), eq.dot(e1));
+    let det = d00 * d11 - d01 * d01;
+    if det <= 1e-300 {
+        return [1.0, 0.0, 0.0];
+    }
+    let v = (d11 * d20 - d01 * d21) / det;
+    let w = (d00 * d21 - d01 * d20) / det;
+    [1.0 - v - w, v, w]
+}
+
 impl SurfaceMatcher {
     /// Indexes `target` (its degenerate triangles are never matched).
     ///
@@ -98,10 +118,11 @@ impl SurfaceMatcher {
             .map(|t| target.triangle_normal(t).normalize_or_zero())
             .collect();
         let referenced = target.referenced_vertices();
+        let vertex_normals = target.vertex_normals();
         let samples = (target
             .positions
             .iter()
-            .zip(target.vertex_normals())
+            .zip(vertex_normals.iter().copied())
             .enumerate())
         .filter(|&(i, _)| referenced[i] && !boundary_vertices.contains(&(i as u32)))
         .map(|(_, (p, n))| (*p, n))
@@ -134,7 +155,9 @@ impl SurfaceMatcher {
             samples,
             bvh,
             triangles: target.triangles.clone(),
+            positions: target.positions.clone(),
             normals,
+            vertex_normals,
             boundary_edges,
             boundary_vertices,
         })
@@ -161,10 +184,18 @@ impl SurfaceMatcher {
             }
             _ => false,
         };
+        let normal = self.normals[t as usize];
+        let [a, b, c] = tri.map(|v| self.positions[v as usize]);
+        let w = barycentric(q, a, b, c);
+        let smooth = (w[0] * self.vertex_normals[tri[0] as usize]
+            + w[1] * self.vertex_normals[tri[1] as usize]
+            + w[2] * self.vertex_normals[tri[2] as usize])
+            .normalize_or(normal);
         (
             Match {
                 point: q,
-                normal: self.normals[t as usize],
+                normal,
+                smooth_normal: smooth,
                 distance: p.distance(q),
             },
             on_boundary,
@@ -199,6 +230,7 @@ impl SurfaceMatcher {
                 best = Some(Match {
                     point: q,
                     normal: dir,
+                    smooth_normal: dir,
                     distance: d,
                 });
             }
@@ -264,6 +296,37 @@ mod tests {
             m.trusted(DVec3::new(0.5, 0.4, 0.1), DVec3::X, 10.0, 1.0)
                 .is_none()
         );
+    }
+
+    #[test]
+    fn smooth_normals_are_continuous_across_a_crease() {
+        // A roof: two triangles folded 90° along x = 0. The triangles' normals jump at
+        // the ridge; the interpolated ones turn smoothly and agree on it.
+        let roof = TriMesh::new(
+            vec![
+                DVec3::new(-1.0, 0.0, -1.0),
+                DVec3::new(0.0, 0.0, 0.0),
+                DVec3::new(0.0, 1.0, 0.0),
+                DVec3::new(1.0, 0.0, -1.0),
+                DVec3::new(-1.0, 1.0, -1.0),
+                DVec3::new(1.0, 1.0, -1.0),
+            ],
+            vec![[0, 1, 2], [0, 2, 4], [1, 3, 5], [1, 5, 2]],
+        );
+        let m = SurfaceMatcher::new(&roof).unwrap();
+        let left = m.closest(DVec3::new(-0.01, 0.5, 0.5)).0;
+        let right = m.closest(DVec3::new(0.01, 0.5, 0.5)).0;
+        assert!(
+            left.normal.dot(right.normal) < 0.1,
+            "the faces' normals jump"
+        );
+        assert!(left.smooth_normal.distance(right.smooth_normal) < 0.05);
+        // On the ridge both sides' vertex normals are +z (the mean of the two faces').
+        assert!(left.smooth_normal.z > 0.99, "{}", left.smooth_normal);
+        // Inside a triangle away from the ridge, still a unit vector tilted its way.
+        let far = m.closest(DVec3::new(-0.8, 0.5, 0.0)).0;
+        assert!((far.smooth_normal.length() - 1.0).abs() < 1e-12);
+        assert!(far.smooth_normal.x < -0.2);
     }
 
     #[test]

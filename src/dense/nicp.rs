@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::matching::{SurfaceMatcher, open_edges, outward};
-use super::system::{StiffnessSystem, SystemError};
+use super::system::{Pull, StiffnessSystem, SystemError};
 use std::path::Path;
 
 use crate::mesh::{MeshTopology, TriMesh};
@@ -24,7 +24,9 @@ pub struct DenseParams {
     pub steps: usize,
     /// Most iterations (match, solve) per step.
     pub iterations: usize,
-    /// A step ends when no vertex moves by more than this (breadths).
+    /// A step ends when all but 1% of the vertices move by less than this (breadths):
+    /// a vertex whose match flips between two sides of a crease or two rims every
+    /// iteration would otherwise hold every step to its last iteration.
     pub tolerance: f64,
     /// Weight β of the landmarks (the GA's feature points) at the first step; it falls
     /// in proportion to α, so the data decides at the end.
@@ -48,6 +50,13 @@ pub struct DenseParams {
     pub rims: bool,
     /// Weight of the translation part in the stiffness (Amberg's γ).
     pub gamma: f64,
+    /// Share of the surface matches' pull that is point-to-plane (along the target's
+    /// normal, free to slide along the surface); the rest is point-to-point, which
+    /// anchors the vertex tangentially where it is. 0 = point-to-point only, solved for
+    /// x, y and z apart; above 0 the three are coupled, and solved by conjugate
+    /// gradients.
+    #[serde(default)]
+    pub plane_share: f64,
 }
 
 impl Default for DenseParams {
@@ -57,7 +66,10 @@ impl Default for DenseParams {
         // (a wide head, the jaw open), no GA landmarks (they spoiled a front-half scan
         // and moved nothing else), the rims matched to rims, and iterations enough to
         // converge (10 -> 40 took the median face error from 1.81 to 1.65 mm and the
-        // worst from 4.59 to 3.52).
+        // worst from 4.59 to 3.52). Then point-to-plane pulls at a share of 0.9 with a
+        // step ending when 99% of the vertices settle: median 1.70 -> 1.61 mm, worst
+        // 3.53 -> 2.59, mean 1.86 -> 1.73, in less time (shares 0.8 and 0.97: 1.62 and
+        // 1.60, worst 3.62 and 2.62).
         DenseParams {
             stiffness_start: 50.0,
             stiffness_end: 0.1,
@@ -71,6 +83,7 @@ impl Default for DenseParams {
             backward_weight: 0.0,
             rims: true,
             gamma: 1.0,
+            plane_share: 0.9,
         }
     }
 }
@@ -166,6 +179,7 @@ pub fn register_nicp(
     // The template as it moves: its positions are replaced after each solve.
     let mut mesh = template.clone();
     let mut steps = Vec::with_capacity(schedule.len());
+    let mut transforms = Vec::new();
     for &(alpha, max_distance) in &schedule {
         let max_distance = max_distance * breadth;
         let beta = params.landmark_weight * alpha / params.stiffness_start;
@@ -195,18 +209,22 @@ pub fn register_nicp(
             if trusted == 0 {
                 return Err(DenseError::NoMatches);
             }
-            // Σ w|x − u|² over several targets u of one vertex is (Σ w)|x − ū|² plus a
-            // constant, ū their weighted mean: forward and backward matches add up so.
-            let mut weights: Vec<f64> = matches
-                .iter()
-                .map(|m| f64::from(m.is_some() as u8))
-                .collect();
-            let mut sums: Vec<DVec3> = matches
-                .iter()
-                .map(|m| m.map_or(DVec3::ZERO, |m| m.point))
+            let share = params.plane_share.clamp(0.0, 1.0);
+            let mut pulls: Vec<Pull> = (matches.iter().zip(&rim_out))
+                .map(|(m, rim)| match m {
+                    None => Pull::point(DVec3::ZERO, 0.0),
+                    // A rim point belongs on the target's rim, not anywhere on a plane.
+                    Some(m) if rim.is_some() || share == 0.0 => Pull::point(to_unit(m.point), 1.0),
+                    Some(m) => Pull {
+                        target: to_unit(m.point),
+                        point_weight: 1.0 - share,
+                        normal: m.smooth_normal,
+                        plane_weight: share,
+                    },
+                })
                 .collect();
             if params.backward_weight > 0.0 {
-                let pulls = backward_matches(
+                let found = backward_matches(
                     current,
                     &normals,
                     &template_boundary,
@@ -214,31 +232,29 @@ pub fn register_nicp(
                     max_distance,
                     max_angle,
                 );
-                let w = params.backward_weight * current.len() as f64 / pulls.len().max(1) as f64;
-                for (i, t) in pulls {
-                    weights[i] += w;
-                    sums[i] += w * t;
+                // Σ w|x − u|² over several targets u of one vertex is (Σ w)|x − ū|² plus
+                // a constant, ū their weighted mean: forward and backward pulls add so.
+                let w = params.backward_weight * current.len() as f64 / found.len().max(1) as f64;
+                for (i, t) in found {
+                    let p = &mut pulls[i];
+                    let total = p.point_weight + w;
+                    p.target = (p.point_weight * p.target + w * to_unit(t)) / total;
+                    p.point_weight = total;
                 }
             }
-            let targets: Vec<DVec3> = (sums.iter().zip(&weights).zip(current))
-                .map(|((s, w), p)| to_unit(if *w > 0.0 { *s / *w } else { *p }))
-                .collect();
             let next: Vec<DVec3> = system
-                .solve(&targets, &weights, alpha, params.gamma, &lm)?
+                .solve_from(&pulls, alpha, params.gamma, &lm, &mut transforms)?
                 .into_iter()
                 .map(from_unit)
                 .collect();
-            let moved = next
-                .iter()
-                .zip(current)
-                .map(|(a, b)| a.distance(*b))
-                .fold(0.0, f64::max);
+            let moved = settled_move(&next, current);
             stats.iterations += 1;
             stats.trusted = trusted as f64 / next.len() as f64;
             stats.mean_distance =
                 matches.iter().flatten().map(|m| m.distance).sum::<f64>() / trusted as f64;
+            let converged = moved <= params.tolerance * breadth;
             mesh.positions = next;
-            if moved <= params.tolerance * breadth {
+            if converged {
                 break;
             }
         }
@@ -248,6 +264,20 @@ pub fn register_nicp(
         positions: mesh.positions,
         steps,
     })
+}
+
+/// The move that all but 1% of the vertices stay under, from `before` to `after`.
+fn settled_move(after: &[DVec3], before: &[DVec3]) -> f64 {
+    let mut moves: Vec<f64> = after
+        .iter()
+        .zip(before)
+        .map(|(a, b)| a.distance(*b))
+        .collect();
+    if moves.is_empty() {
+        return 0.0;
+    }
+    let k = (moves.len() * 99 / 100).min(moves.len() - 1);
+    *moves.select_nth_unstable_by(k, f64::total_cmp).1
 }
 
 /// For each target sample (position, normal), the nearest template vertex it may pull:

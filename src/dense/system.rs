@@ -1,19 +1,44 @@
 //! The linear system of one optimal-step NICP iteration (Amberg et al. 2007, eq. 12),
 //! as normal equations over the per-vertex affine transforms, solved with faer's sparse
-//! Cholesky. The sparsity never changes (vertex blocks and edge blocks of the template),
+//! Cholesky (and conjugate gradients for point-to-plane pulls). The sparsity never changes (vertex blocks and edge blocks of the template),
 //! so the symbolic factorisation is made once and each iteration only refactors values.
 //!
 //! Unknowns: X (4n×3), vertex i's transform X_i (rows 4i..4i+4), so that vertex i goes
 //! to [v_i, 1]·X_i. The cost is
 //! Σ_i w_i |[v_i,1]X_i − u_i|² + α² Σ_(i,j) |G(X_i − X_j)|² + Σ_l β_l² |[v_l,1]X_l − y_l|²,
-//! G = diag(1, 1, 1, γ). Point-to-point terms keep the three columns apart, so one
-//! factorisation serves x, y and z.
+//! G = diag(1, 1, 1, γ), plus point-to-plane terms Σ_i p_i (n_i·([v_i,1]X_i − u_i))².
+//! Point-to-point terms keep the three columns apart, so one factorisation serves x, y
+//! and z; plane terms couple them, and conjugate gradients preconditioned by that
+//! factorisation solve the coupled system.
 
 use faer::linalg::solvers::Solve;
 use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
 use faer::sparse::{Argsort, Pair, SparseColMat, SymbolicSparseColMat};
-use faer::{Mat, Side};
+use faer::{MatMut, Side};
 use glam::DVec3;
+
+/// What pulls one vertex in one iteration: towards a point with `point_weight`, and onto
+/// the plane through it with normal `normal` with `plane_weight` (point-to-plane, which
+/// leaves the vertex free to slide along the surface).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pull {
+    pub target: DVec3,
+    pub point_weight: f64,
+    pub normal: DVec3,
+    pub plane_weight: f64,
+}
+
+impl Pull {
+    /// A point-to-point pull.
+    pub fn point(target: DVec3, weight: f64) -> Pull {
+        Pull {
+            target,
+            point_weight: weight,
+            normal: DVec3::ZERO,
+            plane_weight: 0.0,
+        }
+    }
+}
 
 /// The template's vertices and edges, with the symbolic factorisation of their system.
 #[derive(Debug, Clone)]
@@ -26,6 +51,8 @@ pub struct StiffnessSystem {
     symbolic: SymbolicSparseColMat<usize>,
     argsort: Argsort<usize>,
     llt: SymbolicLlt<usize>,
+    /// Where conjugate gradients stop ([`CG_TOLERANCE`] unless set).
+    cg_tolerance: f64,
 }
 
 /// Why a solve failed.
@@ -53,6 +80,14 @@ const BLOCK: [(usize, usize); 10] = [
     (3, 3),
 ];
 
+/// Conjugate-gradient iterations at most for a solve with plane pulls, and the relative
+/// residual (in the preconditioner's norm) at which it stops. The preconditioned
+/// system's condition number is at most 1 / (1 − plane share): 10 at a share of 0.9,
+/// where CG needs about 10 iterations for 1e-5 from the last solve's transforms
+/// (the matches it solves for are rougher than that).
+const CG_ITERATIONS: usize = 200;
+const CG_TOLERANCE: f64 = 1e-5;
+
 impl StiffnessSystem {
     /// The system of a template with vertices `rest` and unique undirected `edges`
     /// (a < b; [`crate::mesh::MeshTopology::edges`]).
@@ -79,10 +114,17 @@ impl StiffnessSystem {
             symbolic,
             argsort,
             llt,
+            cg_tolerance: CG_TOLERANCE,
         })
     }
 
-    /// The (row, column) of every value, in the order [`StiffnessSystem::values`] fills.
+    /// The same system, its plane pulls solved to relative residual `tolerance`.
+    pub fn with_cg_tolerance(mut self, tolerance: f64) -> StiffnessSystem {
+        self.cg_tolerance = tolerance;
+        self
+    }
+
+    /// The (row, column) of every value, in the order [`StiffnessSystem::solve`] fills.
     fn pattern(n: usize, edges: &[[u32; 2]]) -> Vec<Pair<usize, usize>> {
         let mut pairs = Vec::with_capacity(10 * n + 4 * edges.len());
         for i in 0..n {
@@ -108,37 +150,65 @@ impl StiffnessSystem {
         &self.edges
     }
 
-    /// Solves one iteration: data targets `targets[i]` with weights `weights[i]` (0 for
-    /// a vertex without a trusted match), stiffness `alpha`, translation weight `gamma`,
-    /// and landmarks (vertex, target, weight β). Returns every vertex's new position.
+    /// Solves one iteration: a pull per vertex (both weights 0 for a vertex without a
+    /// trusted match), stiffness `alpha`, translation weight `gamma`, and landmarks
+    /// (vertex, target, weight β). Returns every vertex's new position.
+    ///
+    /// Point pulls keep x, y and z apart, so one factorisation serves the three. Plane
+    /// pulls couple them; the system is then solved by conjugate gradients,
+    /// preconditioned with the same factorisation of the pulls made isotropic (each
+    /// vertex pulled to its point with its two weights' sum), which differs from the
+    /// true system only along the planes.
     ///
     /// # Errors
     /// [`SystemError::Singular`] when the system has no unique solution.
     pub fn solve(
         &self,
-        targets: &[DVec3],
-        weights: &[f64],
+        pulls: &[Pull],
         alpha: f64,
         gamma: f64,
         landmarks: &[(usize, DVec3, f64)],
     ) -> Result<Vec<DVec3>, SystemError> {
+        self.solve_from(pulls, alpha, gamma, landmarks, &mut Vec::new())
+    }
+
+    /// [`StiffnessSystem::solve`], with plane pulls solved from `transforms` (the last
+    /// solve's, which an iteration hardly changes; empty for none), which is left
+    /// holding this solve's.
+    ///
+    /// # Errors
+    /// As [`StiffnessSystem::solve`].
+    pub fn solve_from(
+        &self,
+        pulls: &[Pull],
+        alpha: f64,
+        gamma: f64,
+        landmarks: &[(usize, DVec3, f64)],
+        transforms: &mut Vec<f64>,
+    ) -> Result<Vec<DVec3>, SystemError> {
         let n = self.rest.len();
         let g2 = [1.0, 1.0, 1.0, gamma * gamma];
         let a2 = alpha * alpha;
-        // Per vertex: the weight on [v,1][v,1]ᵀ and the right-hand side's weighted target.
-        let mut w = weights.to_vec();
-        let mut rhs_point: Vec<DVec3> = (0..n).map(|i| weights[i] * targets[i]).collect();
+        // Landmarks and the data's point pull add up into one weighted point; the
+        // plane keeps its own point.
+        let planes: Vec<f64> = pulls.iter().map(|p| p.normal.dot(p.target)).collect();
+        let mut pulls = pulls.to_vec();
         for &(i, y, beta) in landmarks {
-            w[i] += beta * beta;
-            rhs_point[i] += beta * beta * y;
+            let p = &mut pulls[i];
+            let w = p.point_weight + beta * beta;
+            if w > 0.0 {
+                p.target = (p.point_weight * p.target + beta * beta * y) / w;
+                p.point_weight = w;
+            }
         }
         // A tiny ridge keeps a vertex block definite where nothing pulls it.
         let ridge = 1e-9 * (a2 + 1.0);
         let mut values = Vec::with_capacity(10 * n + 4 * self.edges.len());
-        for ((rest, wi), degree) in self.rest.iter().zip(&w).zip(&self.degree) {
+        for ((rest, pull), degree) in self.rest.iter().zip(&pulls).zip(&self.degree) {
             let d = rest.extend(1.0).to_array();
+            let w = pull.point_weight + pull.plane_weight;
             for (r, c) in BLOCK {
-                let mut v = wi * d[r] * d[c];
+                let mut v = w * d[r] * d[c];
                 if r == c {
                     v += a2 * degree * g2[r] + ridge;
                 }
@@ -154,28 +224,124 @@ impl StiffnessSystem {
             .map_err(|e| SystemError::Setup(format!("{e:?}")))?;
         let llt = Llt::try_new_with_symbolic(self.llt.clone(), mat.as_ref(), Side::Lower)
             .map_err(|_| SystemError::Singular)?;
-        let mut rhs = Mat::<f64>::zeros(4 * n, 3);
-        for i in 0..n {
-            let d = self.rest[i].extend(1.0).to_array();
-            let u = rhs_point[i].to_array();
+        // Column-major 4n×3: column k holds every transform's column k.
+        let m = 4 * n;
+        let mut b = vec![0.0; 3 * m];
+        for (i, ((rest, pull), plane)) in self.rest.iter().zip(&pulls).zip(&planes).enumerate() {
+            let d = rest.extend(1.0).to_array();
+            let u = (pull.point_weight * pull.target + pull.plane_weight * plane * pull.normal)
+                .to_array();
             for r in 0..4 {
                 for k in 0..3 {
-                    rhs[(4 * i + r, k)] = d[r] * u[k];
+                    b[k * m + 4 * i + r] = d[r] * u[k];
                 }
             }
         }
-        llt.solve_in_place(rhs.as_mut());
+        let precondition = |v: &mut [f64]| {
+            llt.solve_in_place(MatMut::from_column_major_slice_mut(v, m, 3));
+        };
+        let planes_pull = pulls.iter().any(|p| p.plane_weight != 0.0);
+        let mut x = if planes_pull && transforms.len() == b.len() {
+            std::mem::take(transforms)
+        } else {
+            let mut x = b.clone();
+            precondition(&mut x);
+            x
+        };
+        if planes_pull {
+            let apply = |x: &[f64], out: &mut [f64]| self.apply(x, out, &pulls, a2, g2, ridge);
+            conjugate_gradients(apply, precondition, &b, &mut x, self.cg_tolerance);
+        }
+
         let out: Vec<DVec3> = (0..n)
             .map(|i| {
                 let d = self.rest[i].extend(1.0).to_array();
-                let col = |k: usize| (0..4).map(|r| d[r] * rhs[(4 * i + r, k)]).sum::<f64>();
+                let col = |k: usize| (0..4).map(|r| d[r] * x[k * m + 4 * i + r]).sum::<f64>();
                 DVec3::new(col(0), col(1), col(2))
             })
             .collect();
         if out.iter().any(|p| !p.is_finite()) {
             return Err(SystemError::Singular);
         }
+        *transforms = x;
         Ok(out)
+    }
+
+    /// `out` = the system's matrix (plane pulls included) times `x`, both 4n×3 column-major.
+    fn apply(&self, x: &[f64], out: &mut [f64], pulls: &[Pull], a2: f64, g2: [f64; 4], ridge: f64) {
+        let m = 4 * self.rest.len();
+        for (i, (rest, pull)) in self.rest.iter().zip(pulls).enumerate() {
+            let d = rest.extend(1.0).to_array();
+            let p = DVec3::from_array(std::array::from_fn(|k| {
+                let c = &x[k * m + 4 * i..k * m + 4 * i + 4];
+                d[0] * c[0] + d[1] * c[1] + d[2] * c[2] + d[3] * c[3]
+            }));
+            let data = (pull.point_weight * p
+                + pull.plane_weight * pull.normal.dot(p) * pull.normal)
+                .to_array();
+            let stiff = a2 * self.degree[i];
+            for (k, data) in data.iter().enumerate() {
+                for r in 0..4 {
+                    let j = k * m + 4 * i + r;
+                    out[j] = d[r] * data + (stiff * g2[r] + ridge) * x[j];
+                }
+            }
+        }
+        for &[a, b] in &self.edges {
+            let (a, b) = (4 * a as usize, 4 * b as usize);
+            for k in 0..3 {
+                for (r, g) in g2.iter().enumerate() {
+                    let s = a2 * g;
+                    let (ja, jb) = (k * m + a + r, k * m + b + r);
+                    out[ja] -= s * x[jb];
+                    out[jb] -= s * x[ja];
+                }
+            }
+        }
+    }
+}
+
+/// Preconditioned conjugate gradients for `apply(x) = b`, from `x`, with the
+/// preconditioner's inverse applied in place by `precondition`.
+fn conjugate_gradients(
+    apply: impl Fn(&[f64], &mut [f64]),
+    precondition: impl Fn(&mut [f64]),
+    b: &[f64],
+    x: &mut [f64],
+    tolerance: f64,
+) {
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(p, q)| p * q).sum::<f64>();
+    let mut q = vec![0.0; b.len()];
+    apply(x, &mut q);
+    let mut r: Vec<f64> = b.iter().zip(&q).map(|(b, q)| b - q).collect();
+    let mut z = r.clone();
+    precondition(&mut z);
+    let mut p = z.clone();
+    let mut rz = dot(&r, &z);
+    let mut mb = b.to_vec();
+    precondition(&mut mb);
+    let stop = tolerance * tolerance * dot(b, &mb).max(f64::MIN_POSITIVE);
+    for _ in 0..CG_ITERATIONS {
+        if rz <= stop {
+            break;
+        }
+        apply(&p, &mut q);
+        let step = rz / dot(&p, &q);
+        if !step.is_finite() {
+            break;
+        }
+        for j in 0..x.len() {
+            x[j] += step * p[j];
+            r[j] -= step * q[j];
+        }
+        z.copy_from_slice(&r);
+        precondition(&mut z);
+        let next = dot(&r, &z);
+        let beta = next / rz;
+        for (p, z) in p.iter_mut().zip(&z) {
+            *p = z + beta * *p;
+        }
+        rz = next;
     }
 }
 
@@ -224,7 +390,8 @@ mod tests {
         };
         let targets: Vec<DVec3> = v.iter().map(|p| map(*p)).collect();
         for alpha in [0.1, 10.0] {
-            let out = sys.solve(&targets, &[1.0; 9], alpha, 1.0, &[]).unwrap();
+            let pulls: Vec<Pull> = targets.iter().map(|t| Pull::point(*t, 1.0)).collect();
+            let out = sys.solve(&pulls, alpha, 1.0, &[]).unwrap();
             for (a, b) in out.iter().zip(&targets) {
                 assert!(a.distance(*b) < 1e-6, "alpha {alpha}: {a} vs {b}");
             }
@@ -243,9 +410,10 @@ mod tests {
         weights[0] = 0.0; // vertex 0 unmatched: only stiffness moves it.
         let landmark = [(8usize, DVec3::new(2.0, 2.0, 0.5), 2.0)];
         for alpha in [0.3, 3.0] {
-            let out = sys
-                .solve(&targets, &weights, alpha, 1.0, &landmark)
-                .unwrap();
+            let pulls: Vec<Pull> = (targets.iter().zip(weights))
+                .map(|(t, w)| Pull::point(*t, w))
+                .collect();
+            let out = sys.solve(&pulls, alpha, 1.0, &landmark).unwrap();
             // Dense reference with nalgebra.
             let n = 9;
             let mut a = nalgebra::DMatrix::<f64>::zeros(4 * n, 4 * n);
@@ -294,6 +462,108 @@ mod tests {
             }
             // The pulled vertex rises, the unmatched one follows its neighbours upward.
             assert!(out[4].z > 0.05);
+        }
+    }
+
+    #[test]
+    fn plane_pulls_match_the_dense_point_to_plane_solution() {
+        // Point-to-plane couples x, y and z: the CG solve must agree with the dense
+        // normal equations over all 12 unknowns of every vertex. The grid is bent so
+        // that no row of the transforms is left to the ridge alone.
+        let (mut v, t) = grid();
+        for (i, p) in v.iter_mut().enumerate() {
+            p.z = 0.3 * ((i % 3) as f64 - 1.0).powi(2) + 0.2 * (i / 3) as f64;
+        }
+        let sys = StiffnessSystem::new(v.clone(), &edges(&v, &t))
+            .unwrap()
+            .with_cg_tolerance(1e-12);
+        let n = 9;
+        let pulls: Vec<Pull> = (0..n)
+            .map(|i| {
+                let f = i as f64;
+                let normal = DVec3::new(0.3 * (f * 0.7).sin(), 0.2 * f.cos(), 1.0).normalize();
+                Pull {
+                    target: v[i] + DVec3::new(0.1 * f.sin(), 0.05 * f, 0.4 + 0.1 * (f * 1.3).cos()),
+                    point_weight: if i == 3 { 1.0 } else { 0.1 },
+                    normal,
+                    plane_weight: if i == 3 { 0.0 } else { 0.9 },
+                }
+            })
+            .collect();
+        let landmark = [(8usize, DVec3::new(2.0, 2.0, 0.5), 1.5)];
+        for alpha in [0.2, 2.0] {
+            let out = sys.solve(&pulls, alpha, 1.0, &landmark).unwrap();
+            // Unknown (vertex i, row r, column k) at 12i + 4k + r.
+            let u = |i: usize, r: usize, k: usize| 12 * i + 4 * k + r;
+            let mut a = nalgebra::DMatrix::<f64>::zeros(12 * n, 12 * n);
+            let mut b = nalgebra::DVector::<f64>::zeros(12 * n);
+            let mut point = |i: usize, y: DVec3, w: f64, a: &mut nalgebra::DMatrix<f64>| {
+                let d = v[i].extend(1.0).to_array();
+                for k in 0..3 {
+                    for r in 0..4 {
+                        for c in 0..4 {
+                            a[(u(i, r, k), u(i, c, k))] += w * d[r] * d[c];
+                        }
+                        b[u(i, r, k)] += w * d[r] * y.to_array()[k];
+                    }
+                }
+            };
+            for (i, p) in pulls.iter().enumerate() {
+                point(i, p.target, p.point_weight, &mut a);
+            }
+            point(8, landmark[0].1, 1.5 * 1.5, &mut a);
+            for (i, p) in pulls.iter().enumerate() {
+                // w (n·(Xᵀd) − n·c)²: the coefficient of unknown (r, k) is n_k d_r.
+                let d = v[i].extend(1.0).to_array();
+                let nrm = p.normal.to_array();
+                let c = p.normal.dot(p.target);
+                for (k1, r1) in (0..3).flat_map(|k| (0..4).map(move |r| (k, r))) {
+                    let e1 = nrm[k1] * d[r1];
+                    b[u(i, r1, k1)] += p.plane_weight * e1 * c;
+                    for (k2, r2) in (0..3).flat_map(|k| (0..4).map(move |r| (k, r))) {
+                        a[(u(i, r1, k1), u(i, r2, k2))] += p.plane_weight * e1 * nrm[k2] * d[r2];
+                    }
+                }
+            }
+            for &[p, q] in sys.edges() {
+                for k in 0..3 {
+                    for r in 0..4 {
+                        let (p, q) = (u(p as usize, r, k), u(q as usize, r, k));
+                        let s = alpha * alpha;
+                        a[(p, p)] += s;
+                        a[(q, q)] += s;
+                        a[(p, q)] -= s;
+                        a[(q, p)] -= s;
+                    }
+                }
+            }
+            for d in 0..12 * n {
+                a[(d, d)] += 1e-9 * (alpha * alpha + 1.0);
+            }
+            let x = a.lu().solve(&b).unwrap();
+            for i in 0..n {
+                let d = v[i].extend(1.0).to_array();
+                let p = DVec3::from_array(std::array::from_fn(|k| {
+                    (0..4).map(|r| d[r] * x[u(i, r, k)]).sum()
+                }));
+                assert!(
+                    p.distance(out[i]) < 1e-6,
+                    "alpha {alpha}, vertex {i}: {p} vs {}",
+                    out[i]
+                );
+            }
+            // The plane pulls differ from isotropic point pulls of the same weights.
+            let isotropic: Vec<Pull> = pulls
+                .iter()
+                .map(|p| Pull::point(p.target, p.point_weight + p.plane_weight))
+                .collect();
+            let iso = sys.solve(&isotropic, alpha, 1.0, &landmark).unwrap();
+            let apart = iso
+                .iter()
+                .zip(&out)
+                .map(|(a, b)| a.distance(*b))
+                .fold(0.0, f64::max);
+            assert!(apart > 1e-2, "plane and point solutions agree to {apart}");
         }
     }
 }
