@@ -232,6 +232,7 @@ fn gpu_and_cpu_fits_with_one_seed_end_at_the_same_solution() {
         kernels: Arc::new(PopulationKernels::new(&ctx).unwrap()),
         ctx,
         options: GpuEvaluatorOptions::default(),
+        race: false,
     };
     let a = fit(&p, &t.mesh, &params, &Backend::Cpu, &mut |_| {}).unwrap();
     let b = fit(&p, &t.mesh, &params, &gpu, &mut |_| {}).unwrap();
@@ -259,4 +260,49 @@ fn gpu_and_cpu_fits_with_one_seed_end_at_the_same_solution() {
         same_points || gap < 0.01,
         "cpu and gpu fits ended apart: E gap {gap:.2e}, best points {worst} apart"
     );
+}
+
+#[test]
+fn auto_on_a_software_adapter_races_the_two_evaluators_and_says_which_won() {
+    use facemorph::eval::{Backend, BackendChoice};
+    use facemorph::fit::fit;
+    use facemorph::gpu::{AdapterChoice, GpuOptions};
+    let Some(ctx) = gpu_or_skip() else { return };
+    if !ctx.is_cpu() {
+        eprintln!(
+            "skipped: the adapter is hardware ({}): auto does not race",
+            ctx.describe()
+        );
+        return;
+    }
+    let opts = GpuOptions {
+        adapter: AdapterChoice::PreferCpu,
+        ..GpuOptions::default()
+    };
+    let (auto, note) =
+        Backend::open(BackendChoice::Auto, &opts, GpuEvaluatorOptions::default()).unwrap();
+    assert!(note.is_none());
+    assert!(
+        auto.describe().contains("raced against the cpu"),
+        "{}",
+        auto.describe()
+    );
+    let p = builtin_prototype();
+    let t = synthetic_target(&p.mesh, &Warp::default(), &Similarity::IDENTITY);
+    let params = crate::support::quick(11);
+    let raced = fit(&p, &t.mesh, &params, &auto, &mut |_| {}).unwrap();
+    // The report names the winner first and both rates.
+    let e = &raced.evaluator;
+    assert!(
+        e.contains("(auto: ") && e.contains("candidates/s against"),
+        "{e}"
+    );
+    let cpu_won = e.starts_with("cpu");
+    assert!(cpu_won || e.starts_with("gpu"), "{e}");
+    // While racing the CPU answers, and after it the winner: with the CPU winning, the
+    // fit is the CPU's bit for bit.
+    if cpu_won {
+        let cpu = fit(&p, &t.mesh, &params, &Backend::Cpu, &mut |_| {}).unwrap();
+        assert_eq!(raced.ga.best, cpu.ga.best);
+    }
 }

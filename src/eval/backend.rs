@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use super::{CpuEvaluator, EvalError, Evaluator};
+use super::{CpuEvaluator, EvalError, Evaluator, Race};
 use crate::gpu::{
     GpuContext, GpuError, GpuEvaluator, GpuEvaluatorOptions, GpuOptions, PopulationKernels,
 };
@@ -16,9 +16,9 @@ use crate::sampling::SamplingSetup;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum BackendChoice {
-    /// The GPU when an adapter opens (lavapipe included: on this project's 2-core
-    /// machine it fits the ICT heads as fast as the CPU evaluator, and a batch then
-    /// prepares the next target beside it), otherwise the CPU.
+    /// The GPU when a hardware adapter opens; on a software one (lavapipe), each fit's
+    /// first generations race the two evaluators and the faster does the rest (the
+    /// report says which, at what rates); with no adapter, the CPU.
     #[default]
     Auto,
     Gpu,
@@ -32,6 +32,8 @@ pub enum Backend {
         ctx: Arc<GpuContext>,
         kernels: Arc<PopulationKernels>,
         options: GpuEvaluatorOptions,
+        /// Auto on a software adapter: race it against the CPU evaluator.
+        race: bool,
     },
 }
 
@@ -50,6 +52,7 @@ impl Backend {
             let ctx = Arc::new(GpuContext::new(gpu)?);
             let kernels = Arc::new(PopulationKernels::new(&ctx)?);
             Ok(Backend::Gpu {
+                race: choice == BackendChoice::Auto && ctx.is_cpu(),
                 ctx,
                 kernels,
                 options: options.clone(),
@@ -81,14 +84,23 @@ impl Backend {
                 ctx,
                 kernels,
                 options,
-            } => Box::new(GpuEvaluator::new(
-                ctx.clone(),
-                kernels.clone(),
-                &morph,
-                &triangles,
-                &setup,
-                options.clone(),
-            )?),
+                race,
+            } => {
+                let gpu = Box::new(GpuEvaluator::new(
+                    ctx.clone(),
+                    kernels.clone(),
+                    &morph,
+                    &triangles,
+                    &setup,
+                    options.clone(),
+                )?);
+                if *race {
+                    let cpu = Box::new(CpuEvaluator::new(morph, triangles, setup));
+                    Box::new(Race::new(cpu, gpu))
+                } else {
+                    gpu
+                }
+            }
         })
     }
 
@@ -96,8 +108,15 @@ impl Backend {
     pub fn describe(&self) -> String {
         match self {
             Backend::Cpu => format!("cpu, {} threads", rayon::current_num_threads()),
-            Backend::Gpu { ctx, options, .. } => {
-                format!("gpu, {} ({})", ctx.describe(), options.variant)
+            Backend::Gpu {
+                ctx, options, race, ..
+            } => {
+                let race = if *race {
+                    ", raced against the cpu per fit"
+                } else {
+                    ""
+                };
+                format!("gpu, {} ({}){race}", ctx.describe(), options.variant)
             }
         }
     }

@@ -9,7 +9,7 @@ use rayon::prelude::*;
 
 use super::{EvalError, Evaluator, check_population};
 use crate::rbf::ReducedMorph;
-use crate::sampling::SamplingSetup;
+use crate::sampling::{SamplingSetup, ScatterScratch};
 
 /// Everything fixed for one (prototype, target): the reduced morph, the prototype's
 /// triangles and the sampling set-up with the target's samples.
@@ -33,12 +33,19 @@ impl CpuEvaluator {
         }
     }
 
-    /// E of one candidate, with caller buffers (#V positions, grid samples).
-    pub fn error_of(&self, free: &[DVec3], positions: &mut [DVec3], samples: &mut [f64]) -> f64 {
+    /// E of one candidate, with caller buffers (#V positions, grid samples, the
+    /// scatter's scratch).
+    pub fn error_of(
+        &self,
+        free: &[DVec3],
+        positions: &mut [DVec3],
+        samples: &mut [f64],
+        scratch: &mut ScatterScratch,
+    ) -> f64 {
         self.morph.apply_into(free, positions);
         self.setup
             .grid
-            .scatter_into(positions, &self.triangles, samples);
+            .scatter_into(positions, &self.triangles, samples, scratch);
         self.setup.error(samples)
     }
 }
@@ -51,8 +58,14 @@ impl Evaluator for CpuEvaluator {
         Ok(population
             .par_iter()
             .map_init(
-                || (vec![DVec3::ZERO; nv], vec![0.0; ns]),
-                |(pos, samples), cand| self.error_of(cand, pos, samples),
+                || {
+                    (
+                        vec![DVec3::ZERO; nv],
+                        vec![0.0; ns],
+                        ScatterScratch::default(),
+                    )
+                },
+                |(pos, samples, scratch), cand| self.error_of(cand, pos, samples, scratch),
             )
             .collect())
     }

@@ -5,10 +5,12 @@
 mod anchored;
 mod backend;
 mod cpu;
+mod race;
 
 pub use anchored::Anchored;
 pub use backend::{Backend, BackendChoice};
 pub use cpu::CpuEvaluator;
+pub use race::Race;
 
 use glam::DVec3;
 

@@ -150,6 +150,12 @@ impl GpuContext {
         )
     }
 
+    /// Whether the adapter is a software rasterizer on the CPU (lavapipe/llvmpipe), which
+    /// shares its cores with the CPU evaluator.
+    pub fn is_cpu(&self) -> bool {
+        self.info.device_type == wgpu::DeviceType::Cpu
+    }
+
     /// Whether compute passes can write timestamps.
     pub fn has_timestamps(&self) -> bool {
         self.device

@@ -182,10 +182,8 @@ impl SampleGrid {
         if hi - lo > std::f64::consts::PI {
             return all;
         }
-        // A margin far above the error of `fast_atan2`, far below any plane spacing.
-        let eps = 1e-4;
-        let start = self.angles.partition_point(|&a| a < lo - eps);
-        let end = self.angles.partition_point(|&a| a <= hi + eps);
+        let start = self.angles.partition_point(|&a| a < lo - WEDGE_MARGIN);
+        let end = self.angles.partition_point(|&a| a <= hi + WEDGE_MARGIN);
         start..end
     }
 
@@ -194,25 +192,64 @@ impl SampleGrid {
     /// the line.
     pub fn scatter(&self, positions: &[DVec3], triangles: &[[u32; 3]]) -> Vec<f64> {
         let mut out = vec![MISSING; self.len()];
-        self.scatter_into(positions, triangles, &mut out);
+        self.scatter_into(
+            positions,
+            triangles,
+            &mut out,
+            &mut ScatterScratch::default(),
+        );
         out
     }
 
-    /// [`SampleGrid::scatter`] into a caller's buffer (reset first).
-    pub fn scatter_into(&self, positions: &[DVec3], triangles: &[[u32; 3]], out: &mut [f64]) {
+    /// [`SampleGrid::scatter`] into a caller's buffer (reset first), with `scratch`
+    /// for the per-vertex angles (kept between calls, so an evaluator allocates once).
+    ///
+    /// Each vertex's angle about the axis, and the planes just below and above it, are
+    /// found once (a vertex sits in about six triangles), and a triangle's planes are
+    /// the range between its corners' (the searches are monotone, so this is exactly
+    /// [`SampleGrid::planes_meeting`]).
+    pub fn scatter_into(
+        &self,
+        positions: &[DVec3],
+        triangles: &[[u32; 3]],
+        out: &mut [f64],
+        scratch: &mut ScatterScratch,
+    ) {
         out.fill(MISSING);
         let (y_lo, y_hi) = match (self.heights.first(), self.heights.last()) {
             (Some(a), Some(b)) => (*a, *b),
             _ => return,
         };
+        let planes = self.angles.len();
+        scratch.wedges.clear();
+        scratch.wedges.extend(positions.iter().map(|p| {
+            let theta = fast_atan2(p.x - self.axis_x, p.z - self.axis_z);
+            let start = self.angles.partition_point(|&a| a < theta - WEDGE_MARGIN);
+            let end = self.angles.partition_point(|&a| a <= theta + WEDGE_MARGIN);
+            (theta, start as u32, end as u32)
+        }));
+        let wedges = &scratch.wedges;
         for t in triangles {
-            let tri = t.map(|v| positions[v as usize]);
+            let [a, b, c] = t.map(|v| v as usize);
+            let tri = [positions[a], positions[b], positions[c]];
             let ymin = tri[0].y.min(tri[1].y).min(tri[2].y);
             let ymax = tri[0].y.max(tri[1].y).max(tri[2].y);
             if ymax < y_lo || ymin > y_hi {
                 continue;
             }
-            for i in self.planes_meeting(tri) {
+            let range = if self.ascending {
+                let (wa, wb, wc) = (wedges[a], wedges[b], wedges[c]);
+                let lo = wa.0.min(wb.0).min(wc.0);
+                let hi = wa.0.max(wb.0).max(wc.0);
+                if hi - lo > std::f64::consts::PI {
+                    0..planes
+                } else {
+                    wa.1.min(wb.1).min(wc.1) as usize..wa.2.max(wb.2).max(wc.2) as usize
+                }
+            } else {
+                0..planes
+            };
+            for i in range {
                 if let Some((q0, q1)) = self.cut(i, tri, *t) {
                     self.add_segment(i, q0, q1, out);
                 }
@@ -220,6 +257,17 @@ impl SampleGrid {
         }
     }
 }
+
+/// A vertex's angle about the axis and the planes its wedge test starts and ends at.
+/// Kept by the caller of [`SampleGrid::scatter_into`] between calls.
+#[derive(Debug, Clone, Default)]
+pub struct ScatterScratch {
+    wedges: Vec<(f64, u32, u32)>,
+}
+
+/// The margin of the wedge test: far above the error of [`fast_atan2`], far below any
+/// plane spacing.
+const WEDGE_MARGIN: f64 = 1e-4;
 
 /// Counts of the scatter's steps on one surface.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]

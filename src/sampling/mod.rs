@@ -10,6 +10,6 @@ mod projection;
 mod walk;
 
 pub use error::{SamplingParams, SamplingSetup, sample_error};
-pub use grid::{MISSING, SampleGrid, ScatterWork};
+pub use grid::{MISSING, SampleGrid, ScatterScratch, ScatterWork};
 pub use projection::RangeImage;
 pub use walk::PlaneWalker;
