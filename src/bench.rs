@@ -172,6 +172,34 @@ pub struct BenchRow {
     /// Floor time over measured time, per kernel (GPU only).
     pub morph_of_floor: Option<f64>,
     pub scatter_of_floor: Option<f64>,
+    /// A GPU row's E against the CPU's on the same population (when the CPU ran).
+    pub agreement: Option<Agreement>,
+}
+
+/// How far one evaluator's E is from the CPU's (f64, the reference) on one population.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Agreement {
+    /// Largest |E − E_cpu| / E_cpu over the candidates.
+    pub max_relative: f64,
+    /// Candidates farther than [`AGREEMENT_TOLERANCE`] (a ray grazing an open boundary
+    /// within f32 rounding can cost one sample's penalty; the tests allow one).
+    pub beyond_tolerance: usize,
+}
+
+/// The relative gap the tests allow between GPU and CPU E.
+pub const AGREEMENT_TOLERANCE: f64 = 1e-4;
+
+impl Agreement {
+    fn of(e: &[f64], reference: &[f64]) -> Agreement {
+        let gaps = e
+            .iter()
+            .zip(reference)
+            .map(|(a, b)| (a - b).abs() / b.abs().max(f64::MIN_POSITIVE));
+        Agreement {
+            max_relative: gaps.clone().fold(0.0, f64::max),
+            beyond_tolerance: gaps.filter(|g| g.is_nan() || *g > AGREEMENT_TOLERANCE).count(),
+        }
+    }
 }
 
 /// Where a GA's time goes with the GPU evaluator.
@@ -250,14 +278,14 @@ fn median_stages(v: &[StageTimes]) -> StageTimes {
 }
 
 /// Median seconds of `repeats` evaluations of `pop` after one warm-up, with the
-/// evaluator's stage times when it profiles.
+/// evaluator's stage times when it profiles, and the warm-up's E.
 fn time_evaluations<E: Evaluator>(
     ev: &mut E,
     pop: &[Vec<DVec3>],
     repeats: usize,
     profile: impl Fn(&E) -> Option<StageTimes>,
-) -> Result<(f64, Option<StageTimes>), EvalError> {
-    ev.evaluate(pop)?;
+) -> Result<(f64, Option<StageTimes>, Vec<f64>), EvalError> {
+    let errors = ev.evaluate(pop)?;
     let mut secs = Vec::with_capacity(repeats);
     let mut stages = Vec::new();
     for _ in 0..repeats.max(1) {
@@ -267,7 +295,7 @@ fn time_evaluations<E: Evaluator>(
         stages.extend(profile(ev));
     }
     let stages = (!stages.is_empty()).then(|| median_stages(&stages));
-    Ok((median(secs), stages))
+    Ok((median(secs), stages, errors))
 }
 
 /// A GPU evaluator that adds up where its time went.
@@ -345,8 +373,10 @@ pub fn run_bench(
     let mut cpu = case.cpu_evaluator();
     for &p in &opts.populations {
         let pop = case.population(p, &mut rng);
+        let mut reference = None;
         if opts.cpu {
-            let (s, _) = time_evaluations(&mut cpu, &pop, opts.repeats, |_| None)?;
+            let (s, _, e) = time_evaluations(&mut cpu, &pop, opts.repeats, |_| None)?;
+            reference = Some(e);
             rows.push(BenchRow {
                 backend: "cpu".into(),
                 population: p,
@@ -356,12 +386,15 @@ pub fn run_bench(
                 stages: None,
                 morph_of_floor: None,
                 scatter_of_floor: None,
+                agreement: None,
             });
             log(&format!("cpu P={p}: {:.0} candidates/s", p as f64 / s));
         }
         for ev in &mut gpus {
             let variant = ev.variant();
-            let (s, stages) = time_evaluations(ev, &pop, opts.repeats, GpuEvaluator::last_profile)?;
+            let (s, stages, e) =
+                time_evaluations(ev, &pop, opts.repeats, GpuEvaluator::last_profile)?;
+            let agreement = reference.as_ref().map(|r| Agreement::of(&e, r));
             let stages = stages.expect("a profiling evaluator");
             let rate = fma.expect("fma rate");
             let per = |t: f64| t / p as f64;
@@ -384,6 +417,7 @@ pub fn run_bench(
                 stages: Some(stages),
                 morph_of_floor,
                 scatter_of_floor,
+                agreement,
             });
             log(&format!(
                 "gpu {variant} P={p}: {:.0} candidates/s",

@@ -84,7 +84,7 @@ fn print_report(r: &BenchReport) {
         f.morphed_bytes * 1e-3
     );
     println!(
-        "{:<14} {:>6} {:>11} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>7}",
+        "{:<14} {:>6} {:>11} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>7} {:>9}",
         "backend",
         "P",
         "cand/s",
@@ -94,11 +94,12 @@ fn print_report(r: &BenchReport) {
         "reduce",
         "rest",
         "morph",
-        "scatter"
+        "scatter",
+        "vs cpu E"
     );
     println!(
-        "{:<14} {:>6} {:>11} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>7}",
-        "", "", "", "ms", "ms", "ms", "ms", "ms", "%floor", "%floor"
+        "{:<14} {:>6} {:>11} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>7} {:>9}",
+        "", "", "", "ms", "ms", "ms", "ms", "ms", "%floor", "%floor", "max rel"
     );
     let ms = |x: f64| format!("{:.2}", 1e3 * x);
     let pct = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{:.1}", 100.0 * v));
@@ -113,8 +114,16 @@ fn print_report(r: &BenchReport) {
             ),
             None => Default::default(),
         };
+        let agree = row.agreement.map_or("-".to_string(), |a| {
+            let over = if a.beyond_tolerance > 0 {
+                format!(" ({} over)", a.beyond_tolerance)
+            } else {
+                String::new()
+            };
+            format!("{:.1e}{over}", a.max_relative)
+        });
         println!(
-            "{:<14} {:>6} {:>11.0} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>7}",
+            "{:<14} {:>6} {:>11.0} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>7} {:>9}",
             row.backend,
             row.population,
             row.candidates_per_s,
@@ -124,7 +133,8 @@ fn print_report(r: &BenchReport) {
             d,
             rest,
             pct(row.morph_of_floor),
-            pct(row.scatter_of_floor)
+            pct(row.scatter_of_floor),
+            agree
         );
     }
     if let Some(g) = &r.ga {
