@@ -197,7 +197,9 @@ impl Agreement {
             .map(|(a, b)| (a - b).abs() / b.abs().max(f64::MIN_POSITIVE));
         Agreement {
             max_relative: gaps.clone().fold(0.0, f64::max),
-            beyond_tolerance: gaps.filter(|g| g.is_nan() || *g > AGREEMENT_TOLERANCE).count(),
+            beyond_tolerance: gaps
+                .filter(|g| g.is_nan() || *g > AGREEMENT_TOLERANCE)
+                .count(),
         }
     }
 }
@@ -477,4 +479,21 @@ pub fn run_bench(
         rows,
         ga,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn agreement_counts_the_candidates_past_the_tolerance() {
+        let cpu = [100.0, 200.0, 300.0, 400.0];
+        let gpu = [100.0, 200.0 * (1.0 + 5e-5), 300.0 * (1.0 + 3e-4), f64::NAN];
+        let a = Agreement::of(&gpu, &cpu);
+        // One candidate over by 3e-4, one NaN (a gap that is no number is past it).
+        assert_eq!(a.beyond_tolerance, 2);
+        assert!((a.max_relative - 3e-4).abs() < 1e-9, "{}", a.max_relative);
+        let same = Agreement::of(&cpu, &cpu);
+        assert_eq!((same.beyond_tolerance, same.max_relative), (0, 0.0));
+    }
 }
