@@ -145,7 +145,10 @@ fn empty_and_faceless_files_are_rejected() {
 #[test]
 fn non_finite_coordinates_are_named() {
     let e = error_text("v 0 0 0\nv 1 nan 0\nv 0 1 0\nf 1 2 3\n");
-    assert!(e.contains("vertex 1") && e.contains("non-finite"), "{e}");
+    assert!(
+        e.contains("line 2") && e.contains("vertex 1") && e.contains("non-finite"),
+        "{e}"
+    );
     let e = error_text("v 0 0 0\nv 1 0 0\nv 0 inf 0\nf 1 2 3\n");
     assert!(e.contains("vertex 2"), "{e}");
 }

@@ -8,6 +8,7 @@ mod detect;
 mod evaluator;
 mod fit;
 mod frame;
+mod fuzz;
 mod gpu;
 mod muscle;
 mod obj;

@@ -34,13 +34,28 @@ pub enum MeshError {
     #[error("{path}: the mesh has {vertices} vertices but no triangles")]
     NoTriangles { path: PathBuf, vertices: usize },
     /// A coordinate is NaN or infinite.
-    #[error("{path}: vertex {vertex} has a non-finite coordinate ({x}, {y}, {z})")]
+    #[error("{path}{}: vertex {vertex} has a non-finite coordinate ({x}, {y}, {z})", at_line(.line))]
     NonFinite {
         path: PathBuf,
+        /// The file's line, when the mesh came from a file.
+        line: Option<usize>,
         vertex: usize,
         x: f64,
         y: f64,
         z: f64,
+    },
+    /// A coordinate is finite but so large that distances between vertices overflow
+    /// (f64 squares, the GPU's f32).
+    #[error(
+        "{path}{}: vertex {vertex} has a coordinate of {value:e}, beyond ±{limit:e} (its distances would overflow; is this a mesh, in a sane unit?)",
+        at_line(.line),
+        limit = crate::mesh::MAX_COORDINATE
+    )]
+    HugeCoordinate {
+        path: PathBuf,
+        line: Option<usize>,
+        vertex: usize,
+        value: f64,
     },
     /// A face refers to a vertex that does not exist.
     #[error(
@@ -101,4 +116,9 @@ pub enum MeshError {
         "{path}: the mesh is flat along the up axis (height {height}); cannot scale it to a head"
     )]
     Flat { path: PathBuf, height: f64 },
+}
+
+/// ", line N" for an error with a line, nothing without.
+fn at_line(line: &Option<usize>) -> String {
+    line.map_or(String::new(), |l| format!(", line {l}"))
 }

@@ -15,4 +15,4 @@ pub use nearest::PointGrid;
 pub use obj::{LoadOptions, LoadReport, load_obj, parse_obj, write_obj, write_obj_to};
 pub use raycast::{RayHit, cast_ray};
 pub use topology::{MeshTopology, NO_TRIANGLE};
-pub use trimesh::{Aabb, TriMesh};
+pub use trimesh::{Aabb, MAX_COORDINATE, TriMesh};

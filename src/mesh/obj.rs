@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 
 use glam::DVec3;
 
+use super::trimesh::coordinate_error;
 use super::{MeshError, TriMesh};
 
 /// How to read an OBJ file.
@@ -81,14 +82,8 @@ pub fn parse_obj(
     let mut first_index: HashMap<[u64; 3], u32> = HashMap::new();
     let mut positions = Vec::with_capacity(scan.positions.len());
     for (i, p) in scan.positions.iter().enumerate() {
-        if !p.is_finite() {
-            return Err(MeshError::NonFinite {
-                path: path.to_path_buf(),
-                vertex: i,
-                x: p.x,
-                y: p.y,
-                z: p.z,
-            });
+        if let Some(e) = coordinate_error(*p, path, Some(scan.lines[i]), i) {
+            return Err(e);
         }
         let new = !first_index.contains_key(&key(p));
         if new || !options.weld {
@@ -105,7 +100,11 @@ pub fn parse_obj(
         ignore_points: true,
         ignore_lines: true,
     };
-    let mut reader = std::io::BufReader::new(text.as_bytes());
+    // Only positions and faces go to tobj: facemorph reads no texture coordinates,
+    // normals or materials, and tobj 4.0 overflows on a vt/vn index far out of range
+    // (a panic in debug builds; found by tests/fuzz.rs).
+    let geometry = geometry_only(text);
+    let mut reader = std::io::BufReader::new(geometry.as_bytes());
     let (models, _materials) =
         tobj::load_obj_buf(&mut reader, &load, |_| Err(tobj::LoadError::OpenFileFailed))
             .map_err(|e| tobj_error(e, text, path, scan.positions.len()))?;
@@ -176,8 +175,32 @@ pub fn parse_obj(
     Ok((mesh, report))
 }
 
+/// `text` with only its `v`, `f`, `o` and `g` lines, each face corner cut to its
+/// vertex index (`7/3/2` → `7`); every other line blank, so line numbers hold.
+fn geometry_only(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for line in text.lines() {
+        let mut words = line.split_whitespace();
+        match words.next() {
+            Some("v" | "o" | "g") => out.push_str(line),
+            Some("f") => {
+                out.push('f');
+                for w in words {
+                    out.push(' ');
+                    out.push_str(w.split('/').next().unwrap_or(""));
+                }
+            }
+            _ => {}
+        }
+        out.push('\n');
+    }
+    out
+}
+
 struct FileScan {
     positions: Vec<DVec3>,
+    /// The line (from 1) of each position.
+    lines: Vec<usize>,
     polygons: usize,
 }
 
@@ -185,6 +208,7 @@ struct FileScan {
 /// value is a w that divides x, y, z; three more are a colour) and counts polygons.
 fn scan_file(text: &str, path: &Path) -> Result<FileScan, MeshError> {
     let mut positions = Vec::new();
+    let mut lines = Vec::new();
     let mut polygons = 0;
     for (n, line) in text.lines().enumerate() {
         let mut words = line.split_whitespace();
@@ -210,6 +234,7 @@ fn scan_file(text: &str, path: &Path) -> Result<FileScan, MeshError> {
                     p /= num(vals[3])?;
                 }
                 positions.push(p);
+                lines.push(n + 1);
             }
             Some("f") if words.count() > 3 => polygons += 1,
             _ => {}
@@ -217,6 +242,7 @@ fn scan_file(text: &str, path: &Path) -> Result<FileScan, MeshError> {
     }
     Ok(FileScan {
         positions,
+        lines,
         polygons,
     })
 }

@@ -173,19 +173,10 @@ impl TriMesh {
                 vertices: self.positions.len(),
             });
         }
-        if let Some((vertex, p)) = self
-            .positions
-            .iter()
-            .enumerate()
-            .find(|(_, p)| !p.is_finite())
-        {
-            return Err(MeshError::NonFinite {
-                path,
-                vertex,
-                x: p.x,
-                y: p.y,
-                z: p.z,
-            });
+        for (vertex, p) in self.positions.iter().enumerate() {
+            if let Some(e) = coordinate_error(*p, &path, None, vertex) {
+                return Err(e);
+            }
         }
         for (t, tri) in self.triangles.iter().enumerate() {
             if let Some(&i) = tri.iter().find(|&&i| i as usize >= self.positions.len()) {
@@ -210,4 +201,37 @@ impl TriMesh {
         }
         MeshTopology::build(self, source)
     }
+}
+
+/// Coordinates beyond this magnitude are refused: a head in any unit (nm to km) is far
+/// inside it, and squared distances stay far from overflow in f64 and in the GPU's f32.
+pub const MAX_COORDINATE: f64 = 1e12;
+
+/// The error for vertex `vertex` at `p`, if its coordinates are not finite or too large.
+pub(crate) fn coordinate_error(
+    p: DVec3,
+    path: &std::path::Path,
+    line: Option<usize>,
+    vertex: usize,
+) -> Option<MeshError> {
+    if !p.is_finite() {
+        return Some(MeshError::NonFinite {
+            path: path.to_path_buf(),
+            line,
+            vertex,
+            x: p.x,
+            y: p.y,
+            z: p.z,
+        });
+    }
+    let value = [p.x, p.y, p.z]
+        .into_iter()
+        .max_by(|a, b| a.abs().total_cmp(&b.abs()))
+        .unwrap_or(0.0);
+    (value.abs() > MAX_COORDINATE).then(|| MeshError::HugeCoordinate {
+        path: path.to_path_buf(),
+        line,
+        vertex,
+        value,
+    })
 }
