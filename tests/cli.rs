@@ -467,10 +467,12 @@ fn batch_fits_a_manifest_resumes_and_shards() {
             .map(|l| serde_json::from_str(l).unwrap())
             .collect()
     };
+    // A failed target makes the exit status 1, with the count.
     let (code, out, err) = run("o", &[]);
-    assert_eq!(code, 0, "{err}");
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("1 of 3 targets failed"), "{err}");
     assert!(
-        out.contains("2 fitted, 0 skipped (done before), 1 failed"),
+        out.contains("2 fitted, 0 skipped (done before or by another run), 1 failed"),
         "{out}"
     );
     let s = lines("o/summary.jsonl");
@@ -492,18 +494,27 @@ fn batch_fits_a_manifest_resumes_and_shards() {
     std::fs::create_dir_all(dir.path().join("o/b.partial")).unwrap();
     std::fs::write(dir.path().join("o/b.partial/morphed.obj"), "v 0 0 0\n").unwrap();
     let (code, out, err) = run("o", &[]);
-    assert_eq!(code, 0, "{err}");
+    assert_eq!(code, 1, "{err}");
     assert!(
-        out.contains("1 fitted, 1 skipped (done before), 1 failed"),
+        out.contains("1 fitted, 1 skipped (done before or by another run), 1 failed"),
         "{out}"
     );
     assert!(dir.path().join("o/b/morphed.obj").exists());
     assert!(!dir.path().join("o/b.partial").exists());
+    // The second run's lines: a skipped, missing failed, b fitted.
+    let second: Vec<String> = lines("o/summary.jsonl")[3..]
+        .iter()
+        .map(|v| format!("{} {}", v["name"], v["status"]))
+        .collect();
+    assert_eq!(
+        second,
+        ["\"a\" \"skipped\"", "\"missing\" \"error\"", "\"b\" \"ok\""]
+    );
 
     // Shards: each entry in exactly one share.
     for i in 0..2 {
         let (code, _, err) = run("s", &["--shard", &format!("{i}/2")]);
-        assert_eq!(code, 0, "{err}");
+        assert_eq!(code == 1, err.contains("1 of"), "{err}");
     }
     let mut names: Vec<String> = (0..2)
         .flat_map(|i| lines(&format!("s/summary-{i}-of-2.jsonl")))
@@ -514,9 +525,9 @@ fn batch_fits_a_manifest_resumes_and_shards() {
 
     // Preparing each next target on a second thread changes nothing but the timing.
     let (code, out, err) = run("p", &["--prefetch", "on"]);
-    assert_eq!(code, 0, "{err}");
+    assert_eq!(code, 1, "{err}");
     assert!(
-        out.contains("2 fitted, 0 skipped (done before), 1 failed"),
+        out.contains("2 fitted, 0 skipped (done before or by another run), 1 failed"),
         "{out}"
     );
     let status = |path: &str| -> Vec<String> {
@@ -531,6 +542,109 @@ fn batch_fits_a_manifest_resumes_and_shards() {
             |d: &str| std::fs::read(dir.path().join(format!("{d}/{name}/morphed.obj"))).unwrap();
         assert_eq!(read("p"), read("o"), "{name}");
     }
+}
+
+#[test]
+fn two_batch_runs_on_one_folder_fit_every_target_once() {
+    use facemorph::mesh::{Similarity, write_obj};
+    use facemorph::rig::prototype::builtin_prototype;
+    use facemorph::synthetic::{Warp, synthetic_target};
+    use std::process::{Command, Stdio};
+    let dir = tempfile::tempdir().unwrap();
+    let p = builtin_prototype();
+    std::fs::create_dir(dir.path().join("t")).unwrap();
+    let names = ["a", "b", "c", "d", "e", "f"];
+    for (k, name) in names.iter().enumerate() {
+        let w = Warp {
+            jaw: 0.1 * k as f64,
+            ..Warp::default()
+        };
+        let t = synthetic_target(&p.mesh, &w, &Similarity::IDENTITY);
+        write_obj(&dir.path().join(format!("t/{name}.obj")), &t.mesh, &[]).unwrap();
+    }
+    // A claim left by a run that was killed (its process is gone): recovered.
+    std::fs::create_dir(dir.path().join("o")).unwrap();
+    let host = std::env::var("HOSTNAME")
+        .ok()
+        .filter(|h| !h.is_empty())
+        .or_else(|| std::fs::read_to_string("/etc/hostname").ok())
+        .map(|h| h.trim().to_string())
+        .unwrap_or_else(|| "unknown".into());
+    std::fs::write(
+        dir.path().join("o/c.claim"),
+        format!("host={host} pid=4000000000\n"),
+    )
+    .unwrap();
+    let spawn = || {
+        Command::new(env!("CARGO_BIN_EXE_facemorph"))
+            .args([
+                "batch",
+                "--targets",
+                "t",
+                "--out",
+                "o",
+                "--backend",
+                "cpu",
+                "--population",
+                "12",
+                "--generations",
+                "2",
+                "--planes",
+                "12",
+                "--heights",
+                "12",
+                "--dense",
+                "none",
+            ])
+            .current_dir(dir.path())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let (a, b) = (spawn(), spawn());
+    let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
+    let text = |o: &std::process::Output| {
+        format!(
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        )
+    };
+    assert!(a.status.success(), "{}", text(&a));
+    assert!(b.status.success(), "{}", text(&b));
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(dir.path().join("o/summary.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    // One line per target and run; each target fitted exactly once, none failed.
+    assert_eq!(lines.len(), 2 * names.len(), "{lines:?}");
+    for name in names {
+        let status: Vec<&str> = lines
+            .iter()
+            .filter(|v| v["name"] == name)
+            .map(|v| v["status"].as_str().unwrap())
+            .collect();
+        assert_eq!(
+            status.iter().filter(|s| **s == "ok").count(),
+            1,
+            "{name}: {status:?}"
+        );
+        assert_eq!(
+            status.iter().filter(|s| **s == "skipped").count(),
+            1,
+            "{name}: {status:?}"
+        );
+        assert!(dir.path().join(format!("o/{name}/report.json")).exists());
+    }
+    // Nothing left behind: no partial folders, no claims.
+    let left: Vec<String> = std::fs::read_dir(dir.path().join("o"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains(".partial") || n.contains(".claim"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
 }
 
 #[test]

@@ -2,7 +2,8 @@
 //! evaluator backend (GPU device and kernels) opened once for all targets. Each target's
 //! outputs are written into `NAME.partial/` and renamed to `NAME/` when complete, so a
 //! killed run leaves only whole folders (and a `.partial` that the next run redoes);
-//! targets whose folder exists are skipped.
+//! targets whose folder exists are skipped. A target is fitted only under its claim
+//! (`crate::batch::claim`), so runs sharing a folder never fit one target twice.
 
 use std::io::Write;
 use std::path::Path;
@@ -15,7 +16,7 @@ use super::args::{BatchArgs, FrameArgs, Prefetch};
 use super::commands::{
     convention, fit_params, load_prototype, open_backend, truth_from_correspondence, write_fit,
 };
-use crate::batch::{Entry, parse_shard, read_targets, shard};
+use crate::batch::{ClaimOutcome, Entry, claim, parse_shard, read_targets, shard};
 use crate::eval::Backend;
 use crate::fit::{FitParams, PreparedPrototype, PreparedTarget, fit_prepared};
 use crate::mesh::{LoadOptions, TriMesh, load_obj};
@@ -54,6 +55,12 @@ pub fn batch(a: &BatchArgs) -> Result<()> {
         if a.out.join(&name).exists() {
             skipped += 1;
             eprintln!("[{}/{}] {name}: done before, skipped", k + 1, mine.len());
+            writeln!(
+                summary,
+                "{}",
+                json!({"name": name, "target": entries[idx].target, "status": "skipped", "reason": "done before"})
+            )
+            .with_context(|| format!("writing {}", summary_path.display()))?;
         } else {
             todo.push((k, idx, name));
         }
@@ -85,23 +92,55 @@ pub fn batch(a: &BatchArgs) -> Result<()> {
             if prefetch && let Some((_, next, _)) = todo.get(pos + 1) {
                 ahead = Some(prepare_on_thread(*next));
             }
+            let progress = format!("[{}/{}] {name}", k + 1, mine.len());
+            // Claimed only now, so runs sharing the folder interleave target by target.
+            let held = match claim(&a.out, name) {
+                _ if a.out.join(name).exists() => Err("done before (by another run)".to_string()),
+                Ok(ClaimOutcome::Claimed { claim, recovered }) => {
+                    if let Some(dead) = recovered {
+                        eprintln!(
+                            "{progress}: taking over the claim of a run that is gone ({dead})"
+                        );
+                    }
+                    Ok(claim)
+                }
+                Ok(ClaimOutcome::Held(who)) => Err(format!("being fitted by another run ({who})")),
+                Err(err) => {
+                    failed += 1;
+                    let err = format!("claiming {}: {err}", a.out.join(name).display());
+                    eprintln!("{progress}: failed: {err}");
+                    writeln!(
+                        summary,
+                        "{}",
+                        json!({"name": name, "target": e.target, "status": "error", "error": err})
+                    )
+                    .with_context(|| format!("writing {}", summary_path.display()))?;
+                    continue;
+                }
+            };
+            let claim = match held {
+                Ok(claim) => claim,
+                Err(reason) => {
+                    skipped += 1;
+                    eprintln!("{progress}: {reason}, skipped");
+                    writeln!(summary, "{}", json!({"name": name, "target": e.target, "status": "skipped", "reason": reason}))
+                        .with_context(|| format!("writing {}", summary_path.display()))?;
+                    continue;
+                }
+            };
             let fitted = ready
                 .and_then(|r| fit_one(a, e, name, r, &proto, &proto_name, &prepared, &backend));
+            drop(claim);
             let line = match fitted {
                 Ok(mut fields) => {
                     done += 1;
                     fields["seconds"] = json!(t.elapsed().as_secs_f64());
-                    eprintln!(
-                        "[{}/{}] {name}: fitted in {:.1} s",
-                        k + 1,
-                        mine.len(),
-                        t.elapsed().as_secs_f64()
-                    );
+                    eprintln!("{progress}: fitted in {:.1} s", t.elapsed().as_secs_f64());
                     fields
                 }
                 Err(err) => {
                     failed += 1;
-                    eprintln!("[{}/{}] {name}: failed: {err:#}", k + 1, mine.len());
+                    eprintln!("{progress}: failed: {err:#}");
                     json!({"name": name, "target": e.target, "status": "error", "error": format!("{err:#}")})
                 }
             };
@@ -111,12 +150,19 @@ pub fn batch(a: &BatchArgs) -> Result<()> {
         Ok(())
     })?;
     println!(
-        "batch: {} of {} targets in this share: {done} fitted, {skipped} skipped (done before), {failed} failed, in {:.1} s; summary in {}",
+        "batch: {} of {} targets in this share: {done} fitted, {skipped} skipped (done before or by another run), {failed} failed, in {:.1} s; summary in {}",
         mine.len(),
         entries.len(),
         start.elapsed().as_secs_f64(),
         summary_path.display()
     );
+    if failed > 0 {
+        anyhow::bail!(
+            "{failed} of {} targets failed (their errors are in {})",
+            mine.len(),
+            summary_path.display()
+        );
+    }
     Ok(())
 }
 
@@ -176,6 +222,7 @@ fn fit_one(
     } = ready;
     let result = fit_prepared(prepared, &tgt, &params, backend, &mut |_| {})
         .with_context(|| format!("fitting {}", e.target.display()))?;
+    // Under this run's claim, a partial folder is a dead run's: it is redone.
     let partial = a.out.join(format!("{name}.partial"));
     if partial.exists() {
         std::fs::remove_dir_all(&partial)

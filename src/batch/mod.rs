@@ -2,6 +2,10 @@
 //! share of it this process takes (`--shard I/N`, deterministic, so N machines or an
 //! array job each take theirs), and a name per target for its output folder.
 
+mod claim;
+
+pub use claim::{Claim, ClaimOutcome, claim};
+
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
