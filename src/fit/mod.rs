@@ -131,7 +131,8 @@ impl Default for FitParams {
             refine_max: 0.03,
             search_all: false,
             anchor: 0.5,
-            polish: 40,
+            // With the GA's 50 generations (see GaParams::default).
+            polish: 10,
             start: Start::Auto,
             dense: Dense::Nicp,
             dense_params: DenseParams::default(),

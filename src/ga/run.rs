@@ -66,7 +66,11 @@ impl Default for GaParams {
     fn default() -> Self {
         GaParams {
             population: 128,
-            generations: 200,
+            // Chosen on the held-out tune set (docs/ga-stage.md, "The fit's budget"):
+            // from 200 generations and 40 polish rounds (42.6k evaluations) down to 25
+            // and 5 (5.4k) the GA's morph stayed within 0.04 mm and the fit to the
+            // digit; 50 keeps a margin.
+            generations: 50,
             bits: 8,
             cube: 0.05,
             selection: Selection::Tournament,
