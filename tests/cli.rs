@@ -417,6 +417,20 @@ fn demo_render_writes_the_four_figures() {
     }
 }
 
+/// Search options that make a batch's fits take a moment.
+const QUICK_BATCH: [&str; 10] = [
+    "--backend",
+    "cpu",
+    "--population",
+    "12",
+    "--generations",
+    "2",
+    "--planes",
+    "12",
+    "--heights",
+    "12",
+];
+
 #[test]
 fn batch_fits_a_manifest_resumes_and_shards() {
     use facemorph::mesh::{Similarity, write_obj};
@@ -442,18 +456,7 @@ fn batch_fits_a_manifest_resumes_and_shards() {
         "{\"target\": \"a.obj\"}\n{\"target\": \"missing.obj\"}\n{\"target\": \"b.obj\", \"seed\": 5}\n",
     )
     .unwrap();
-    let quick = [
-        "--backend",
-        "cpu",
-        "--population",
-        "12",
-        "--generations",
-        "2",
-        "--planes",
-        "12",
-        "--heights",
-        "12",
-    ];
+    let quick = QUICK_BATCH;
     let run = |out: &str, extra: &[&str]| {
         let mut args = vec!["batch", "--targets", "m.jsonl", "--out", out];
         args.extend_from_slice(extra);
@@ -564,12 +567,7 @@ fn two_batch_runs_on_one_folder_fit_every_target_once() {
     }
     // A claim left by a run that was killed (its process is gone): recovered.
     std::fs::create_dir(dir.path().join("o")).unwrap();
-    let host = std::env::var("HOSTNAME")
-        .ok()
-        .filter(|h| !h.is_empty())
-        .or_else(|| std::fs::read_to_string("/etc/hostname").ok())
-        .map(|h| h.trim().to_string())
-        .unwrap_or_else(|| "unknown".into());
+    let host = facemorph::batch::this_host();
     std::fs::write(
         dir.path().join("o/c.claim"),
         format!("host={host} pid=4000000000\n"),
@@ -577,25 +575,8 @@ fn two_batch_runs_on_one_folder_fit_every_target_once() {
     .unwrap();
     let spawn = || {
         Command::new(env!("CARGO_BIN_EXE_facemorph"))
-            .args([
-                "batch",
-                "--targets",
-                "t",
-                "--out",
-                "o",
-                "--backend",
-                "cpu",
-                "--population",
-                "12",
-                "--generations",
-                "2",
-                "--planes",
-                "12",
-                "--heights",
-                "12",
-                "--dense",
-                "none",
-            ])
+            .args(["batch", "--targets", "t", "--out", "o", "--dense", "none"])
+            .args(QUICK_BATCH)
             .current_dir(dir.path())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())

@@ -29,10 +29,11 @@ pub enum ClaimOutcome {
 
 /// This run, as a claim names it.
 fn holder() -> String {
-    format!("host={} pid={}", host(), std::process::id())
+    format!("host={} pid={}", this_host(), std::process::id())
 }
 
-fn host() -> String {
+/// This machine's name as claims record it ($HOSTNAME, else /etc/hostname).
+pub fn this_host() -> String {
     std::env::var("HOSTNAME")
         .ok()
         .filter(|h| !h.is_empty())
@@ -52,7 +53,7 @@ fn is_stale(text: &str) -> bool {
         field("host="),
         field("pid=").and_then(|p| p.parse::<u32>().ok()),
     ) {
-        (Some(h), Some(pid)) if h == host() && Path::new("/proc/self").exists() => {
+        (Some(h), Some(pid)) if h == this_host() && Path::new("/proc/self").exists() => {
             !Path::new(&format!("/proc/{pid}")).exists()
         }
         _ => false,
@@ -136,7 +137,7 @@ mod tests {
         if Path::new("/proc/self").exists() {
             std::fs::write(
                 dir.path().join("t.claim"),
-                format!("host={} pid=4000000000\n", host()),
+                format!("host={} pid=4000000000\n", this_host()),
             )
             .unwrap();
             match claim(dir.path(), "t").unwrap() {

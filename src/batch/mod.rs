@@ -4,7 +4,7 @@
 
 mod claim;
 
-pub use claim::{Claim, ClaimOutcome, claim};
+pub use claim::{Claim, ClaimOutcome, claim, this_host};
 
 use std::path::{Path, PathBuf};
 

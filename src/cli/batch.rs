@@ -13,7 +13,7 @@ use anyhow::{Context, Result};
 use serde_json::json;
 
 use super::args::{BatchArgs, FrameArgs, Prefetch};
-use super::commands::{
+use super::shared::{
     convention, fit_params, load_prototype, open_backend, truth_from_correspondence, write_fit,
 };
 use crate::batch::{ClaimOutcome, Entry, claim, parse_shard, read_targets, shard};

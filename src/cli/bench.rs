@@ -5,7 +5,7 @@ use std::sync::Arc;
 use anyhow::{Context, Result};
 
 use super::args::{BenchArgs, BenchBackends};
-use super::commands::{convention, load_prototype};
+use super::shared::{convention, load_prototype};
 use crate::bench::{BenchCase, BenchOptions, BenchReport, run_bench};
 use crate::fit::FitParams;
 use crate::gpu::{GpuContext, GpuOptions};

@@ -6,20 +6,19 @@ use anyhow::{Context, Result, bail};
 use glam::DVec3;
 
 use super::args::{
-    AnimateArgs, Cli, Command, DemoArgs, FitArgs, FrameArgs, InspectArgs, PrototypeArgs,
-    RenderArgs, RenderView, RigArgs, ScoreArgs, SearchArgs,
+    AnimateArgs, Cli, Command, DemoArgs, FitArgs, InspectArgs, PrototypeArgs, RenderArgs,
+    RenderView, RigArgs, ScoreArgs,
 };
-use crate::dense::DenseParams;
-use crate::eval::Backend;
-use crate::fit::{FitParams, FitReport, FitResult, fit, write_outputs};
-use crate::ga::{GaParams, GenerationStats};
-use crate::gpu::{GpuContext, GpuEvaluatorOptions, GpuOptions, transform_points};
-use crate::mesh::{Axis, AxisConvention, HeadFrame, LoadOptions, Similarity, TriMesh, load_obj};
-use crate::rbf::RbfOptions;
+use super::shared::{
+    convention, correspondence_table, fit_params, load_prototype, open_backend, write_fit,
+};
+use crate::fit::fit;
+use crate::ga::GenerationStats;
+use crate::gpu::{GpuContext, GpuOptions, transform_points};
+use crate::mesh::{Axis, AxisConvention, HeadFrame, LoadOptions, Similarity, load_obj};
 use crate::rig::Prototype;
 use crate::rig::prototype::builtin_prototype;
 use crate::rig::{RigOptions, read_landmarks_csv, rig_from_landmarks};
-use crate::sampling::SamplingParams;
 
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
@@ -36,12 +35,6 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Batch(a) => super::batch::batch(&a),
         Command::Sweep(a) => super::sweep::sweep(&a),
     }
-}
-
-pub(super) fn convention(f: &FrameArgs) -> Result<AxisConvention> {
-    let up: Axis = f.up.parse().context("--up")?;
-    let front: Axis = f.front.parse().context("--front")?;
-    Ok(AxisConvention::new(up, front)?)
 }
 
 fn fmt_v(v: DVec3) -> String {
@@ -265,82 +258,6 @@ fn gpu() -> Result<()> {
     Ok(())
 }
 
-/// The evaluator backend `s` asks for; a fall-back to the CPU is said on stderr.
-pub(super) fn open_backend(s: &SearchArgs) -> Result<Backend> {
-    let options = GpuEvaluatorOptions {
-        variant: s.gpu_variant,
-        ..Default::default()
-    };
-    let (backend, note) = Backend::open(s.backend, &GpuOptions::default(), options)
-        .context("opening the GPU backend (--backend cpu evaluates on the CPU)")?;
-    if let Some(note) = note {
-        eprintln!("{note}");
-    }
-    Ok(backend)
-}
-
-/// The fit's parameters from the command line, checked before any work.
-pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<FitParams> {
-    let d = FitParams::default();
-    let mut p = FitParams {
-        target_convention: convention,
-        rbf: RbfOptions {
-            lambda: s.lambda,
-            affine: s.rbf.flags().0,
-            displacement: s.rbf.flags().1,
-        },
-        sampling: SamplingParams {
-            planes: s.planes,
-            heights: s.heights,
-            alpha_max_deg: s.alpha_max,
-            ..d.sampling
-        },
-        ga: GaParams {
-            population: s.population,
-            generations: s.generations,
-            stagnation: s.stagnation,
-            time_limit: s.time_limit,
-            bits: s.bits,
-            cube: s.cube,
-            selection: s.selection,
-            projection: match s.projection.as_slice() {
-                [] => d.ga.projection,
-                [one] => *one,
-                _ => bail!(
-                    "--projection takes one mode here; a list of modes is for `facemorph sweep`"
-                ),
-            },
-            seed: s.seed,
-            ..d.ga
-        },
-        refine: s.refine,
-        anchor: s.anchor,
-        polish: s.polish,
-        start: s.start,
-        dense: s.dense,
-        dense_params: DenseParams {
-            stiffness_start: s.stiffness_start,
-            stiffness_end: s.stiffness_end,
-            steps: s.dense_steps,
-            landmark_weight: s.landmark_weight,
-            max_distance: s.match_distance,
-            max_distance_end: s.match_distance_end,
-            backward_weight: s.backward_weight,
-            rims: s.rims,
-            iterations: s.dense_iterations,
-            plane_share: s.plane_share,
-            max_angle_deg: s.match_angle,
-            ..d.dense_params
-        },
-        ..d
-    };
-    if s.preset == Some(super::args::Preset::Paper) {
-        p = p.paper_method();
-    }
-    p.check()?;
-    Ok(p)
-}
-
 /// A progress bar on a terminal (generation, best E, mean E, elapsed); nothing when
 /// stdout is not one.
 fn progress(generations: usize) -> impl FnMut(&GenerationStats) {
@@ -362,16 +279,6 @@ fn progress(generations: usize) -> impl FnMut(&GenerationStats) {
             }
         }
     }
-}
-
-pub(super) fn load_prototype(path: Option<&Path>) -> Result<(Prototype, String)> {
-    Ok(match path {
-        Some(p) => (
-            Prototype::load(p).with_context(|| format!("loading prototype {}", p.display()))?,
-            p.display().to_string(),
-        ),
-        None => (builtin_prototype(), "built-in".to_string()),
-    })
 }
 
 fn render(a: &RenderArgs) -> Result<()> {
@@ -504,109 +411,6 @@ fn animate(a: &AnimateArgs) -> Result<()> {
     Ok(())
 }
 
-/// With `--expressions`, the morphed face with each expression of its rig, as
-/// `DIR/expressions/NAME.obj`.
-fn write_expressions(dir: &Path, result: &FitResult) -> Result<()> {
-    let out = dir.join("expressions");
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    for e in &result.rig.expressions {
-        let posed =
-            crate::muscle::deform(&result.morphed.positions, &result.rig, &e.contractions, 1.0)?;
-        let mesh = crate::mesh::TriMesh::new(posed, result.morphed.triangles.clone());
-        crate::mesh::write_obj(
-            &out.join(format!("{}.obj", e.name)),
-            &mesh,
-            &[&format!(
-                "facemorph fit --expressions: the morphed face, {}",
-                e.name
-            )],
-        )?;
-    }
-    Ok(())
-}
-
-/// With `--render`, the paper's figures for one fit (see `SearchArgs::render`).
-fn write_figures(
-    dir: &Path,
-    proto: &Prototype,
-    target: &crate::mesh::TriMesh,
-    result: &FitResult,
-    params: &FitParams,
-) -> Result<()> {
-    use crate::render::{
-        Camera, FRONT, RenderOptions, Renderer, SIDE, THREE_QUARTER, convergence_plot, side_by_side,
-    };
-    let ctx = std::sync::Arc::new(
-        GpuContext::new(&GpuOptions::default())
-            .context("--render draws on a GPU adapter (lavapipe works)")?,
-    );
-    let renderer = Renderer::new(ctx)?;
-    let opts = RenderOptions {
-        width: 384,
-        height: 384,
-        ..Default::default()
-    };
-    let bg = opts.background;
-    let turn = |c: AxisConvention| Similarity {
-        rotation: c.rotation(),
-        ..Similarity::IDENTITY
-    };
-    let (to_target, to_proto) = (turn(params.target_convention), turn(proto.rig.frame));
-    let target_framed = target.transformed(&to_target);
-    let morphed_framed = result.morphed.transformed(&to_target);
-    let proto_framed = proto.mesh.transformed(&to_proto);
-    let views =
-        |mesh: &crate::mesh::TriMesh, points: &[DVec3], which: &[crate::render::ViewAngle]| {
-            which
-                .iter()
-                .map(|&v| {
-                    let cam = Camera::framing(&mesh.positions, v);
-                    renderer.render(mesh, points, &cam, &opts)
-                })
-                .collect::<Result<Vec<_>, _>>()
-        };
-    let save = |img: image::RgbaImage, name: &str| -> Result<()> {
-        let path = dir.join(name);
-        img.save(&path)
-            .with_context(|| format!("writing {}", path.display()))
-    };
-    // Fig. 8: the prototype with its feature points | the target with the found ones.
-    let proto_points: Vec<DVec3> = proto
-        .rig
-        .feature_points
-        .iter()
-        .map(|f| proto_framed.positions[f.vertex as usize])
-        .collect();
-    let found: Vec<DVec3> = result
-        .feature_points
-        .iter()
-        .map(|p| to_target.apply(*p))
-        .collect();
-    let mut fig8 = views(&proto_framed, &proto_points, &[FRONT, SIDE])?;
-    fig8.extend(views(&target_framed, &found, &[FRONT, SIDE])?);
-    save(side_by_side(&fig8, bg), "points.png")?;
-    // Fig. 9/10: morphed | target.
-    let three = [FRONT, THREE_QUARTER, SIDE];
-    let mut fig9 = views(&morphed_framed, &[], &three)?;
-    fig9.extend(views(&target_framed, &[], &three)?);
-    save(side_by_side(&fig9, bg), "views.png")?;
-    // Fig. 11: the morphed face and its expressions.
-    let mut fig11 = views(&morphed_framed, &[], &[FRONT])?;
-    for e in &result.rig.expressions {
-        let posed =
-            crate::muscle::deform(&result.morphed.positions, &result.rig, &e.contractions, 1.0)?;
-        let mesh = crate::mesh::TriMesh::new(posed, result.morphed.triangles.clone())
-            .transformed(&to_target);
-        fig11.extend(views(&mesh, &[], &[FRONT])?);
-    }
-    save(side_by_side(&fig11, bg), "expressions.png")?;
-    // Fig. 7: convergence.
-    let plot = convergence_plot(&result.ga.history, "GA convergence", 640, 400)
-        .map_err(|e| anyhow::anyhow!("drawing the convergence plot: {e}"))?;
-    save(plot, "convergence.png")?;
-    Ok(())
-}
-
 fn fit_command(a: &FitArgs) -> Result<()> {
     let start = std::time::Instant::now();
     let conv = convention(&a.frame)?;
@@ -645,33 +449,6 @@ fn fit_command(a: &FitArgs) -> Result<()> {
         a.out.display()
     );
     Ok(())
-}
-
-/// Writes a fit's outputs into `out`, with its expressions and figures where `search`
-/// asks; `names` are the prototype's and the target's for the report, whose total time
-/// runs from `start` where one is given.
-pub(super) fn write_fit(
-    out: &Path,
-    search: &SearchArgs,
-    (proto, target): (&Prototype, &TriMesh),
-    result: &FitResult,
-    params: &FitParams,
-    names: (&str, String),
-    start: Option<std::time::Instant>,
-) -> Result<FitReport> {
-    let mut rep = FitReport::new(result, params, names.0, &names.1);
-    if let Some(start) = start {
-        rep.timings_s
-            .insert("total".into(), start.elapsed().as_secs_f64());
-    }
-    write_outputs(out, result, &rep)?;
-    if search.expressions {
-        write_expressions(out, result)?;
-    }
-    if search.render {
-        write_figures(out, proto, target, result, params)?;
-    }
-    Ok(rep)
 }
 
 fn demo(a: &DemoArgs) -> Result<()> {
@@ -755,59 +532,6 @@ fn demo(a: &DemoArgs) -> Result<()> {
         start.elapsed().as_secs_f64()
     );
     Ok(())
-}
-
-/// Ground truth from an ICT-style correspondence table: prototype vertex i belongs at
-/// b0·T[a] + b1·T[b] + b2·T[c] of target triangle t.
-pub(super) fn truth_from_correspondence(
-    path: &Path,
-    target: &crate::mesh::TriMesh,
-    vertices: usize,
-) -> Result<Vec<DVec3>> {
-    Ok(correspondence_table(path, target, vertices)?.0)
-}
-
-/// The ground truth of [`truth_from_correspondence`] and each prototype vertex's
-/// triangle of `target`.
-pub(super) fn correspondence_table(
-    path: &Path,
-    target: &crate::mesh::TriMesh,
-    vertices: usize,
-) -> Result<(Vec<DVec3>, Vec<usize>)> {
-    let mut rdr =
-        csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
-    let mut out = vec![DVec3::NAN; vertices];
-    let mut triangle = vec![usize::MAX; vertices];
-    for (row, rec) in rdr.records().enumerate() {
-        let rec = rec?;
-        let num = |i: usize| -> Result<f64> {
-            rec.get(i)
-                .and_then(|v| v.trim().parse().ok())
-                .with_context(|| {
-                    format!(
-                        "{}: line {}: column {i} is not a number",
-                        path.display(),
-                        row + 2
-                    )
-                })
-        };
-        let v = num(0)? as usize;
-        let t = num(1)? as usize;
-        if v >= vertices || t >= target.triangle_count() {
-            bail!(
-                "{}: line {}: vertex {v} or triangle {t} out of range",
-                path.display(),
-                row + 2
-            );
-        }
-        let [a, b, c] = target.corners(t);
-        out[v] = num(2)? * a + num(3)? * b + num(4)? * c;
-        triangle[v] = t;
-    }
-    if let Some(v) = out.iter().position(|p| p.is_nan()) {
-        bail!("{}: no row for prototype vertex {v}", path.display());
-    }
-    Ok((out, triangle))
 }
 
 fn score_command(a: &ScoreArgs) -> Result<()> {

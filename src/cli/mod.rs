@@ -6,6 +6,7 @@ mod args;
 mod batch;
 mod bench;
 mod commands;
+mod shared;
 mod sweep;
 
 use clap::Parser;

@@ -9,7 +9,7 @@ use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
 
 use super::args::SweepArgs;
-use super::commands::{
+use super::shared::{
     convention, fit_params, load_prototype, open_backend, truth_from_correspondence,
 };
 use crate::fit::{FitParams, PreparedPrototype, PreparedTarget, fit_prepared};
