@@ -94,8 +94,12 @@ pub fn batch(a: &BatchArgs) -> Result<()> {
             }
             let progress = format!("[{}/{}] {name}", k + 1, mine.len());
             // Claimed only now, so runs sharing the folder interleave target by target.
+            // The folder is looked for after the claim: a run that finished the target
+            // renamed it into place before it let the claim go.
             let held = match claim(&a.out, name) {
-                _ if a.out.join(name).exists() => Err("done before (by another run)".to_string()),
+                Ok(ClaimOutcome::Claimed { .. }) if a.out.join(name).exists() => {
+                    Err("done before (by another run)".to_string())
+                }
                 Ok(ClaimOutcome::Claimed { claim, recovered }) => {
                     if let Some(dead) = recovered {
                         eprintln!(

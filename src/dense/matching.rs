@@ -30,7 +30,6 @@ pub struct Match {
 /// The target surface, ready for closest-point queries.
 pub struct SurfaceMatcher {
     bvh: PTriMesh,
-    positions: Vec<DVec3>,
     triangles: Vec<[u32; 3]>,
     normals: Vec<DVec3>,
     vertex_normals: Vec<DVec3>,
@@ -155,7 +154,6 @@ impl SurfaceMatcher {
             samples,
             bvh,
             triangles: target.triangles.clone(),
-            positions: target.positions.clone(),
             normals,
             vertex_normals,
             boundary_edges,
@@ -185,7 +183,10 @@ impl SurfaceMatcher {
             _ => false,
         };
         let normal = self.normals[t as usize];
-        let [a, b, c] = tri.map(|v| self.positions[v as usize]);
+        let [a, b, c] = tri.map(|v| {
+            let p = self.bvh.vertices()[v as usize];
+            DVec3::new(p.x, p.y, p.z)
+        });
         let w = barycentric(q, a, b, c);
         let smooth = (w[0] * self.vertex_normals[tri[0] as usize]
             + w[1] * self.vertex_normals[tri[1] as usize]

@@ -180,6 +180,7 @@ pub fn register_nicp(
     let mut mesh = template.clone();
     let mut steps = Vec::with_capacity(schedule.len());
     let mut transforms = Vec::new();
+    let share = params.plane_share.clamp(0.0, 1.0);
     for &(alpha, max_distance) in &schedule {
         let max_distance = max_distance * breadth;
         let beta = params.landmark_weight * alpha / params.stiffness_start;
@@ -209,7 +210,6 @@ pub fn register_nicp(
             if trusted == 0 {
                 return Err(DenseError::NoMatches);
             }
-            let share = params.plane_share.clamp(0.0, 1.0);
             let mut pulls: Vec<Pull> = (matches.iter().zip(&rim_out))
                 .map(|(m, rim)| match m {
                     None => Pull::point(DVec3::ZERO, 0.0),

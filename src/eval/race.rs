@@ -75,17 +75,16 @@ impl Evaluator for Race {
     }
 
     fn describe(&self) -> String {
-        let (winner, loser) = match self.cpu_won {
-            Some(false) => (&self.gpu, &self.cpu),
-            _ => (&self.cpu, &self.gpu),
+        // Undecided counts as the CPU's: it answers while racing.
+        let cpu_won = self.cpu_won != Some(false);
+        let (winner, loser) = if cpu_won {
+            (&self.cpu, &self.gpu)
+        } else {
+            (&self.gpu, &self.cpu)
         };
         match self.rates() {
             Some((c, g)) => {
-                let (w, l) = if self.cpu_won == Some(false) {
-                    (g, c)
-                } else {
-                    (c, g)
-                };
+                let (w, l) = if cpu_won { (c, g) } else { (g, c) };
                 format!(
                     "{} (auto: {w:.0} candidates/s against {l:.0} on {}, timed on generations 2-{RACE_ROUNDS})",
                     winner.describe(),
