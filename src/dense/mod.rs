@@ -13,4 +13,4 @@ mod system;
 pub use field::DisplacementField;
 pub use matching::{Match, SurfaceMatcher};
 pub use nicp::{DenseError, DenseParams, DenseResult, StepStats, register_nicp};
-pub use system::{Pull, StiffnessSystem};
+pub use system::{Pull, SolveState, StiffnessSystem};

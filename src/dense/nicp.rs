@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::matching::{SurfaceMatcher, open_edges, outward};
-use super::system::{Pull, StiffnessSystem, SystemError};
+use super::system::{Pull, SolveState, StiffnessSystem, SystemError};
 use std::path::Path;
 
 use crate::mesh::{MeshTopology, TriMesh};
@@ -69,12 +69,14 @@ impl Default for DenseParams {
         // worst from 4.59 to 3.52). Then point-to-plane pulls at a share of 0.9 with a
         // step ending when 99% of the vertices settle: median 1.70 -> 1.61 mm, worst
         // 3.53 -> 2.59, mean 1.86 -> 1.73, in less time (shares 0.8 and 0.97: 1.62 and
-        // 1.60, worst 3.62 and 2.62).
+        // 1.60, worst 3.62 and 2.62). With plane pulls 25 iterations a step are enough:
+        // 40 -> 25 moved no tune head by more than 0.11 mm (worst 2.61 -> 2.59, mean
+        // 1.727 -> 1.723) and took a fifth off the time; 15 cost a wide head 0.7 mm.
         DenseParams {
             stiffness_start: 50.0,
             stiffness_end: 0.1,
             steps: 10,
-            iterations: 40,
+            iterations: 25,
             tolerance: 2e-4,
             landmark_weight: 0.0,
             max_distance: 0.15,
@@ -179,7 +181,7 @@ pub fn register_nicp(
     // The template as it moves: its positions are replaced after each solve.
     let mut mesh = template.clone();
     let mut steps = Vec::with_capacity(schedule.len());
-    let mut transforms = Vec::new();
+    let mut state = SolveState::default();
     let share = params.plane_share.clamp(0.0, 1.0);
     for &(alpha, max_distance) in &schedule {
         let max_distance = max_distance * breadth;
@@ -243,7 +245,7 @@ pub fn register_nicp(
                 }
             }
             let next: Vec<DVec3> = system
-                .solve_from(&pulls, alpha, params.gamma, &lm, &mut transforms)?
+                .solve_from(&pulls, alpha, params.gamma, &lm, &mut state)?
                 .into_iter()
                 .map(from_unit)
                 .collect();

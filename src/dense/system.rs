@@ -55,6 +55,23 @@ pub struct StiffnessSystem {
     cg_tolerance: f64,
 }
 
+/// What one solve leaves for the next of the same registration
+/// ([`StiffnessSystem::solve_from`]).
+#[derive(Default)]
+pub struct SolveState {
+    /// The last solve's transforms (4n×3, column-major); empty before the first.
+    transforms: Vec<f64>,
+    factor: Option<Factor>,
+}
+
+/// A factorisation and what it was made for.
+struct Factor {
+    llt: Llt<usize, f64>,
+    alpha: f64,
+    gamma: f64,
+    weights: Vec<f64>,
+}
+
 /// Why a solve failed.
 #[derive(Debug, thiserror::Error)]
 pub enum SystemError {
@@ -86,6 +103,12 @@ const BLOCK: [(usize, usize); 10] = [
 /// where CG needs about 10 iterations for 1e-5 from the last solve's transforms
 /// (the matches it solves for are rougher than that).
 const CG_ITERATIONS: usize = 200;
+
+/// A solve refactors its preconditioner when the stiffness changed or more than this
+/// share of the vertices' weights did (a match trusted or lost); below it the last
+/// factorisation serves, CG making up the difference. A factorisation costs about four
+/// CG iterations.
+const REFACTOR_SHARE: f64 = 0.02;
 const CG_TOLERANCE: f64 = 1e-5;
 
 impl StiffnessSystem {
@@ -169,12 +192,14 @@ impl StiffnessSystem {
         gamma: f64,
         landmarks: &[(usize, DVec3, f64)],
     ) -> Result<Vec<DVec3>, SystemError> {
-        self.solve_from(pulls, alpha, gamma, landmarks, &mut Vec::new())
+        self.solve_from(pulls, alpha, gamma, landmarks, &mut SolveState::default())
     }
 
-    /// [`StiffnessSystem::solve`], with plane pulls solved from `transforms` (the last
-    /// solve's, which an iteration hardly changes; empty for none), which is left
-    /// holding this solve's.
+    /// [`StiffnessSystem::solve`], continuing from `state`: the last solve's transforms
+    /// (conjugate gradients' start, since an iteration hardly changes them) and its
+    /// factorisation, which stays the preconditioner while the stiffness is the same and
+    /// few vertices' weights changed (then CG solves the exact system with it, point
+    /// pulls too). `state` is left holding this solve's.
     ///
     /// # Errors
     /// As [`StiffnessSystem::solve`].
@@ -184,7 +209,7 @@ impl StiffnessSystem {
         alpha: f64,
         gamma: f64,
         landmarks: &[(usize, DVec3, f64)],
-        transforms: &mut Vec<f64>,
+        state: &mut SolveState,
     ) -> Result<Vec<DVec3>, SystemError> {
         let n = self.rest.len();
         let g2 = [1.0, 1.0, 1.0, gamma * gamma];
@@ -203,10 +228,84 @@ impl StiffnessSystem {
         }
         // A tiny ridge keeps a vertex block definite where nothing pulls it.
         let ridge = 1e-9 * (a2 + 1.0);
-        let mut values = Vec::with_capacity(10 * n + 4 * self.edges.len());
-        for ((rest, pull), degree) in self.rest.iter().zip(&pulls).zip(&self.degree) {
+        // Each vertex's pull made isotropic: the preconditioner's weights.
+        let weights: Vec<f64> = pulls
+            .iter()
+            .map(|p| p.point_weight + p.plane_weight)
+            .collect();
+        let changed = match &state.factor {
+            Some(f) if f.alpha == alpha && f.gamma == gamma => Some(
+                (f.weights.iter().zip(&weights))
+                    .filter(|(a, b)| a != b)
+                    .count(),
+            ),
+            _ => None,
+        };
+        let exact = match changed {
+            Some(c) if c as f64 <= REFACTOR_SHARE * n as f64 => c == 0,
+            _ => {
+                state.factor = Some(self.factorise(&weights, a2, g2, ridge, alpha, gamma)?);
+                true
+            }
+        };
+        let llt = &state.factor.as_ref().expect("factorised above").llt;
+        // Column-major 4n×3: column k holds every transform's column k.
+        let m = 4 * n;
+        let mut b = vec![0.0; 3 * m];
+        for (i, ((rest, pull), plane)) in self.rest.iter().zip(&pulls).zip(&planes).enumerate() {
             let d = rest.extend(1.0).to_array();
-            let w = pull.point_weight + pull.plane_weight;
+            let u = (pull.point_weight * pull.target + pull.plane_weight * plane * pull.normal)
+                .to_array();
+            for r in 0..4 {
+                for k in 0..3 {
+                    b[k * m + 4 * i + r] = d[r] * u[k];
+                }
+            }
+        }
+        let precondition = |v: &mut [f64]| {
+            llt.solve_in_place(MatMut::from_column_major_slice_mut(v, m, 3));
+        };
+        let iterate = !exact || pulls.iter().any(|p| p.plane_weight != 0.0);
+        let mut x = if iterate && state.transforms.len() == b.len() {
+            std::mem::take(&mut state.transforms)
+        } else {
+            let mut x = b.clone();
+            precondition(&mut x);
+            x
+        };
+        if iterate {
+            let apply = |x: &[f64], out: &mut [f64]| self.apply(x, out, &pulls, a2, g2, ridge);
+            conjugate_gradients(apply, precondition, &b, &mut x, self.cg_tolerance);
+        }
+
+        let out: Vec<DVec3> = (0..n)
+            .map(|i| {
+                let d = self.rest[i].extend(1.0).to_array();
+                let col = |k: usize| (0..4).map(|r| d[r] * x[k * m + 4 * i + r]).sum::<f64>();
+                DVec3::new(col(0), col(1), col(2))
+            })
+            .collect();
+        if out.iter().any(|p| !p.is_finite()) {
+            return Err(SystemError::Singular);
+        }
+        state.transforms = x;
+        Ok(out)
+    }
+
+    /// The Cholesky factorisation of the system with every vertex pulled isotropically
+    /// with `weights` (the exact system of point pulls).
+    fn factorise(
+        &self,
+        weights: &[f64],
+        a2: f64,
+        g2: [f64; 4],
+        ridge: f64,
+        alpha: f64,
+        gamma: f64,
+    ) -> Result<Factor, SystemError> {
+        let mut values = Vec::with_capacity(10 * weights.len() + 4 * self.edges.len());
+        for ((rest, w), degree) in self.rest.iter().zip(weights).zip(&self.degree) {
+            let d = rest.extend(1.0).to_array();
             for (r, c) in BLOCK {
                 let mut v = w * d[r] * d[c];
                 if r == c {
@@ -224,47 +323,12 @@ impl StiffnessSystem {
             .map_err(|e| SystemError::Setup(format!("{e:?}")))?;
         let llt = Llt::try_new_with_symbolic(self.llt.clone(), mat.as_ref(), Side::Lower)
             .map_err(|_| SystemError::Singular)?;
-        // Column-major 4n×3: column k holds every transform's column k.
-        let m = 4 * n;
-        let mut b = vec![0.0; 3 * m];
-        for (i, ((rest, pull), plane)) in self.rest.iter().zip(&pulls).zip(&planes).enumerate() {
-            let d = rest.extend(1.0).to_array();
-            let u = (pull.point_weight * pull.target + pull.plane_weight * plane * pull.normal)
-                .to_array();
-            for r in 0..4 {
-                for k in 0..3 {
-                    b[k * m + 4 * i + r] = d[r] * u[k];
-                }
-            }
-        }
-        let precondition = |v: &mut [f64]| {
-            llt.solve_in_place(MatMut::from_column_major_slice_mut(v, m, 3));
-        };
-        let planes_pull = pulls.iter().any(|p| p.plane_weight != 0.0);
-        let mut x = if planes_pull && transforms.len() == b.len() {
-            std::mem::take(transforms)
-        } else {
-            let mut x = b.clone();
-            precondition(&mut x);
-            x
-        };
-        if planes_pull {
-            let apply = |x: &[f64], out: &mut [f64]| self.apply(x, out, &pulls, a2, g2, ridge);
-            conjugate_gradients(apply, precondition, &b, &mut x, self.cg_tolerance);
-        }
-
-        let out: Vec<DVec3> = (0..n)
-            .map(|i| {
-                let d = self.rest[i].extend(1.0).to_array();
-                let col = |k: usize| (0..4).map(|r| d[r] * x[k * m + 4 * i + r]).sum::<f64>();
-                DVec3::new(col(0), col(1), col(2))
-            })
-            .collect();
-        if out.iter().any(|p| !p.is_finite()) {
-            return Err(SystemError::Singular);
-        }
-        *transforms = x;
-        Ok(out)
+        Ok(Factor {
+            llt,
+            alpha,
+            gamma,
+            weights: weights.to_vec(),
+        })
     }
 
     /// `out` = the system's matrix (plane pulls included) times `x`, both 4n×3 column-major.
@@ -565,5 +629,62 @@ mod tests {
                 .fold(0.0, f64::max);
             assert!(apart > 1e-2, "plane and point solutions agree to {apart}");
         }
+    }
+
+    #[test]
+    fn a_kept_factorisation_still_solves_the_changed_system_exactly() {
+        // Between two solves of one stiffness a few matches are trusted or lost; the
+        // last factorisation then only preconditions, and CG must reach the exact
+        // solution of the changed system, point pulls included.
+        let k = 10u32;
+        let mut v = Vec::new();
+        for j in 0..k {
+            for i in 0..k {
+                let (x, y) = (i as f64, j as f64);
+                v.push(DVec3::new(x, y, 0.05 * (x - 4.5).powi(2) + 0.03 * y * y));
+            }
+        }
+        let mut t = Vec::new();
+        for j in 0..k - 1 {
+            for i in 0..k - 1 {
+                let a = k * j + i;
+                t.push([a, a + 1, a + k + 1]);
+                t.push([a, a + k + 1, a + k]);
+            }
+        }
+        let sys = StiffnessSystem::new(v.clone(), &edges(&v, &t))
+            .unwrap()
+            .with_cg_tolerance(1e-12);
+        let pulls = |lost: usize| -> Vec<Pull> {
+            (0..v.len())
+                .map(|i| {
+                    let f = i as f64;
+                    let target = v[i] + DVec3::new(0.2 * f.sin(), 0.1 * (0.3 * f).cos(), 0.5);
+                    Pull::point(target, if i == lost { 0.0 } else { 1.0 })
+                })
+                .collect()
+        };
+        let alpha = 1.5;
+        let mut state = SolveState::default();
+        sys.solve_from(&pulls(usize::MAX), alpha, 1.0, &[], &mut state)
+            .unwrap();
+        let kept = state.factor.as_ref().map(|f| f.weights.clone());
+        let changed = sys
+            .solve_from(&pulls(37), alpha, 1.0, &[], &mut state)
+            .unwrap();
+        // The factorisation was kept (one weight of 100 changed)...
+        assert_eq!(state.factor.as_ref().map(|f| f.weights.clone()), kept);
+        // ...and the answer is the fresh factorisation's.
+        let fresh = sys.solve(&pulls(37), alpha, 1.0, &[]).unwrap();
+        let apart = (fresh.iter().zip(&changed))
+            .map(|(a, b)| a.distance(*b))
+            .fold(0.0, f64::max);
+        assert!(
+            apart < 1e-8,
+            "kept and fresh factorisations differ by {apart}"
+        );
+        // And the change mattered: the old system's answer is elsewhere.
+        let old = sys.solve(&pulls(usize::MAX), alpha, 1.0, &[]).unwrap();
+        assert!(old[37].distance(changed[37]) > 1e-3);
     }
 }
