@@ -16,6 +16,7 @@ pub mod cli;
 pub mod dense;
 pub mod detect;
 pub mod eval;
+pub mod export;
 pub mod fit;
 pub mod ga;
 pub mod gpu;

@@ -861,3 +861,147 @@ fn preset_paper_sets_the_papers_choices_and_the_report_records_them() {
     assert_eq!(r["polish_evaluations"], 0);
     assert_eq!(r["evaluations"], 8 * 3);
 }
+
+/// The positions and each morph target's absolute positions (base + deltas) of a `.glb`,
+/// with the target names, read back with the gltf crate.
+fn glb_shapes(path: &std::path::Path) -> (Vec<glam::DVec3>, Vec<(String, Vec<glam::DVec3>)>) {
+    let g = gltf::Gltf::open(path).expect("a readable glb");
+    let blob = g.blob.clone().expect("a BIN chunk");
+    let mesh = g.meshes().next().expect("a mesh");
+    let names: serde_json::Value =
+        serde_json::from_str(mesh.extras().as_ref().expect("extras").get()).unwrap();
+    let prim = mesh.primitives().next().expect("a primitive");
+    let reader = prim.reader(|_| Some(&blob));
+    let v = |p: [f32; 3]| glam::DVec3::from_array(p.map(f64::from));
+    let base: Vec<glam::DVec3> = reader.read_positions().unwrap().map(v).collect();
+    let targets = reader
+        .read_morph_targets()
+        .zip(names["targetNames"].as_array().unwrap())
+        .map(|((d, _, _), name)| {
+            let posed = base
+                .iter()
+                .zip(d.unwrap())
+                .map(|(b, d)| *b + v(d))
+                .collect();
+            (name.as_str().unwrap().to_string(), posed)
+        })
+        .collect();
+    (base, targets)
+}
+
+#[test]
+fn fit_gltf_holds_what_animate_writes_and_passes_the_validator() {
+    let dir = tempfile::tempdir().unwrap();
+    let (code, _, err) = facemorph(
+        &[
+            "demo",
+            "--out",
+            "d",
+            "--backend",
+            "cpu",
+            "--population",
+            "8",
+            "--generations",
+            "1",
+            "--polish",
+            "0",
+            "--gltf",
+            "--gltf-units",
+            "cm",
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, 0, "{err}");
+    let glb = dir.path().join("d/morphed.glb");
+    let (base, targets) = glb_shapes(&glb);
+    let load = |p: &str| {
+        facemorph::mesh::load_obj(&dir.path().join(p), &Default::default())
+            .unwrap()
+            .0
+    };
+    let morphed = load("d/morphed.obj");
+    let tol = 1e-6 * morphed.bbox().diagonal();
+    let close = |a: &[glam::DVec3], b: &[glam::DVec3]| {
+        a.len() == b.len() && a.iter().zip(b).all(|(p, q)| p.distance(*q) <= tol)
+    };
+    assert!(close(&base, &morphed.positions), "base is not morphed.obj");
+    let names: Vec<&str> = targets.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "happiness",
+            "sadness",
+            "surprise",
+            "fear",
+            "anger",
+            "disgust"
+        ]
+    );
+    for (name, posed) in &targets {
+        let out = format!("{name}.obj");
+        let (code, _, err) = facemorph(
+            &[
+                "animate",
+                "--rig",
+                "d/rig.json",
+                "--expression",
+                name,
+                "--out",
+                &out,
+            ],
+            dir.path(),
+        );
+        assert_eq!(code, 0, "{err}");
+        let want = load(&out);
+        assert!(
+            close(posed, &want.positions),
+            "{name} differs from animate's"
+        );
+        assert!(!close(posed, &base), "{name} does not move the face");
+    }
+    // The same rig through `animate --gltf`, with the muscles: a target per muscle and
+    // tag besides, at the given scale.
+    let (code, out, err) = facemorph(
+        &[
+            "animate",
+            "--rig",
+            "d/rig.json",
+            "--gltf",
+            "a.glb",
+            "--gltf-muscles",
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, 0, "{err}");
+    let rig = facemorph::rig::Prototype::load(&dir.path().join("d/rig.json")).unwrap();
+    let (_, all) = glb_shapes(&dir.path().join("a.glb"));
+    let count = 6 + rig.rig.muscles.len() + rig.rig.tags.len();
+    assert_eq!(all.len(), count);
+    assert!(out.contains(&format!("{count} morph targets")), "{out}");
+    // Bad units are refused by name.
+    let (code, _, err) = facemorph(
+        &[
+            "animate",
+            "--rig",
+            "d/rig.json",
+            "--gltf",
+            "b.glb",
+            "--gltf-units",
+            "furlong",
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("furlong"), "{err}");
+    if let Some(mut validate) = crate::support::gltf_validator() {
+        for f in [glb, dir.path().join("a.glb")] {
+            let run = validate.arg(&f).output().unwrap();
+            let report = String::from_utf8_lossy(&run.stdout);
+            assert!(run.status.success(), "{}: {report}", f.display());
+            let issues: serde_json::Value = serde_json::from_str(&report).unwrap();
+            assert_eq!(issues["numErrors"], 0, "{report}");
+            assert_eq!(issues["numWarnings"], 0, "{report}");
+            validate = crate::support::gltf_validator().unwrap();
+        }
+    }
+}

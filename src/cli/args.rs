@@ -220,6 +220,19 @@ pub struct RenderArgs {
     pub frame: FrameArgs,
 }
 
+/// What a `.glb` holds beyond the face and its expressions.
+#[derive(Debug, Clone, Args)]
+pub struct GltfArgs {
+    /// In the `.glb`, also one morph target per muscle and tag at full contraction.
+    #[arg(long)]
+    pub gltf_muscles: bool,
+    /// The length of one mesh unit for the `.glb` (glTF is in metres): m, cm, mm, in,
+    /// a number of metres, or auto (guessed from the head's height and recorded in the
+    /// file).
+    #[arg(long, default_value = "auto")]
+    pub gltf_units: crate::export::Units,
+}
+
 #[derive(Debug, Args)]
 pub struct AnimateArgs {
     /// The rig (JSON sidecar naming its mesh): a prototype's, or the `rig.json` that
@@ -230,14 +243,20 @@ pub struct AnimateArgs {
     /// rigs made from landmarks), or a JSON file
     /// `{"name": "...", "contractions": {"zygomatic_major_left": 0.8, "jaw": 0.3}}`
     /// (muscle or tag name -> contraction in 0..1).
-    #[arg(long)]
-    pub expression: String,
+    #[arg(long, required_unless_present = "gltf", requires = "out")]
+    pub expression: Option<String>,
     /// Scales every contraction, 0..1.
     #[arg(long, default_value_t = 1.0)]
     pub intensity: f64,
     /// The posed mesh (OBJ, the rig's vertex order).
+    #[arg(long, requires = "expression")]
+    pub out: Option<std::path::PathBuf>,
+    /// Write the rig's face as glTF 2.0 (`.glb`) with every expression as a named morph
+    /// target, instead of (or beside) one posed OBJ.
     #[arg(long)]
-    pub out: std::path::PathBuf,
+    pub gltf: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    pub gltf_options: GltfArgs,
 }
 
 /// Which evaluators `bench` measures.
@@ -466,6 +485,12 @@ pub struct SearchArgs {
     /// morphed face and its six expressions) and `convergence.png` (best and mean E).
     #[arg(long)]
     pub render: bool,
+    /// Also write `morphed.glb` (glTF 2.0): the morphed face with normals and each
+    /// expression as a named morph target, for Blender, Unity, Unreal or three.js.
+    #[arg(long)]
+    pub gltf: bool,
+    #[command(flatten)]
+    pub gltf_options: GltfArgs,
     /// GPU kernels: a morph kernel then the scatter, or the scatter morphing each
     /// triangle's corners itself (see `facemorph bench`).
     #[arg(long, value_enum, default_value_t = crate::gpu::GpuVariant::default())]

@@ -10,7 +10,8 @@ use super::args::{
     RenderView, RigArgs, ScoreArgs,
 };
 use super::shared::{
-    convention, correspondence_table, fit_params, load_prototype, open_backend, write_fit,
+    convention, correspondence_table, fit_params, glb_target_count, load_prototype, open_backend,
+    write_fit, write_glb,
 };
 use crate::fit::fit;
 use crate::ga::GenerationStats;
@@ -372,7 +373,22 @@ fn load_expression(rig: &crate::rig::Rig, spec: &str) -> Result<crate::rig::Expr
 fn animate(a: &AnimateArgs) -> Result<()> {
     let proto =
         Prototype::load(&a.rig).with_context(|| format!("loading rig {}", a.rig.display()))?;
-    let e = load_expression(&proto.rig, &a.expression)?;
+    if let Some(path) = &a.gltf {
+        let name = a
+            .rig
+            .file_stem()
+            .map_or("face".into(), |s| s.to_string_lossy());
+        let units = write_glb(path, &name, &proto.rig, &proto.mesh, &a.gltf_options)?;
+        println!(
+            "wrote {}: the face and {} morph targets ({units})",
+            path.display(),
+            glb_target_count(&proto.rig, &a.gltf_options)
+        );
+    }
+    let (Some(expression), Some(out)) = (&a.expression, &a.out) else {
+        return Ok(());
+    };
+    let e = load_expression(&proto.rig, expression)?;
     let posed = crate::muscle::deform(
         &proto.mesh.positions,
         &proto.rig,
@@ -391,11 +407,11 @@ fn animate(a: &AnimateArgs) -> Result<()> {
         .map(|(p, q)| p.distance(*q))
         .fold(0.0, f64::max);
     let mesh = crate::mesh::TriMesh::new(posed, proto.mesh.triangles.clone());
-    if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     crate::mesh::write_obj(
-        &a.out,
+        out,
         &mesh,
         &[&format!(
             "facemorph animate: {} at intensity {}",
@@ -404,7 +420,7 @@ fn animate(a: &AnimateArgs) -> Result<()> {
     )?;
     println!(
         "wrote {}: {} at intensity {} moved {moved} vertices, the most by {most:.4} (mesh units)",
-        a.out.display(),
+        out.display(),
         e.name,
         a.intensity
     );

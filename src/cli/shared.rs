@@ -240,7 +240,50 @@ pub(super) fn write_fit(
     if search.render {
         write_figures(out, proto, target, result, params)?;
     }
+    if search.gltf {
+        write_glb(
+            &out.join("morphed.glb"),
+            "morphed",
+            &result.rig,
+            &result.morphed,
+            &search.gltf_options,
+        )?;
+    }
     Ok(rep)
+}
+
+/// Writes `mesh` with `rig`'s expressions (and muscles, where asked) as morph targets
+/// to the `.glb` at `path`; returns how its units were found.
+pub(super) fn write_glb(
+    path: &Path,
+    name: &str,
+    rig: &crate::rig::Rig,
+    mesh: &TriMesh,
+    options: &super::args::GltfArgs,
+) -> Result<String> {
+    let scene = crate::export::FaceScene::from_rig(
+        name,
+        rig,
+        mesh,
+        options.gltf_muscles,
+        options.gltf_units,
+    )
+    .with_context(|| format!("making the glTF scene for {}", path.display()))?;
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    scene.write(path)?;
+    Ok(scene.units_note)
+}
+
+/// How many morph targets [`write_glb`] writes for `rig`.
+pub(super) fn glb_target_count(rig: &crate::rig::Rig, options: &super::args::GltfArgs) -> usize {
+    rig.expressions.len()
+        + if options.gltf_muscles {
+            rig.muscles.len() + rig.tags.len()
+        } else {
+            0
+        }
 }
 
 /// Ground truth from an ICT-style correspondence table: prototype vertex i belongs at

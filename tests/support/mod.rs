@@ -98,3 +98,32 @@ pub fn warped_case() -> &'static (
         (p, t)
     })
 }
+
+/// The Khronos glTF validator (npm's `gltf-validator`, which `.ci/run` installs into
+/// `target/gltf-validator`, or the `node_modules` folder `GLTF_VALIDATOR_MODULES`
+/// names) as a command that takes a `.glb` path; `None` with a note where node or the
+/// package is missing, except under CI, where it must be there.
+pub fn gltf_validator() -> Option<std::process::Command> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let modules = std::env::var_os("GLTF_VALIDATOR_MODULES")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root.join("target/gltf-validator/node_modules"));
+    let script = root.join("tests/support/gltf_validate.js");
+    let found = modules.join("gltf-validator").exists()
+        && std::process::Command::new("node")
+            .arg("--version")
+            .output()
+            .is_ok_and(|o| o.status.success());
+    if !found {
+        let why = format!(
+            "no node or no gltf-validator in {} (npm install --prefix target/gltf-validator gltf-validator)",
+            modules.display()
+        );
+        assert!(!in_ci(), "CI=true but the glTF validator is missing: {why}");
+        eprintln!("skipped: {why}");
+        return None;
+    }
+    let mut cmd = std::process::Command::new("node");
+    cmd.env("NODE_PATH", modules).arg(script);
+    Some(cmd)
+}
