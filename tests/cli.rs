@@ -1005,3 +1005,70 @@ fn fit_gltf_holds_what_animate_writes_and_passes_the_validator() {
         }
     }
 }
+
+#[test]
+fn a_z_up_millimetre_head_fits_without_flags_exactly_like_with_them() {
+    let dir = tempfile::tempdir().unwrap();
+    // The demo's target (the built-in head remeshed and warped), Z up, facing -Y, in mm.
+    let proto = facemorph::rig::prototype::builtin_prototype();
+    let synth = facemorph::synthetic::synthetic_target(
+        &proto.mesh,
+        &facemorph::synthetic::Warp::default(),
+        &facemorph::mesh::Similarity::IDENTITY,
+    );
+    let to_mesh = facemorph::mesh::AxisConvention::new(
+        facemorph::mesh::Axis::PosZ,
+        facemorph::mesh::Axis::NegY,
+    )
+    .unwrap()
+    .rotation()
+    .transpose();
+    let z_up = facemorph::mesh::TriMesh::new(
+        synth
+            .mesh
+            .positions
+            .iter()
+            .map(|p| to_mesh * *p * 10.0)
+            .collect(),
+        synth.mesh.triangles.clone(),
+    );
+    facemorph::mesh::write_obj(&dir.path().join("z.obj"), &z_up, &["z-up mm"]).unwrap();
+    let quick = [
+        "--backend",
+        "cpu",
+        "--population",
+        "8",
+        "--generations",
+        "2",
+        "--polish",
+        "1",
+    ];
+    let fit = |out: &str, flags: &[&str]| {
+        let mut args = vec!["fit", "--target", "z.obj", "--out", out];
+        args.extend(flags);
+        args.extend(quick);
+        let (code, _, err) = facemorph(&args, dir.path());
+        assert_eq!(code, 0, "{err}");
+        err
+    };
+    let err = fit("auto", &[]);
+    assert!(err.contains("axes: up +z, front -y (detected"), "{err}");
+    fit("given", &["--up", "+z", "--front", "-y"]);
+    let read = |p: &str| std::fs::read(dir.path().join(p)).unwrap();
+    assert_eq!(read("auto/morphed.obj"), read("given/morphed.obj"));
+    let report = |p: &str| -> serde_json::Value {
+        serde_json::from_slice(&read(&format!("{p}/report.json"))).unwrap()
+    };
+    let (auto, given) = (report("auto"), report("given"));
+    assert_eq!(auto["target_axes"]["up"], "+z");
+    assert_eq!(auto["target_axes"]["front"], "-y");
+    assert_eq!(auto["target_axes"]["how"], "detected");
+    assert!(
+        auto["target_axes"]["evidence"]["symmetry_ratio"]
+            .as_f64()
+            .unwrap()
+            > 1.3
+    );
+    assert_eq!(given["target_axes"]["how"], "given");
+    assert_eq!(auto["final_e"], given["final_e"]);
+}

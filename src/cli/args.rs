@@ -526,11 +526,15 @@ pub struct DemoArgs {
 /// How a mesh's axes are oriented; the head frame is +Y up, +Z out of the face.
 #[derive(Debug, Clone, Args)]
 pub struct FrameArgs {
-    /// The mesh's up axis (top of the head): +x, -x, +y, -y, +z or -z. Z-up scans: +z.
-    #[arg(long, default_value = "+y", allow_hyphen_values = true)]
+    /// The mesh's up axis (top of the head): +x, -x, +y, -y, +z or -z (Z-up scans: +z),
+    /// or auto: found from the mesh's shape (its height, the neck's opening at the
+    /// bottom), said in report.json; a mesh whose shape does not tell is refused with a
+    /// request for the flags.
+    #[arg(long, default_value = "auto", allow_hyphen_values = true)]
     pub up: String,
-    /// The mesh's front axis (out of the face), perpendicular to --up.
-    #[arg(long, default_value = "+z", allow_hyphen_values = true)]
+    /// The mesh's front axis (out of the face), perpendicular to --up, or auto (its
+    /// left-right mirror symmetry, the nose's side).
+    #[arg(long, default_value = "auto", allow_hyphen_values = true)]
     pub front: String,
 }
 

@@ -14,12 +14,13 @@ use serde_json::json;
 
 use super::args::{BatchArgs, FrameArgs, Prefetch};
 use super::shared::{
-    convention, fit_params, load_prototype, open_backend, truth_from_correspondence, write_fit,
+    FitNames, convention, fit_params, load_prototype, open_backend, truth_from_correspondence,
+    write_fit,
 };
 use crate::batch::{ClaimOutcome, Entry, claim, parse_shard, read_targets, shard};
 use crate::eval::Backend;
 use crate::fit::{FitParams, PreparedPrototype, PreparedTarget, fit_prepared};
-use crate::mesh::{LoadOptions, TriMesh, load_obj};
+use crate::mesh::{AxisConvention, FoundAxes, LoadOptions, TriMesh, load_obj};
 use crate::rig::Prototype;
 
 pub fn batch(a: &BatchArgs) -> Result<()> {
@@ -30,7 +31,8 @@ pub fn batch(a: &BatchArgs) -> Result<()> {
     };
     let mine = shard(entries.len(), i, n);
     let (proto, proto_name) = load_prototype(a.prototype.as_deref())?;
-    let base_params = fit_params(&a.search, convention(&a.frame)?)?;
+    // Each target's axes are resolved when it is read ([`prepare`]).
+    let base_params = fit_params(&a.search, AxisConvention::default())?;
     let prepared = PreparedPrototype::new(&proto, base_params.rbf)?;
     let backend = open_backend(&a.search)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
@@ -175,6 +177,7 @@ pub fn batch(a: &BatchArgs) -> Result<()> {
 struct Ready {
     params: FitParams,
     target: TriMesh,
+    axes: FoundAxes,
     prepared: PreparedTarget,
 }
 
@@ -189,20 +192,22 @@ fn prepare(
         up: e.up.clone().unwrap_or_else(|| a.frame.up.clone()),
         front: e.front.clone().unwrap_or_else(|| a.frame.front.clone()),
     };
+    let (target, _) = load_obj(&e.target, &LoadOptions::default())
+        .with_context(|| format!("reading target mesh {}", e.target.display()))?;
+    let axes = convention(&frame, &target, &e.target)?;
     let mut params = FitParams {
-        target_convention: convention(&frame)?,
+        target_convention: axes.convention(),
         ..*base
     };
     if let Some(seed) = e.seed {
         params.ga.seed = seed;
     }
-    let (target, _) = load_obj(&e.target, &LoadOptions::default())
-        .with_context(|| format!("reading target mesh {}", e.target.display()))?;
     let tgt = PreparedTarget::new(&target, &params, &prepared.framed, &prepared.points)
         .with_context(|| format!("preparing {}", e.target.display()))?;
     Ok(Ready {
         params,
         target,
+        axes,
         prepared: tgt,
     })
 }
@@ -222,6 +227,7 @@ fn fit_one(
     let Ready {
         params,
         target,
+        axes,
         prepared: tgt,
     } = ready;
     let result = fit_prepared(prepared, &tgt, &params, backend, &mut |_| {})
@@ -232,7 +238,11 @@ fn fit_one(
         std::fs::remove_dir_all(&partial)
             .with_context(|| format!("removing {}", partial.display()))?;
     }
-    let names = (proto_name, e.target.display().to_string());
+    let names = FitNames {
+        prototype: proto_name,
+        target: e.target.display().to_string(),
+        axes: Some(axes),
+    };
     let rep = write_fit(
         &partial,
         &a.search,

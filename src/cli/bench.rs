@@ -22,7 +22,7 @@ pub fn bench(a: &BenchArgs) -> Result<()> {
             let (t, _) = load_obj(target, &LoadOptions::default())
                 .with_context(|| format!("reading target mesh {}", target.display()))?;
             let params = FitParams {
-                target_convention: convention(&a.frame)?,
+                target_convention: convention(&a.frame, &t, target)?.convention(),
                 ..FitParams::default()
             };
             BenchCase::new(

@@ -10,8 +10,8 @@ use super::args::{
     RenderView, RigArgs, ScoreArgs,
 };
 use super::shared::{
-    convention, correspondence_table, fit_params, glb_target_count, load_prototype, open_backend,
-    write_fit, write_glb,
+    FitNames, axis_flags, convention, correspondence_table, fit_params, glb_target_count,
+    load_prototype, open_backend, write_fit, write_glb,
 };
 use crate::fit::fit;
 use crate::ga::GenerationStats;
@@ -43,10 +43,12 @@ fn fmt_v(v: DVec3) -> String {
 }
 
 fn inspect(a: &InspectArgs) -> Result<()> {
-    let conv = convention(&a.frame)?;
+    axis_flags(&a.frame)?;
     let (mesh, report) = load_obj(&a.mesh, &LoadOptions { weld: !a.no_weld })
         .with_context(|| format!("reading mesh {}", a.mesh.display()))?;
     let topo = mesh.check(&a.mesh)?;
+    let axes = convention(&a.frame, &mesh, &a.mesh)?;
+    let conv = axes.convention();
     let frame = HeadFrame::fit(&mesh, conv, &a.mesh)?;
     let b = mesh.bbox();
     let mut loops: Vec<usize> = topo.boundary_loops.iter().map(Vec::len).collect();
@@ -84,6 +86,7 @@ fn inspect(a: &InspectArgs) -> Result<()> {
                 "zero_area_triangles": report.zero_area_triangles,
             },
             "frame": frame,
+            "axes": axes,
         });
         println!("{}", serde_json::to_string_pretty(&v)?);
         return Ok(());
@@ -131,9 +134,10 @@ fn inspect(a: &InspectArgs) -> Result<()> {
         fmt_v(b.size())
     );
     println!(
-        "frame        up {}, front {}; scale {:.6} (height {:.4} -> {}), translation {}",
+        "frame        up {}, front {} ({}); scale {:.6} (height {:.4} -> {}), translation {}",
         conv.up,
         conv.front,
+        axes.how,
         t.scale,
         b.size().dot(conv.up.vector().abs()),
         crate::mesh::REFERENCE_HEIGHT,
@@ -168,9 +172,10 @@ fn prototype(a: &PrototypeArgs) -> Result<()> {
 }
 
 fn rig(a: &RigArgs) -> Result<()> {
-    let conv = convention(&a.frame)?;
+    axis_flags(&a.frame)?;
     let (mesh, _) = load_obj(&a.mesh, &LoadOptions::default())
         .with_context(|| format!("reading mesh {}", a.mesh.display()))?;
+    let conv = convention(&a.frame, &mesh, &a.mesh)?.convention();
     let landmarks = read_landmarks_csv(&a.landmarks, &a.vertex_column)?;
     let out_dir = a
         .out
@@ -284,7 +289,6 @@ fn progress(generations: usize) -> impl FnMut(&GenerationStats) {
 
 fn render(a: &RenderArgs) -> Result<()> {
     use crate::render::{Camera, RenderOptions, Renderer, side_by_side};
-    let conv = convention(&a.frame)?;
     let rig = match &a.rig {
         Some(r) => {
             Some(Prototype::load(r).with_context(|| format!("loading rig {}", r.display()))?)
@@ -299,14 +303,15 @@ fn render(a: &RenderArgs) -> Result<()> {
         shading: a.shading,
         ..Default::default()
     };
-    let turn = Similarity {
-        rotation: conv.rotation(),
-        ..Similarity::IDENTITY
-    };
     let mut images = Vec::new();
     for path in &a.meshes {
         let (mesh, _) = load_obj(path, &LoadOptions::default())
             .with_context(|| format!("reading mesh {}", path.display()))?;
+        // Each mesh in its own axes (given, or found from its shape).
+        let turn = Similarity {
+            rotation: convention(&a.frame, &mesh, path)?.convention().rotation(),
+            ..Similarity::IDENTITY
+        };
         let framed = mesh.transformed(&turn);
         let dots: Vec<DVec3> = match &rig {
             Some(p) if p.rig.vertex_count != mesh.vertex_count() => bail!(
@@ -429,11 +434,18 @@ fn animate(a: &AnimateArgs) -> Result<()> {
 
 fn fit_command(a: &FitArgs) -> Result<()> {
     let start = std::time::Instant::now();
-    let conv = convention(&a.frame)?;
-    let params = fit_params(&a.search, conv)?;
+    axis_flags(&a.frame)?;
     let (proto, proto_name) = load_prototype(a.prototype.as_deref())?;
     let (target, _) = load_obj(&a.target, &LoadOptions::default())
         .with_context(|| format!("reading target mesh {}", a.target.display()))?;
+    let axes = convention(&a.frame, &target, &a.target)?;
+    if axes.how != "given" {
+        eprintln!(
+            "axes: up {}, front {} ({}; --up and --front fix them)",
+            axes.up, axes.front, axes.how
+        );
+    }
+    let params = fit_params(&a.search, axes.convention())?;
     let backend = open_backend(&a.search)?;
     let result = fit(
         &proto,
@@ -443,7 +455,11 @@ fn fit_command(a: &FitArgs) -> Result<()> {
         &mut progress(params.ga.generations),
     )
     .with_context(|| format!("fitting {}", a.target.display()))?;
-    let names = (proto_name.as_str(), a.target.display().to_string());
+    let names = FitNames {
+        prototype: proto_name.as_str(),
+        target: a.target.display().to_string(),
+        axes: Some(axes),
+    };
     let rep = write_fit(
         &a.out,
         &a.search,
@@ -487,10 +503,11 @@ fn demo(a: &DemoArgs) -> Result<()> {
         &backend,
         &mut progress(params.ga.generations),
     )?;
-    let names = (
-        "built-in",
-        "demo target (built-in head remeshed and warped)".into(),
-    );
+    let names = FitNames {
+        prototype: "built-in",
+        target: "demo target (built-in head remeshed and warped)".into(),
+        axes: None,
+    };
     let rep = write_fit(
         &a.out,
         &a.search,

@@ -20,11 +20,28 @@ use crate::rig::Prototype;
 use crate::rig::prototype::builtin_prototype;
 use crate::sampling::SamplingParams;
 
-/// The axis convention the --up and --front flags give.
-pub(super) fn convention(f: &FrameArgs) -> Result<AxisConvention> {
-    let up: Axis = f.up.parse().context("--up")?;
-    let front: Axis = f.front.parse().context("--front")?;
-    Ok(AxisConvention::new(up, front)?)
+/// The axes the --up and --front flags give (`None` for auto), checked before any file
+/// is read.
+pub(super) fn axis_flags(f: &FrameArgs) -> Result<(Option<Axis>, Option<Axis>)> {
+    let axis = |s: &str, flag: &str| -> Result<Option<Axis>> {
+        if s.trim().eq_ignore_ascii_case("auto") {
+            Ok(None)
+        } else {
+            Ok(Some(s.parse().context(flag.to_string())?))
+        }
+    };
+    Ok((axis(&f.up, "--up")?, axis(&f.front, "--front")?))
+}
+
+/// The axes the --up and --front flags give, and where one is `auto`, those found from
+/// `mesh` (read from `path`).
+pub(super) fn convention(
+    f: &FrameArgs,
+    mesh: &TriMesh,
+    path: &Path,
+) -> Result<crate::mesh::FoundAxes> {
+    let (up, front) = axis_flags(f)?;
+    Ok(crate::mesh::resolve_axes(mesh, up, front, path)?)
 }
 
 /// The evaluator backend `s` asks for; a fall-back to the CPU is said on stderr.
@@ -216,6 +233,14 @@ pub(super) fn write_figures(
     Ok(())
 }
 
+/// Where a fit's prototype and target came from, for its report: their names (paths,
+/// or "built-in") and how the target's axes were found.
+pub(super) struct FitNames<'a> {
+    pub prototype: &'a str,
+    pub target: String,
+    pub axes: Option<crate::mesh::FoundAxes>,
+}
+
 /// Writes a fit's outputs into `out`, with its expressions and figures where `search`
 /// asks; `names` are the prototype's and the target's for the report, whose total time
 /// runs from `start` where one is given.
@@ -225,10 +250,11 @@ pub(super) fn write_fit(
     (proto, target): (&Prototype, &TriMesh),
     result: &FitResult,
     params: &FitParams,
-    names: (&str, String),
+    names: FitNames,
     start: Option<std::time::Instant>,
 ) -> Result<FitReport> {
-    let mut rep = FitReport::new(result, params, names.0, &names.1);
+    let mut rep = FitReport::new(result, params, names.prototype, &names.target);
+    rep.target_axes = names.axes;
     if let Some(start) = start {
         rep.timings_s
             .insert("total".into(), start.elapsed().as_secs_f64());

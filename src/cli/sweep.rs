@@ -158,14 +158,6 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
     };
     let mut one_mode = a.search.clone();
     one_mode.projection.clear();
-    let mut base = fit_params(&one_mode, convention(&a.frame)?)?;
-    // Equal budgets: no run stops early on stagnation.
-    base.ga.stagnation = usize::MAX;
-    // The GA alone, unless the polish is one of the varied options; no dense stage, so
-    // the face error is the GA's morph's.
-    base.polish = 0;
-    base.dense = crate::fit::Dense::None;
-    let vary = parse_vary(&a.vary, &base)?;
     let (proto, _) = load_prototype(a.prototype.as_deref())?;
     let (target, target_name) = match &a.target {
         Some(t) => (
@@ -184,6 +176,18 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
             "demo target".to_string(),
         ),
     };
+    let conv = match &a.target {
+        Some(t) => convention(&a.frame, &target, t)?.convention(),
+        None => crate::mesh::AxisConvention::default(),
+    };
+    let mut base = fit_params(&one_mode, conv)?;
+    // Equal budgets: no run stops early on stagnation.
+    base.ga.stagnation = usize::MAX;
+    // The GA alone, unless the polish is one of the varied options; no dense stage, so
+    // the face error is the GA's morph's.
+    base.polish = 0;
+    base.dense = crate::fit::Dense::None;
+    let vary = parse_vary(&a.vary, &base)?;
     let truth = match &a.correspondence {
         Some(c) => Some(truth_from_correspondence(
             c,

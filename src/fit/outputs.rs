@@ -125,6 +125,10 @@ pub struct FitReport {
     pub history: Vec<GenerationStats>,
     /// What each stiffness step of the dense stage did (empty without it).
     pub dense_steps: Vec<crate::dense::StepStats>,
+    /// The target's up and front axes and how they were found (given or detected, with
+    /// the cues), where the caller knows.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub target_axes: Option<crate::mesh::FoundAxes>,
 }
 
 impl FitReport {
@@ -176,6 +180,7 @@ impl FitReport {
             timings_s: result.timings.iter().cloned().collect(),
             history: result.ga.history.clone(),
             dense_steps: result.dense_steps.clone(),
+            target_axes: None,
         }
     }
 }

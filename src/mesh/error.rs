@@ -108,6 +108,11 @@ pub enum MeshError {
     /// An axis name given by the user is not one of ±x, ±y, ±z.
     #[error("unknown axis '{0}': use one of +x, -x, +y, -y, +z, -z")]
     UnknownAxis(String),
+    /// With no `--up`/`--front`, the mesh's shape did not tell its axes apart.
+    #[error(
+        "{path}: cannot tell which way the head is turned from the mesh's shape ({why}); give its axes with --up and --front (a Z-up scan facing -Y: --up +z --front -y)"
+    )]
+    AxesUnclear { path: PathBuf, why: String },
     /// The up and front axes must be perpendicular.
     #[error("the up axis {up} and the front axis {front} are not perpendicular")]
     AxesNotPerpendicular { up: String, front: String },

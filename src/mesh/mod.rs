@@ -1,6 +1,7 @@
 //! Triangle meshes: the data type, OBJ input and output, topology, ray casting and the
 //! head frame every face is brought into (DESIGN §3 "Frame", §5).
 
+mod axes;
 mod error;
 mod frame;
 mod nearest;
@@ -9,6 +10,7 @@ mod raycast;
 mod topology;
 mod trimesh;
 
+pub use axes::{AxesEvidence, FoundAxes, detect_axes, resolve_axes};
 pub use error::MeshError;
 pub use frame::{Axis, AxisConvention, HeadFrame, REFERENCE_HEIGHT, Similarity};
 pub use nearest::PointGrid;

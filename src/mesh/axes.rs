@@ -1,0 +1,549 @@
+//! Which of a mesh's coordinate axes are up and front, found from its shape when the
+//! user does not say (DESIGN §3 "Frame"): a head is tallest along up, its neck is
+//! open at the bottom (or, closed, the bottom is the wider end), it is mirror-symmetric
+//! left to right, and the nose is a small peak at the front where the back of the head
+//! is a broad dome (or a cut's rim, on a front-half scan).
+
+use std::path::Path;
+
+use glam::DVec3;
+use serde::Serialize;
+
+use super::{Axis, AxisConvention, MeshError, MeshTopology, PointGrid, TriMesh};
+
+/// The convention a mesh is taken in, and how it was found.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FoundAxes {
+    pub up: Axis,
+    pub front: Axis,
+    /// `given` (both flags), `detected`, or which one was given.
+    pub how: String,
+    /// The cues' values, where any axis was detected.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub evidence: Option<AxesEvidence>,
+}
+
+impl FoundAxes {
+    pub fn convention(&self) -> AxisConvention {
+        AxisConvention {
+            up: self.up,
+            front: self.front,
+        }
+    }
+}
+
+/// What each cue measured: the winner's value against the runner-up's (each must win
+/// by its margin, or the axes are unclear).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AxesEvidence {
+    /// Height over the next longest extent.
+    pub height_ratio: f64,
+    /// Which end is the bottom: `neck opening` (boundary length at each end) or `wider
+    /// end` (spread of the surface at each end), and the ratio.
+    pub bottom_by: String,
+    pub bottom_ratio: f64,
+    /// Mirror asymmetry across the depth axis over that across the width axis.
+    pub symmetry_ratio: f64,
+    /// Which side is the back: `cut rim` or `broad dome` (area near each extreme of
+    /// depth, in the upper part), and the ratio.
+    pub back_by: String,
+    pub back_ratio: f64,
+}
+
+/// Margins each cue must win by. On the built-in head, the ICT prototype and head, the 8
+/// ICT targets, the 32 held-out heads (a front-half scan, noise with holes, remeshes,
+/// tilts among them) and the Demosthenes bust, the closest calls were: height 1.33,
+/// neck opening 1.89 (the front half; the others have no boundary at the top),
+/// symmetry 1.52 (a remesh), broad dome 3.40 (Demosthenes), cut rim (the front
+/// halves) no boundary on the face side.
+const HEIGHT_MARGIN: f64 = 1.15;
+const BOUNDARY_MARGIN: f64 = 1.5;
+const SPREAD_MARGIN: f64 = 1.08;
+const SYMMETRY_MARGIN: f64 = 1.3;
+const CUT_MARGIN: f64 = 3.0;
+const DOME_MARGIN: f64 = 2.0;
+
+/// How far a head may be turned or tilted from its file's axes for the symmetry cue.
+const TILT_DEG: f64 = 20.0;
+
+/// A boundary loop counts for the neck and cut cues only when at least this long (in
+/// the mesh's longest extent): the holes of a scan do not.
+const SIGNIFICANT_LOOP: f64 = 0.25;
+
+/// `up` and `front` where given, the rest detected from `mesh` ([`detect_axes`]).
+///
+/// # Errors
+/// [`MeshError::AxesNotPerpendicular`] for given axes that share a coordinate,
+/// [`MeshError::AxesUnclear`] when a needed cue is not decisive, and the topology's
+/// errors for a mesh that is not a surface.
+pub fn resolve_axes(
+    mesh: &TriMesh,
+    up: Option<Axis>,
+    front: Option<Axis>,
+    source: &Path,
+) -> Result<FoundAxes, MeshError> {
+    if let (Some(up), Some(front)) = (up, front) {
+        AxisConvention::new(up, front)?;
+        return Ok(FoundAxes {
+            up,
+            front,
+            how: "given".into(),
+            evidence: None,
+        });
+    }
+    let (found, evidence) = detect_axes(mesh, up, front, source)?;
+    let how = match (up, front) {
+        (Some(_), None) => "up given, front detected",
+        (None, Some(_)) => "front given, up detected",
+        _ => "detected",
+    };
+    Ok(FoundAxes {
+        up: found.up,
+        front: found.front,
+        how: how.into(),
+        evidence: Some(evidence),
+    })
+}
+
+/// The mesh's up and front axes from its shape, keeping `up` or `front` where given.
+///
+/// # Errors
+/// As [`resolve_axes`].
+pub fn detect_axes(
+    mesh: &TriMesh,
+    up: Option<Axis>,
+    front: Option<Axis>,
+    source: &Path,
+) -> Result<(AxisConvention, AxesEvidence), MeshError> {
+    let unclear = |why: String| MeshError::AxesUnclear {
+        path: source.to_path_buf(),
+        why,
+    };
+    let topology = MeshTopology::build(mesh, source)?;
+    let samples = Samples::new(mesh);
+    if samples.area <= 0.0 {
+        return Err(unclear("the mesh has no area".into()));
+    }
+    let extent = samples.extents();
+    let longest = extent.max_element();
+    let loop_length = |l: &Vec<u32>| -> f64 {
+        (0..l.len())
+            .map(|k| {
+                let (a, b) = (l[k] as usize, l[(k + 1) % l.len()] as usize);
+                mesh.positions[a].distance(mesh.positions[b])
+            })
+            .sum()
+    };
+    let loops: Vec<&Vec<u32>> = (topology.boundary_loops.iter())
+        .filter(|l| loop_length(l) >= SIGNIFICANT_LOOP * longest)
+        .collect();
+    // The up axis: given (either sign), the one perpendicular to a given front, or the
+    // longest extent.
+    let (up_index, height_ratio) = match (up, front) {
+        (Some(u), _) => (index_of(u), f64::NAN),
+        (None, given_front) => {
+            let mut order: Vec<usize> = (0..3)
+                .filter(|&k| given_front.is_none_or(|f| index_of(f) != k))
+                .collect();
+            order.sort_by(|&a, &b| extent[b].total_cmp(&extent[a]));
+            let ratio = extent[order[0]] / extent[order[1]].max(f64::MIN_POSITIVE);
+            if ratio < HEIGHT_MARGIN {
+                return Err(unclear(format!(
+                    "its two longest extents are within {:.0}% of each other, so neither is clearly its height",
+                    (ratio - 1.0) * 100.0
+                )));
+            }
+            (order[0], ratio)
+        }
+    };
+    let height_axis = unit(up_index);
+    // Up's sign: the neck's opening (boundary edges) is at the bottom; a closed mesh's
+    // bottom (neck, bust) is wider than the crown.
+    let (up_axis, bottom_by, bottom_ratio) = match up {
+        Some(u) => (u, "given".to_string(), f64::NAN),
+        None => {
+            let (lo, hi) = samples.range(height_axis);
+            let h = hi - lo;
+            let (mut at_lo, mut at_hi) = (0.0, 0.0);
+            for l in &loops {
+                for (k, &a) in l.iter().enumerate() {
+                    let b = l[(k + 1) % l.len()];
+                    let (pa, pb) = (mesh.positions[a as usize], mesh.positions[b as usize]);
+                    let t = (0.5 * (pa + pb).dot(height_axis) - lo) / h;
+                    let len = pa.distance(pb);
+                    if t < 0.15 {
+                        at_lo += len;
+                    } else if t > 0.85 {
+                        at_hi += len;
+                    }
+                }
+            }
+            let (positive, by, ratio) = if (at_lo + at_hi) > 0.1 * longest
+                && at_lo.max(at_hi) >= BOUNDARY_MARGIN * at_lo.min(at_hi)
+            {
+                (
+                    at_lo > at_hi,
+                    "neck opening",
+                    at_lo.max(at_hi) / at_lo.min(at_hi).max(f64::MIN_POSITIVE),
+                )
+            } else {
+                let s_lo = samples.spread(height_axis, lo, lo + 0.08 * h);
+                let s_hi = samples.spread(height_axis, hi - 0.08 * h, hi);
+                let ratio = s_lo.max(s_hi) / s_lo.min(s_hi).max(f64::MIN_POSITIVE);
+                if ratio < SPREAD_MARGIN {
+                    return Err(unclear(format!(
+                        "no neck opening at one end, and its two ends are within {:.0}% of each other in width, so which is the top is not clear",
+                        (ratio - 1.0) * 100.0
+                    )));
+                }
+                (s_lo > s_hi, "wider end", ratio)
+            };
+            (
+                axis_of(up_index, positive),
+                by.to_string(),
+                f64::min(ratio, 1e9),
+            )
+        }
+    };
+    let up_v = up_axis.vector();
+    // Of the other two coordinates, the width is the one the head is mirror-symmetric
+    // across; the other is depth.
+    let others: Vec<usize> = (0..3).filter(|&k| k != up_index).collect();
+    let (depth_index, symmetry_ratio) = match front {
+        Some(f) => (index_of(f), f64::NAN),
+        None => {
+            let a = samples.least_asymmetry(mesh, unit(others[0]), longest);
+            let b = samples.least_asymmetry(mesh, unit(others[1]), longest);
+            let ratio = a.max(b) / a.min(b).max(1e-12 * longest);
+            if ratio < SYMMETRY_MARGIN {
+                return Err(unclear(format!(
+                    "it is about as mirror-symmetric across {} as across {}, so its left-right axis is not clear",
+                    axis_of(others[0], true),
+                    axis_of(others[1], true)
+                )));
+            }
+            (if a > b { others[0] } else { others[1] }, ratio)
+        }
+    };
+    // Front's sign, in the upper half of the head: a cut's rim marks the back of a
+    // front-half scan; otherwise the back of the head is a broad dome where the nose
+    // is a small peak.
+    let (front_axis, back_by, back_ratio) = match front {
+        Some(f) => (f, "given".to_string(), f64::NAN),
+        None => {
+            let depth = unit(depth_index);
+            let (lo_h, hi_h) = samples.range(up_v);
+            let upper = |p: DVec3| p.dot(up_v) > lo_h + 0.55 * (hi_h - lo_h);
+            let (lo, hi) = samples.extremes_where(depth, upper);
+            let d = hi - lo;
+            let (mut cut_lo, mut cut_hi) = (0.0, 0.0);
+            for l in &loops {
+                for (k, &a) in l.iter().enumerate() {
+                    let b = l[(k + 1) % l.len()];
+                    let (pa, pb) = (mesh.positions[a as usize], mesh.positions[b as usize]);
+                    let mid = 0.5 * (pa + pb);
+                    if !upper(mid) {
+                        continue;
+                    }
+                    let t = (mid.dot(depth) - lo) / d;
+                    if t < 0.05 {
+                        cut_lo += pa.distance(pb);
+                    } else if t > 0.95 {
+                        cut_hi += pa.distance(pb);
+                    }
+                }
+            }
+            let (positive, by, ratio) = if cut_lo.max(cut_hi) > 0.1 * longest
+                && cut_lo.max(cut_hi) >= CUT_MARGIN * cut_lo.min(cut_hi)
+            {
+                (
+                    cut_lo > cut_hi,
+                    "cut rim",
+                    cut_lo.max(cut_hi) / cut_lo.min(cut_hi).max(f64::MIN_POSITIVE),
+                )
+            } else {
+                let near_lo = samples.area_where(|p| upper(p) && p.dot(depth) < lo + 0.015 * d);
+                let near_hi = samples.area_where(|p| upper(p) && p.dot(depth) > hi - 0.015 * d);
+                let ratio = near_lo.max(near_hi) / near_lo.min(near_hi).max(f64::MIN_POSITIVE);
+                if ratio < DOME_MARGIN {
+                    return Err(unclear(format!(
+                        "the ends of {} look alike (areas near them within a factor {ratio:.2}), so which is the face is not clear",
+                        axis_of(depth_index, true)
+                    )));
+                }
+                (near_lo > near_hi, "broad dome", ratio)
+            };
+            (
+                axis_of(depth_index, positive),
+                by.to_string(),
+                f64::min(ratio, 1e9),
+            )
+        }
+    };
+    let convention = AxisConvention::new(up_axis, front_axis)?;
+    Ok((
+        convention,
+        AxesEvidence {
+            height_ratio,
+            bottom_by,
+            bottom_ratio,
+            symmetry_ratio,
+            back_by,
+            back_ratio,
+        },
+    ))
+}
+
+fn unit(k: usize) -> DVec3 {
+    [DVec3::X, DVec3::Y, DVec3::Z][k]
+}
+
+fn index_of(a: Axis) -> usize {
+    match a {
+        Axis::PosX | Axis::NegX => 0,
+        Axis::PosY | Axis::NegY => 1,
+        Axis::PosZ | Axis::NegZ => 2,
+    }
+}
+
+fn axis_of(k: usize, positive: bool) -> Axis {
+    match (k, positive) {
+        (0, true) => Axis::PosX,
+        (0, false) => Axis::NegX,
+        (1, true) => Axis::PosY,
+        (1, false) => Axis::NegY,
+        (2, true) => Axis::PosZ,
+        _ => Axis::NegZ,
+    }
+}
+
+/// The surface as triangle centroids weighted by area, so the cues do not depend on
+/// how finely it is tessellated.
+struct Samples {
+    points: Vec<DVec3>,
+    weights: Vec<f64>,
+    area: f64,
+}
+
+impl Samples {
+    fn new(mesh: &TriMesh) -> Samples {
+        let mut points = Vec::with_capacity(mesh.triangles.len());
+        let mut weights = Vec::with_capacity(mesh.triangles.len());
+        for t in &mesh.triangles {
+            let [a, b, c] = t.map(|v| mesh.positions[v as usize]);
+            points.push((a + b + c) / 3.0);
+            weights.push(0.5 * (b - a).cross(c - a).length());
+        }
+        let area = weights.iter().sum();
+        Samples {
+            points,
+            weights,
+            area,
+        }
+    }
+
+    /// The range of `axis` over the surface, from the 0.5th to the 99.5th percentile by
+    /// area (a few stray triangles do not set it).
+    fn range(&self, axis: DVec3) -> (f64, f64) {
+        self.range_where(axis, |_| true)
+    }
+
+    fn range_where(&self, axis: DVec3, keep: impl Fn(DVec3) -> bool) -> (f64, f64) {
+        let mut v: Vec<(f64, f64)> = (self.points.iter().zip(&self.weights))
+            .filter(|(p, _)| keep(**p))
+            .map(|(p, w)| (p.dot(axis), *w))
+            .collect();
+        v.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let total: f64 = v.iter().map(|x| x.1).sum();
+        let at = |q: f64| {
+            let mut acc = 0.0;
+            for &(x, w) in &v {
+                acc += w;
+                if acc >= q * total {
+                    return x;
+                }
+            }
+            v.last().map_or(0.0, |x| x.0)
+        };
+        (at(0.005), at(0.995))
+    }
+
+    /// The least and greatest `axis` coordinate of the kept samples.
+    fn extremes_where(&self, axis: DVec3, keep: impl Fn(DVec3) -> bool) -> (f64, f64) {
+        (self.points.iter())
+            .filter(|p| keep(**p))
+            .map(|p| p.dot(axis))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                (a.min(x), b.max(x))
+            })
+    }
+
+    fn extents(&self) -> DVec3 {
+        DVec3::from_array(std::array::from_fn(|k| {
+            let (lo, hi) = self.range(unit(k));
+            hi - lo
+        }))
+    }
+
+    fn area_where(&self, keep: impl Fn(DVec3) -> bool) -> f64 {
+        (self.points.iter().zip(&self.weights))
+            .filter(|(p, _)| keep(**p))
+            .map(|(_, w)| w)
+            .sum::<f64>()
+            / self.area
+    }
+
+    /// The area-weighted spread (RMS distance from their centre, across `axis`) of the
+    /// surface with `axis` coordinate in [lo, hi].
+    fn spread(&self, axis: DVec3, lo: f64, hi: f64) -> f64 {
+        let inside: Vec<(DVec3, f64)> = (self.points.iter().zip(&self.weights))
+            .filter(|(p, _)| (lo..=hi).contains(&p.dot(axis)))
+            .map(|(p, w)| (*p - axis * p.dot(axis), *w))
+            .collect();
+        let total: f64 = inside.iter().map(|x| x.1).sum();
+        if total <= 0.0 {
+            return 0.0;
+        }
+        let mean = inside.iter().map(|(p, w)| *p * *w).sum::<DVec3>() / total;
+        (inside
+            .iter()
+            .map(|(p, w)| w * p.distance_squared(mean))
+            .sum::<f64>()
+            / total)
+            .sqrt()
+    }
+
+    /// How far the vertices `sub` (bucketed in `grid`) are from their mirror image
+    /// across the plane perpendicular to `normal` through the middle of their range:
+    /// the median distance from a reflected vertex to the nearest one, each distance
+    /// capped at `cap` (a far point only says "far", and a search that far is slow).
+    fn asymmetry(sub: &[DVec3], grid: &PointGrid, normal: DVec3, cap: f64) -> f64 {
+        let mut h: Vec<f64> = sub.iter().map(|p| p.dot(normal)).collect();
+        h.sort_by(f64::total_cmp);
+        let at = |q: f64| h[((h.len() - 1) as f64 * q).round() as usize];
+        let mid = 0.5 * (at(0.005) + at(0.995));
+        let mut d: Vec<f64> = sub
+            .iter()
+            .map(|p| {
+                let r = *p - 2.0 * (p.dot(normal) - mid) * normal;
+                let mut best = cap * cap;
+                grid.for_each_within(r, cap, |_, d2| best = best.min(d2));
+                best.sqrt()
+            })
+            .collect();
+        let k = d.len() / 2;
+        *d.select_nth_unstable_by(k, f64::total_cmp).1
+    }
+
+    /// The least [`Samples::asymmetry`] over planes whose normal is within
+    /// [`TILT_DEG`] of `axis` (5° apart), so a head turned or tilted in its file is
+    /// still found symmetric about its own midplane (at most 2000 vertices, evenly
+    /// taken).
+    fn least_asymmetry(&self, mesh: &TriMesh, axis: DVec3, scale: f64) -> f64 {
+        let step = (mesh.positions.len() / 2000).max(1);
+        let sub: Vec<DVec3> = mesh.positions.iter().step_by(step).copied().collect();
+        let cap = scale / 20.0;
+        let grid = PointGrid::new(sub.clone(), cap);
+        let (u, v) = axis.any_orthonormal_pair();
+        let n = (TILT_DEG / 5.0).round() as i32;
+        let mut best = f64::INFINITY;
+        for i in -n..=n {
+            for j in -n..=n {
+                let (a, b) = ((5 * i) as f64, (5 * j) as f64);
+                if a.hypot(b) > TILT_DEG + 1e-9 {
+                    continue;
+                }
+                let normal =
+                    (axis + a.to_radians().tan() * u + b.to_radians().tan() * v).normalize();
+                best = best.min(Self::asymmetry(&sub, &grid, normal, cap));
+            }
+        }
+        best
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rig::prototype::builtin_prototype;
+
+    /// The built-in head (+Y up, +Z front) as a mesh in `convention`, scaled.
+    fn head_in(convention: AxisConvention, scale: f64) -> TriMesh {
+        let p = builtin_prototype().mesh;
+        let to_mesh = convention.rotation().transpose();
+        TriMesh::new(
+            p.positions.iter().map(|q| to_mesh * *q * scale).collect(),
+            p.triangles,
+        )
+    }
+
+    #[test]
+    fn every_convention_of_the_builtin_head_is_found_in_any_units() {
+        use Axis::*;
+        let all = [PosX, NegX, PosY, NegY, PosZ, NegZ];
+        let mut tried = 0;
+        for up in all {
+            for front in all {
+                let Ok(c) = AxisConvention::new(up, front) else {
+                    continue;
+                };
+                for scale in [10.0, 0.01] {
+                    let mesh = head_in(c, scale);
+                    let (found, ev) = detect_axes(&mesh, None, None, Path::new("h")).unwrap();
+                    assert_eq!(found, c, "scale {scale}: {ev:?}");
+                    tried += 1;
+                }
+            }
+        }
+        assert_eq!(tried, 48);
+    }
+
+    #[test]
+    fn a_given_axis_wins_and_the_other_is_found_around_it() {
+        let c = AxisConvention::new(Axis::PosZ, Axis::NegY).unwrap();
+        let mesh = head_in(c, 10.0);
+        let f = resolve_axes(&mesh, Some(Axis::PosZ), None, Path::new("h")).unwrap();
+        assert_eq!(
+            (f.up, f.front, f.how.as_str()),
+            (Axis::PosZ, Axis::NegY, "up given, front detected")
+        );
+        let f = resolve_axes(&mesh, None, Some(Axis::NegY), Path::new("h")).unwrap();
+        assert_eq!((f.up, f.front), (Axis::PosZ, Axis::NegY));
+        // Both given: taken as they are, even when wrong for the shape.
+        let f = resolve_axes(&mesh, Some(Axis::PosY), Some(Axis::PosZ), Path::new("h")).unwrap();
+        assert_eq!(
+            (f.up, f.front, f.how.as_str(), f.evidence),
+            (Axis::PosY, Axis::PosZ, "given", None)
+        );
+        let e = resolve_axes(&mesh, Some(Axis::PosY), Some(Axis::NegY), Path::new("h"));
+        assert!(matches!(e, Err(MeshError::AxesNotPerpendicular { .. })));
+    }
+
+    #[test]
+    fn a_shape_without_a_clear_height_asks_for_the_flags() {
+        // A cube's extents are all alike.
+        let v: Vec<DVec3> = (0..8)
+            .map(|i| DVec3::new((i & 1) as f64, ((i >> 1) & 1) as f64, ((i >> 2) & 1) as f64))
+            .collect();
+        let t = vec![
+            [0, 2, 1],
+            [1, 2, 3],
+            [4, 5, 6],
+            [5, 7, 6],
+            [0, 1, 4],
+            [1, 5, 4],
+            [2, 6, 3],
+            [3, 6, 7],
+            [0, 4, 2],
+            [2, 4, 6],
+            [1, 3, 5],
+            [3, 7, 5],
+        ];
+        let e = detect_axes(&TriMesh::new(v, t), None, None, Path::new("cube.obj")).unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.contains("cube.obj") && msg.contains("--up") && msg.contains("height"),
+            "{msg}"
+        );
+    }
+}
