@@ -385,7 +385,7 @@ fn render_writes_every_mesh_in_every_view() {
 }
 
 #[test]
-fn demo_render_writes_the_four_figures() {
+fn demo_render_writes_the_five_figures() {
     if crate::support::gpu_or_skip().is_none() {
         return;
     }
@@ -409,12 +409,45 @@ fn demo_render_writes_the_four_figures() {
     for (name, w, h) in [
         ("points", 4 * 384, 384),
         ("views", 6 * 384, 384),
-        ("expressions", 7 * 384, 384),
+        ("expressions", 7 * 448, 448),
+        ("error", 6 * 448 + 150, 448),
         ("convergence", 640, 400),
     ] {
         let img = image::open(dir.path().join(format!("d/{name}.png"))).unwrap();
         assert_eq!((img.width(), img.height()), (w, h), "{name}");
     }
+    // The error map colours the morphed head (left) and not the target (right); the
+    // expressions are framed on the face, which fills most of each view.
+    let share = |name: &str, panel: u32, test: &dyn Fn([u8; 4]) -> bool| {
+        let img = image::open(dir.path().join(format!("d/{name}.png")))
+            .unwrap()
+            .to_rgba8();
+        let side = img.height();
+        let (x0, n) = (panel * side, side * side);
+        let hits = (0..side)
+            .flat_map(|y| (0..side).map(move |x| (x0 + x, y)))
+            .filter(|&(x, y)| test(img.get_pixel(x, y).0))
+            .count();
+        hits as f64 / n as f64
+    };
+    // Skin (and white, and grey) has red >= green >= blue; viridis, but for its yellow
+    // end, does not.
+    let colourful = |p: [u8; 4]| !(p[0] >= p[1] && p[1] >= p[2]);
+    let background = |p: [u8; 4]| p[..3] == [255, 255, 255];
+    assert!(
+        share("error", 0, &colourful) > 0.05,
+        "the morphed head is not coloured"
+    );
+    assert!(
+        share("error", 3, &colourful) < 0.01,
+        "the target is coloured"
+    );
+    let head = 1.0 - share("expressions", 0, &background);
+    let whole = 1.0 - share("views", 0, &background);
+    assert!(
+        head > 0.5 && head > 1.5 * whole,
+        "face fills {head} of its view, the head {whole}"
+    );
 }
 
 /// Search options that make a batch's fits take a moment.

@@ -160,7 +160,8 @@ pub(super) fn write_figures(
     params: &FitParams,
 ) -> Result<()> {
     use crate::render::{
-        Camera, FRONT, RenderOptions, Renderer, SIDE, THREE_QUARTER, convergence_plot, side_by_side,
+        Camera, ErrorScale, FRONT, RenderOptions, Renderer, SIDE, THREE_QUARTER, convergence_plot,
+        error_colors, error_legend, side_by_side,
     };
     let ctx = std::sync::Arc::new(
         GpuContext::new(&GpuOptions::default())
@@ -216,14 +217,61 @@ pub(super) fn write_figures(
     let mut fig9 = views(&morphed_framed, &[], &three)?;
     fig9.extend(views(&target_framed, &[], &three)?);
     save(side_by_side(&fig9, bg), "views.png")?;
-    // Fig. 11: the morphed face and its expressions.
-    let mut fig11 = views(&morphed_framed, &[], &[FRONT])?;
+    // Where the fit is off: the morphed head coloured by each vertex's distance to the
+    // target's surface, in mm (the target's units guessed from its height), beside the
+    // target.
+    let metres = crate::export::guess_units(target, params.target_convention.up.vector()).0;
+    let off_mm: Vec<f64> = crate::score::surface_distances(&result.morphed.positions, target)
+        .into_iter()
+        .map(|d| d * metres * 1000.0)
+        .collect();
+    let scale = ErrorScale::for_errors(&off_mm);
+    let colors = error_colors(&off_mm, scale);
+    let big = RenderOptions {
+        width: 448,
+        height: 448,
+        ..opts.clone()
+    };
+    let mut off = Vec::new();
+    for &v in &three {
+        let cam = Camera::framing(&morphed_framed.positions, v);
+        off.push(renderer.render_colored(&morphed_framed, Some(&colors), &[], &cam, &big)?);
+    }
+    for &v in &three {
+        let cam = Camera::framing(&target_framed.positions, v);
+        off.push(renderer.render(&target_framed, &[], &cam, &big)?);
+    }
+    off.push(
+        error_legend(big.height, scale, "to the target")
+            .map_err(|e| anyhow::anyhow!("drawing the legend: {e}"))?,
+    );
+    save(side_by_side(&off, bg), "error.png")?;
+    // Fig. 11: the morphed face and its expressions, framed on the face: the box of the
+    // 68 landmarks (brows to chin), grown by a tenth (or the feature points' box).
+    let face: Vec<usize> = match &result.rig.landmarks68 {
+        Some(l) => l.iter().map(|&v| v as usize).collect(),
+        None => (result.rig.feature_points.iter())
+            .map(|f| f.vertex as usize)
+            .collect(),
+    };
+    let framed_on_face = |mesh: &crate::mesh::TriMesh| -> Result<image::RgbaImage> {
+        let (lo, hi) = (face.iter().map(|&i| mesh.positions[i])).fold(
+            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+            |(lo, hi), p| (lo.min(p), hi.max(p)),
+        );
+        // The face's height (brows to chin, about its width): its depth and the box's
+        // diagonal would widen the view.
+        let (c, half) = (0.5 * (lo + hi), 0.6 * (hi.y - lo.y) * DVec3::Y);
+        let cam = Camera::framing(&[c - half, c + half], FRONT);
+        Ok(renderer.render(mesh, &[], &cam, &big)?)
+    };
+    let mut fig11 = vec![framed_on_face(&morphed_framed)?];
     for e in &result.rig.expressions {
         let posed =
             crate::muscle::deform(&result.morphed.positions, &result.rig, &e.contractions, 1.0)?;
         let mesh = crate::mesh::TriMesh::new(posed, result.morphed.triangles.clone())
             .transformed(&to_target);
-        fig11.extend(views(&mesh, &[], &[FRONT])?);
+        fig11.push(framed_on_face(&mesh)?);
     }
     save(side_by_side(&fig11, bg), "expressions.png")?;
     // Fig. 7: convergence.

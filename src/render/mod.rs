@@ -3,8 +3,10 @@
 //! the surface, read back into an image. Composites put views side by side; [`plot`]
 //! draws the convergence curves.
 
+mod error_map;
 mod plot;
 
+pub use error_map::{ErrorScale, error_colors, error_legend};
 pub use plot::{Curve, convergence_plot, lines_plot};
 
 use std::sync::Arc;
@@ -145,7 +147,8 @@ impl Renderer {
                 label: Some("render.wgsl"),
                 source: wgpu::ShaderSource::Wgsl(shaders::RENDER.into()),
             });
-            let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
+            let attributes =
+                wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x3];
             Ok(dev.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some("render"),
                 layout: None,
@@ -154,7 +157,7 @@ impl Renderer {
                     entry_point: Some("vs_main"),
                     compilation_options: Default::default(),
                     buffers: &[Some(wgpu::VertexBufferLayout {
-                        array_stride: 24,
+                        array_stride: 36,
                         step_mode: wgpu::VertexStepMode::Vertex,
                         attributes: &attributes,
                     })],
@@ -200,10 +203,29 @@ impl Renderer {
         camera: &Camera,
         opts: &RenderOptions,
     ) -> Result<RgbaImage, GpuError> {
+        self.render_colored(mesh, None, points, camera, opts)
+    }
+
+    /// [`Renderer::render`] with a colour per vertex (RGB in 0..1, interpolated over
+    /// each triangle) instead of `opts.color`.
+    ///
+    /// # Panics
+    /// When `colors` is given for another number of vertices.
+    pub fn render_colored(
+        &self,
+        mesh: &TriMesh,
+        colors: Option<&[[f32; 3]]>,
+        points: &[DVec3],
+        camera: &Camera,
+        opts: &RenderOptions,
+    ) -> Result<RgbaImage, GpuError> {
+        if let Some(c) = colors {
+            assert_eq!(c.len(), mesh.vertex_count(), "one colour per vertex");
+        }
         let (w, h) = (opts.width.max(1), opts.height.max(1));
         let view_proj = camera.view_proj(w as f64 / h as f64);
         let normals = mesh.vertex_normals();
-        let mut vertices: Vec<[f32; 6]> = Vec::with_capacity(3 * mesh.triangle_count());
+        let mut vertices: Vec<[f32; 9]> = Vec::with_capacity(3 * mesh.triangle_count());
         for t in &mesh.triangles {
             let c = t.map(|v| mesh.positions[v as usize]);
             let face = (c[1] - c[0]).cross(c[2] - c[0]).normalize_or_zero();
@@ -213,8 +235,10 @@ impl Renderer {
                     Shading::Smooth => normals[v as usize],
                 };
                 let p = c[k];
+                let rgb = colors.map_or(opts.color, |c| c[v as usize]);
                 vertices.push([
-                    p.x as f32, p.y as f32, p.z as f32, n.x as f32, n.y as f32, n.z as f32,
+                    p.x as f32, p.y as f32, p.z as f32, n.x as f32, n.y as f32, n.z as f32, rgb[0],
+                    rgb[1], rgb[2],
                 ]);
             }
         }

@@ -19,7 +19,7 @@ const FONT_PATHS: &[&str] = &[
 ];
 
 /// Registers a font for plotters once; `false` when none was found.
-fn font() -> bool {
+pub(super) fn font() -> bool {
     static FOUND: OnceLock<bool> = OnceLock::new();
     *FOUND.get_or_init(|| {
         let env = std::env::var("FACEMORPH_FONT").ok();
@@ -42,7 +42,7 @@ fn font() -> bool {
 
 /// Draws with `f` on a white `width` × `height` bitmap (told whether a font for labels
 /// was found) and returns the picture.
-fn draw(
+pub(super) fn draw(
     width: u32,
     height: u32,
     f: impl FnOnce(&DrawingArea<BitMapBackend, plotters::coord::Shift>, bool) -> Result<(), String>,
