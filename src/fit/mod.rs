@@ -20,7 +20,9 @@ use std::time::Instant;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use crate::dense::{DenseError, DenseParams, DisplacementField, StepStats, register_nicp};
+use crate::dense::{
+    DenseError, DenseParams, DenseResult, DisplacementField, StepStats, register_nicp,
+};
 use crate::detect::DetectError;
 use crate::eval::{Backend, CpuEvaluator, EvalError, Evaluator};
 use crate::ga::{
@@ -496,48 +498,87 @@ pub fn fit_prepared(
     let det_targets: Vec<DVec3> = fixed[..detected].iter().map(|&(_, y)| y).collect();
     let t_setup = t0.elapsed().as_secs_f64();
 
-    let t1 = Instant::now();
-    let samples = tgt.setup.grid.len() as f64;
-    let searched = reduced.free.len().max(1) as f64;
-    let mut evaluator: Box<dyn Evaluator> = Box::new(crate::eval::Anchored {
-        inner: backend.evaluator(reduced.clone(), proto.triangles.clone(), tgt.setup.clone())?,
-        anchor: free_initial.clone(),
-        weight: params.anchor * params.anchor * samples / searched,
-    });
-    let project = |p: DVec3| tgt.range.project(p);
-    let problem = GaProblem {
-        initial: free_initial.clone(),
-        cube_side: params.ga.cube * tgt.points.breadth,
-        project: &project,
+    // The dense stage starts from the prototype as overlaid; it needs the GA only for
+    // its points as landmarks. Without them (the default) it runs on its own thread
+    // beside the GA: its solves are single-threaded, so the two share the cores, and
+    // on a GPU evaluator the CPU would otherwise idle during the GA.
+    let ga_landmarks = params.dense_params.landmark_weight != 0.0;
+    let dense_stage = |landmarks: &[(usize, DVec3)]| -> Result<(DenseResult, f64), FitError> {
+        let t = Instant::now();
+        let r = register_nicp(
+            &proto.framed,
+            &tgt.matcher,
+            landmarks,
+            tgt.points.breadth,
+            &params.dense_params,
+        )?;
+        Ok((r, t.elapsed().as_secs_f64()))
     };
-    let ga = run_ga(&problem, &params.ga, evaluator.as_mut(), on_generation)?;
-    let t_ga = t1.elapsed().as_secs_f64();
-    let t_polish = Instant::now();
-    let quantum = Codec {
-        centers: Vec::new(),
-        side: problem.cube_side,
-        bits: params.ga.bits,
-    }
-    .quantum();
-    let polished = polish(
-        &problem,
-        &PolishParams {
-            rounds: params.polish,
-            step: problem.cube_side / 16.0,
-            min_step: 0.5 * quantum,
-            cube_side: problem.cube_side,
-            project: params.ga.projection != Projection::None,
-            time_limit: params.ga.time_limit.map(|t| (t - t_ga).max(0.0)),
-        },
-        ga.best.clone(),
-        ga.best_error,
-        evaluator.as_mut(),
-    )?;
-    let t_polish = t_polish.elapsed().as_secs_f64();
-    // The paper's E alone (the GA's objective adds the anchor), of the start and the end.
-    let pure = CpuEvaluator::new(reduced.clone(), proto.triangles.clone(), tgt.setup.clone())
-        .evaluate(&[free_initial.clone(), polished.best.clone()])?;
-    let error_e = (pure[0], pure[1]);
+    let (ga, polished, error_e, t_ga, t_polish, beside, evaluator_name) =
+        std::thread::scope(|scope| -> Result<_, FitError> {
+            let beside = (params.dense == Dense::Nicp && !ga_landmarks)
+                .then(|| scope.spawn(|| dense_stage(&[])));
+            let t1 = Instant::now();
+            let samples = tgt.setup.grid.len() as f64;
+            let searched = reduced.free.len().max(1) as f64;
+            let mut evaluator: Box<dyn Evaluator> = Box::new(crate::eval::Anchored {
+                inner: backend.evaluator(
+                    reduced.clone(),
+                    proto.triangles.clone(),
+                    tgt.setup.clone(),
+                )?,
+                anchor: free_initial.clone(),
+                weight: params.anchor * params.anchor * samples / searched,
+            });
+            let project = |p: DVec3| tgt.range.project(p);
+            let problem = GaProblem {
+                initial: free_initial.clone(),
+                cube_side: params.ga.cube * tgt.points.breadth,
+                project: &project,
+            };
+            let ga = run_ga(&problem, &params.ga, evaluator.as_mut(), on_generation)?;
+            let t_ga = t1.elapsed().as_secs_f64();
+            let t_polish = Instant::now();
+            let quantum = Codec {
+                centers: Vec::new(),
+                side: problem.cube_side,
+                bits: params.ga.bits,
+            }
+            .quantum();
+            let polished = polish(
+                &problem,
+                &PolishParams {
+                    rounds: params.polish,
+                    step: problem.cube_side / 16.0,
+                    min_step: 0.5 * quantum,
+                    cube_side: problem.cube_side,
+                    project: params.ga.projection != Projection::None,
+                    time_limit: params.ga.time_limit.map(|t| (t - t_ga).max(0.0)),
+                },
+                ga.best.clone(),
+                ga.best_error,
+                evaluator.as_mut(),
+            )?;
+            let t_polish = t_polish.elapsed().as_secs_f64();
+            // The paper's E alone (the GA's objective adds the anchor), of the start and
+            // the end.
+            let pure =
+                CpuEvaluator::new(reduced.clone(), proto.triangles.clone(), tgt.setup.clone())
+                    .evaluate(&[free_initial.clone(), polished.best.clone()])?;
+            let beside = match beside {
+                Some(h) => Some(h.join().expect("the dense stage's thread panicked")?),
+                None => None,
+            };
+            Ok((
+                ga,
+                polished,
+                (pure[0], pure[1]),
+                t_ga,
+                t_polish,
+                beside,
+                evaluator.describe(),
+            ))
+        })?;
 
     let t2 = Instant::now();
     let mut y = initial.clone();
@@ -545,27 +586,19 @@ pub fn fit_prepared(
         y[k] = polished.best[j];
     }
     let ga_frame = proto.operator.apply(&y);
-    let t_dense = Instant::now();
-    let (mut morphed_frame, dense_steps) = match params.dense {
-        Dense::None => (ga_frame.clone(), Vec::new()),
-        Dense::Nicp => {
-            // From the prototype as overlaid, undistorted (DESIGN §2), with the GA's
-            // points as landmarks on their rig vertices.
+    let (mut morphed_frame, dense_steps, t_dense) = match (params.dense, beside) {
+        (Dense::None, _) => (ga_frame.clone(), Vec::new(), 0.0),
+        (Dense::Nicp, Some((r, t))) => (r.positions, r.steps, t),
+        (Dense::Nicp, None) => {
+            // The GA's points as landmarks on their rig vertices.
             let landmarks: Vec<(usize, DVec3)> = (proto.prototype.rig.feature_points.iter())
                 .zip(&y)
                 .map(|(f, p)| (f.vertex as usize, *p))
                 .collect();
-            let r = register_nicp(
-                &proto.framed,
-                &tgt.matcher,
-                &landmarks,
-                tgt.points.breadth,
-                &params.dense_params,
-            )?;
-            (r.positions, r.steps)
+            let (r, t) = dense_stage(&landmarks)?;
+            (r.positions, r.steps, t)
         }
     };
-    let t_dense = t_dense.elapsed().as_secs_f64();
     if params.refine == Refine::Cylindrical {
         let limit = params.refine_max * tgt.points.breadth;
         for p in &mut morphed_frame {
@@ -617,7 +650,7 @@ pub fn fit_prepared(
         .iter()
         .map(|p| back.apply(sim.apply(*p)))
         .collect();
-    let t_final = t2.elapsed().as_secs_f64();
+    let t_finish = t2.elapsed().as_secs_f64() - if ga_landmarks { t_dense } else { 0.0 };
     Ok(FitResult {
         morphed,
         ga_morph,
@@ -641,8 +674,8 @@ pub fn fit_prepared(
             ("ga".into(), t_ga),
             ("polish".into(), t_polish),
             ("dense".into(), t_dense),
-            ("finish".into(), t_final - t_dense),
+            ("finish".into(), t_finish),
         ],
-        evaluator: evaluator.describe(),
+        evaluator: evaluator_name,
     })
 }
