@@ -102,9 +102,20 @@ impl SampleGrid {
         let n = self.heights.len();
         let y0 = self.heights[0];
         let dy = if n > 1 { self.heights[1] - y0 } else { 1.0 };
-        let j_lo = ((lo - y0) / dy).ceil().max(1.0) as usize - 1;
-        let j_hi = ((hi - y0) / dy).floor() + 1.0;
-        if j_hi < 0.0 {
+        // Integer floor and ceiling: f64::floor is a libm call on a baseline x86-64
+        // build, and this runs for every cut of every candidate.
+        let (a, b) = ((lo - y0) / dy, (hi - y0) / dy);
+        let ceil = {
+            let c = a as i64;
+            if (c as f64) < a { c + 1 } else { c }
+        };
+        let floor = {
+            let f = b as i64;
+            if (f as f64) > b { f - 1 } else { f }
+        };
+        let j_lo = ceil.max(1) as usize - 1;
+        let j_hi = floor + 1;
+        if j_hi < 0 {
             return 0..0;
         }
         j_lo..((j_hi as usize).min(n - 1) + 1)
