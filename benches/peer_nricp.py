@@ -1,9 +1,11 @@
 #!/usr/bin/env python3
 """Peer baseline: trimesh's non-rigid ICP (nricp_amberg, and nricp_sumner) fitting the ICT
-prototype onto the 8 identity targets, scored by `facemorph score` exactly like our fits.
+prototype onto the 8 identity targets, and a default `facemorph fit` of each, in one run,
+scored by `facemorph score` the same way; prints both times per target and how many
+targets ours fitted faster than nricp_amberg.
 
 Installs trimesh 5.2.5 (with numpy, scipy, rtree) into a virtual environment under
-target/peer-venv the first time; never run in CI.
+target/peer-venv the first time; never run in CI. PEER_METHODS=amberg skips nricp_sumner.
 
     python3 benches/peer_nricp.py [OUT_DIR]
 """
@@ -46,21 +48,39 @@ def main():
     proto = trimesh.load(os.path.join(SHARED, "prototype_5k.obj"), process=False)
     print("| target | method | face mean | face p95 | all mean | landmarks | surface | time (s) |")
     print("|---|---|---|---|---|---|---|---|")
+    methods = [("nricp_amberg", trimesh.registration.nricp_amberg)]
+    if os.environ.get("PEER_METHODS") != "amberg":
+        methods.append(("nricp_sumner", trimesh.registration.nricp_sumner))
+
+    def row(k, name, res, tpath, secs):
+        s = json.loads(subprocess.check_output([fm, "score", "--json", "--prototype", rig, "--morphed", res, "--target", tpath,
+                                                "--correspondence", os.path.join(SHARED, "prototype_5k_correspondence.csv")]))
+        print("| identity_%02d | %s | %.2f | %.2f | %.2f | %.2f | %.2f | %.1f |" % (
+            k, name, s["face_mean_mm"], s["face_p95_mm"], s["all_mean_mm"], s["landmark_mean_mm"], s["surface_mean_mm"], secs))
+        sys.stdout.flush()
+
+    faster = 0
     for k in range(8):
         tpath = os.path.join(SHARED, "targets", "identity_%02d.obj" % k)
         target = trimesh.load(tpath, process=False)
-        for name, fn in [("nricp_amberg", trimesh.registration.nricp_amberg), ("nricp_sumner", trimesh.registration.nricp_sumner)]:
+        times = {}
+        for name, fn in methods:
             start = time.time()
             # Both modify the meshes they are given: pass copies.
             verts = fn(proto.copy(), target.copy())
-            secs = time.time() - start
+            times[name] = time.time() - start
             res = os.path.join(out, "identity_%02d_%s.obj" % (k, name))
             trimesh.Trimesh(np.asarray(verts), proto.faces, process=False).export(res)
-            s = json.loads(subprocess.check_output([fm, "score", "--json", "--prototype", rig, "--morphed", res, "--target", tpath,
-                                                    "--correspondence", os.path.join(SHARED, "prototype_5k_correspondence.csv")]))
-            print("| identity_%02d | %s | %.2f | %.2f | %.2f | %.2f | %.2f | %.1f |" % (
-                k, name, s["face_mean_mm"], s["face_p95_mm"], s["all_mean_mm"], s["landmark_mean_mm"], s["surface_mean_mm"], secs))
-            sys.stdout.flush()
+            row(k, name, res, tpath, times[name])
+        # Ours, with the defaults, timed as a user would (the whole command).
+        fit_dir = os.path.join(out, "identity_%02d_facemorph" % k)
+        start = time.time()
+        subprocess.check_call([fm, "fit", "--prototype", rig, "--target", tpath, "--out", fit_dir],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        times["facemorph"] = time.time() - start
+        row(k, "facemorph", os.path.join(fit_dir, "morphed.obj"), tpath, times["facemorph"])
+        faster += times["facemorph"] < times["nricp_amberg"]
+    print("\nfacemorph fit faster than nricp_amberg on %d of 8 targets" % faster)
 
 
 if __name__ == "__main__":
