@@ -126,16 +126,13 @@ pub fn detect_axes(
     }
     let extent = samples.extents();
     let longest = extent.max_element();
-    let loop_length = |l: &Vec<u32>| -> f64 {
-        (0..l.len())
-            .map(|k| {
-                let (a, b) = (l[k] as usize, l[(k + 1) % l.len()] as usize);
-                mesh.positions[a].distance(mesh.positions[b])
-            })
-            .sum()
-    };
-    let loops: Vec<&Vec<u32>> = (topology.boundary_loops.iter())
-        .filter(|l| loop_length(l) >= SIGNIFICANT_LOOP * longest)
+    // The boundary edges (their two ends) of the loops long enough to count.
+    let edges: Vec<(DVec3, DVec3)> = (topology.boundary_loops.iter())
+        .map(|l| loop_edges(mesh, l).collect::<Vec<_>>())
+        .filter(|e| {
+            e.iter().map(|(a, b)| a.distance(*b)).sum::<f64>() >= SIGNIFICANT_LOOP * longest
+        })
+        .flatten()
         .collect();
     // The up axis: given (either sign), the one perpendicular to a given front, or the
     // longest extent.
@@ -165,17 +162,13 @@ pub fn detect_axes(
             let (lo, hi) = samples.range(height_axis);
             let h = hi - lo;
             let (mut at_lo, mut at_hi) = (0.0, 0.0);
-            for l in &loops {
-                for (k, &a) in l.iter().enumerate() {
-                    let b = l[(k + 1) % l.len()];
-                    let (pa, pb) = (mesh.positions[a as usize], mesh.positions[b as usize]);
-                    let t = (0.5 * (pa + pb).dot(height_axis) - lo) / h;
-                    let len = pa.distance(pb);
-                    if t < 0.15 {
-                        at_lo += len;
-                    } else if t > 0.85 {
-                        at_hi += len;
-                    }
+            for &(pa, pb) in &edges {
+                let t = (0.5 * (pa + pb).dot(height_axis) - lo) / h;
+                let len = pa.distance(pb);
+                if t < 0.15 {
+                    at_lo += len;
+                } else if t > 0.85 {
+                    at_hi += len;
                 }
             }
             let (positive, by, ratio) = if (at_lo + at_hi) > 0.1 * longest
@@ -237,20 +230,16 @@ pub fn detect_axes(
             let (lo, hi) = samples.extremes_where(depth, upper);
             let d = hi - lo;
             let (mut cut_lo, mut cut_hi) = (0.0, 0.0);
-            for l in &loops {
-                for (k, &a) in l.iter().enumerate() {
-                    let b = l[(k + 1) % l.len()];
-                    let (pa, pb) = (mesh.positions[a as usize], mesh.positions[b as usize]);
-                    let mid = 0.5 * (pa + pb);
-                    if !upper(mid) {
-                        continue;
-                    }
-                    let t = (mid.dot(depth) - lo) / d;
-                    if t < 0.05 {
-                        cut_lo += pa.distance(pb);
-                    } else if t > 0.95 {
-                        cut_hi += pa.distance(pb);
-                    }
+            for &(pa, pb) in &edges {
+                let mid = 0.5 * (pa + pb);
+                if !upper(mid) {
+                    continue;
+                }
+                let t = (mid.dot(depth) - lo) / d;
+                if t < 0.05 {
+                    cut_lo += pa.distance(pb);
+                } else if t > 0.95 {
+                    cut_hi += pa.distance(pb);
                 }
             }
             let (positive, by, ratio) = if cut_lo.max(cut_hi) > 0.1 * longest
@@ -292,6 +281,14 @@ pub fn detect_axes(
             back_ratio,
         },
     ))
+}
+
+/// The edges of a closed loop of vertices, as their two ends' positions.
+fn loop_edges<'a>(mesh: &'a TriMesh, l: &'a [u32]) -> impl Iterator<Item = (DVec3, DVec3)> + 'a {
+    (0..l.len()).map(move |k| {
+        let (a, b) = (l[k] as usize, l[(k + 1) % l.len()] as usize);
+        (mesh.positions[a], mesh.positions[b])
+    })
 }
 
 fn unit(k: usize) -> DVec3 {
