@@ -72,7 +72,8 @@ pub enum Command {
     /// Report the GPU adapter and check a GPU kernel against the CPU.
     Gpu,
     /// Pose a rigged face: apply an expression (one of the rig's, or a JSON file of
-    /// muscle and tag contractions) and write the mesh.
+    /// muscle and tag contractions) and write the mesh; or write the face with every
+    /// expression as a glTF morph target (--gltf).
     Animate(AnimateArgs),
     /// Draw meshes to one PNG on the GPU (lavapipe works): each in front, three-quarter
     /// and side views, side by side, flat or smooth shaded, a rig's feature points as
@@ -242,7 +243,7 @@ pub struct AnimateArgs {
     /// An expression of the rig (happiness, sadness, surprise, fear, anger, disgust for
     /// rigs made from landmarks), or a JSON file
     /// `{"name": "...", "contractions": {"zygomatic_major_left": 0.8, "jaw": 0.3}}`
-    /// (muscle or tag name -> contraction in 0..1).
+    /// (muscle or tag name -> contraction in 0..1). Needed unless --gltf is given.
     #[arg(long, required_unless_present = "gltf", requires = "out")]
     pub expression: Option<String>,
     /// Scales every contraction, 0..1.
