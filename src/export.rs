@@ -179,7 +179,6 @@ impl FaceScene {
     /// [`ExportError::Encode`] if the JSON cannot be written (it always can).
     pub fn to_glb(&self) -> Result<Vec<u8>, ExportError> {
         let mut b = GlbBuilder::default();
-        let n = self.mesh.positions.len();
         let rest_normals = unit_normals(&self.mesh, self.to_gltf.transpose() * DVec3::Y);
         let indices: Vec<u32> = self.mesh.triangles.iter().flatten().copied().collect();
         let idx = b.accessor(
@@ -212,7 +211,6 @@ impl FaceScene {
                 tangents: None,
             });
         }
-        debug_assert_eq!(b.root.accessors[pos.value()].count, USize64::from(n));
         let names: Vec<&str> = self.targets.iter().map(|(t, _)| t.as_str()).collect();
         let material = b.root.push(json::Material {
             name: Some("skin".into()),

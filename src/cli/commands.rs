@@ -10,8 +10,8 @@ use super::args::{
     RenderView, RigArgs, ScoreArgs,
 };
 use super::shared::{
-    FitNames, axis_flags, convention, correspondence_table, fit_params, glb_target_count,
-    load_prototype, open_backend, write_fit, write_glb,
+    FitNames, axis_flags, convention, correspondence_table, fit_params, load_prototype,
+    open_backend, write_fit, write_glb,
 };
 use crate::fit::fit;
 use crate::ga::GenerationStats;
@@ -383,11 +383,10 @@ fn animate(a: &AnimateArgs) -> Result<()> {
             .rig
             .file_stem()
             .map_or("face".into(), |s| s.to_string_lossy());
-        let units = write_glb(path, &name, &proto.rig, &proto.mesh, &a.gltf_options)?;
+        let (targets, units) = write_glb(path, &name, &proto.rig, &proto.mesh, &a.gltf_options)?;
         println!(
-            "wrote {}: the face and {} morph targets ({units})",
-            path.display(),
-            glb_target_count(&proto.rig, &a.gltf_options)
+            "wrote {}: the face and {targets} morph targets ({units})",
+            path.display()
         );
     }
     let (Some(expression), Some(out)) = (&a.expression, &a.out) else {

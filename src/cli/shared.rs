@@ -255,13 +255,11 @@ pub(super) fn write_figures(
             .collect(),
     };
     let framed_on_face = |mesh: &crate::mesh::TriMesh| -> Result<image::RgbaImage> {
-        let (lo, hi) = (face.iter().map(|&i| mesh.positions[i])).fold(
-            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
-            |(lo, hi), p| (lo.min(p), hi.max(p)),
-        );
+        let b = crate::mesh::Aabb::from_points(face.iter().map(|&i| &mesh.positions[i]))
+            .context("the rig names no face vertices to frame")?;
         // The face's height (brows to chin, about its width): its depth and the box's
         // diagonal would widen the view.
-        let (c, half) = (0.5 * (lo + hi), 0.6 * (hi.y - lo.y) * DVec3::Y);
+        let (c, half) = (b.center(), 0.6 * b.size().y * DVec3::Y);
         let cam = Camera::framing(&[c - half, c + half], FRONT);
         Ok(renderer.render(mesh, &[], &cam, &big)?)
     };
@@ -327,14 +325,15 @@ pub(super) fn write_fit(
 }
 
 /// Writes `mesh` with `rig`'s expressions (and muscles, where asked) as morph targets
-/// to the `.glb` at `path`; returns how its units were found.
+/// to the `.glb` at `path`; returns how many targets it holds and how its units were
+/// found.
 pub(super) fn write_glb(
     path: &Path,
     name: &str,
     rig: &crate::rig::Rig,
     mesh: &TriMesh,
     options: &super::args::GltfArgs,
-) -> Result<String> {
+) -> Result<(usize, String)> {
     let scene = crate::export::FaceScene::from_rig(
         name,
         rig,
@@ -347,17 +346,7 @@ pub(super) fn write_glb(
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     scene.write(path)?;
-    Ok(scene.units_note)
-}
-
-/// How many morph targets [`write_glb`] writes for `rig`.
-pub(super) fn glb_target_count(rig: &crate::rig::Rig, options: &super::args::GltfArgs) -> usize {
-    rig.expressions.len()
-        + if options.gltf_muscles {
-            rig.muscles.len() + rig.tags.len()
-        } else {
-            0
-        }
+    Ok((scene.targets.len(), scene.units_note))
 }
 
 /// Ground truth from an ICT-style correspondence table: prototype vertex i belongs at

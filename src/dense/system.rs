@@ -103,13 +103,13 @@ const BLOCK: [(usize, usize); 10] = [
 /// where CG needs about 10 iterations for 1e-5 from the last solve's transforms
 /// (the matches it solves for are rougher than that).
 const CG_ITERATIONS: usize = 200;
+const CG_TOLERANCE: f64 = 1e-5;
 
 /// A solve refactors its preconditioner when the stiffness changed or more than this
 /// share of the vertices' weights did (a match trusted or lost); below it the last
-/// factorisation serves, CG making up the difference. A factorisation costs about four
-/// CG iterations.
+/// factorisation serves, CG making up the difference. On an ICT prototype a
+/// factorisation costs about eight CG iterations (17 ms against 2).
 const REFACTOR_SHARE: f64 = 0.02;
-const CG_TOLERANCE: f64 = 1e-5;
 
 impl StiffnessSystem {
     /// The system of a template with vertices `rest` and unique undirected `edges`
@@ -212,8 +212,7 @@ impl StiffnessSystem {
         state: &mut SolveState,
     ) -> Result<Vec<DVec3>, SystemError> {
         let n = self.rest.len();
-        let g2 = [1.0, 1.0, 1.0, gamma * gamma];
-        let a2 = alpha * alpha;
+        let (a2, g2, ridge) = stiffness_terms(alpha, gamma);
         // Landmarks and the data's point pull add up into one weighted point; the
         // plane keeps its own point.
         let planes: Vec<f64> = pulls.iter().map(|p| p.normal.dot(p.target)).collect();
@@ -226,8 +225,6 @@ impl StiffnessSystem {
                 p.point_weight = w;
             }
         }
-        // A tiny ridge keeps a vertex block definite where nothing pulls it.
-        let ridge = 1e-9 * (a2 + 1.0);
         // Each vertex's pull made isotropic: the preconditioner's weights.
         let weights: Vec<f64> = pulls
             .iter()
@@ -244,7 +241,7 @@ impl StiffnessSystem {
         let exact = match changed {
             Some(c) if c as f64 <= REFACTOR_SHARE * n as f64 => c == 0,
             _ => {
-                state.factor = Some(self.factorise(&weights, a2, g2, ridge, alpha, gamma)?);
+                state.factor = Some(self.factorise(&weights, alpha, gamma)?);
                 true
             }
         };
@@ -294,15 +291,8 @@ impl StiffnessSystem {
 
     /// The Cholesky factorisation of the system with every vertex pulled isotropically
     /// with `weights` (the exact system of point pulls).
-    fn factorise(
-        &self,
-        weights: &[f64],
-        a2: f64,
-        g2: [f64; 4],
-        ridge: f64,
-        alpha: f64,
-        gamma: f64,
-    ) -> Result<Factor, SystemError> {
+    fn factorise(&self, weights: &[f64], alpha: f64, gamma: f64) -> Result<Factor, SystemError> {
+        let (a2, g2, ridge) = stiffness_terms(alpha, gamma);
         let mut values = Vec::with_capacity(10 * weights.len() + 4 * self.edges.len());
         for ((rest, w), degree) in self.rest.iter().zip(weights).zip(&self.degree) {
             let d = rest.extend(1.0).to_array();
@@ -363,6 +353,13 @@ impl StiffnessSystem {
             }
         }
     }
+}
+
+/// α², the stiffness weights G² = diag(1, 1, 1, γ²), and the tiny ridge that keeps a
+/// vertex block definite where nothing pulls it.
+fn stiffness_terms(alpha: f64, gamma: f64) -> (f64, [f64; 4], f64) {
+    let a2 = alpha * alpha;
+    (a2, [1.0, 1.0, 1.0, gamma * gamma], 1e-9 * (a2 + 1.0))
 }
 
 /// Preconditioned conjugate gradients for `apply(x) = b`, from `x`, with the

@@ -514,73 +514,32 @@ pub fn fit_prepared(
         )?;
         Ok((r, t.elapsed().as_secs_f64()))
     };
-    let (ga, polished, error_e, t_ga, t_polish, beside, evaluator_name) =
-        std::thread::scope(|scope| -> Result<_, FitError> {
-            let beside = (params.dense == Dense::Nicp && !ga_landmarks)
-                .then(|| scope.spawn(|| dense_stage(&[])));
-            let t1 = Instant::now();
-            let samples = tgt.setup.grid.len() as f64;
-            let searched = reduced.free.len().max(1) as f64;
-            let mut evaluator: Box<dyn Evaluator> = Box::new(crate::eval::Anchored {
-                inner: backend.evaluator(
-                    reduced.clone(),
-                    proto.triangles.clone(),
-                    tgt.setup.clone(),
-                )?,
-                anchor: free_initial.clone(),
-                weight: params.anchor * params.anchor * samples / searched,
-            });
-            let project = |p: DVec3| tgt.range.project(p);
-            let problem = GaProblem {
-                initial: free_initial.clone(),
-                cube_side: params.ga.cube * tgt.points.breadth,
-                project: &project,
-            };
-            let ga = run_ga(&problem, &params.ga, evaluator.as_mut(), on_generation)?;
-            let t_ga = t1.elapsed().as_secs_f64();
-            let t_polish = Instant::now();
-            let quantum = Codec {
-                centers: Vec::new(),
-                side: problem.cube_side,
-                bits: params.ga.bits,
-            }
-            .quantum();
-            let polished = polish(
-                &problem,
-                &PolishParams {
-                    rounds: params.polish,
-                    step: problem.cube_side / 16.0,
-                    min_step: 0.5 * quantum,
-                    cube_side: problem.cube_side,
-                    project: params.ga.projection != Projection::None,
-                    time_limit: params.ga.time_limit.map(|t| (t - t_ga).max(0.0)),
-                },
-                ga.best.clone(),
-                ga.best_error,
-                evaluator.as_mut(),
-            )?;
-            let t_polish = t_polish.elapsed().as_secs_f64();
-            // The paper's E alone (the GA's objective adds the anchor), of the start and
-            // the end.
-            let pure =
-                CpuEvaluator::new(reduced.clone(), proto.triangles.clone(), tgt.setup.clone())
-                    .evaluate(&[free_initial.clone(), polished.best.clone()])?;
-            let beside = match beside {
-                Some(h) => Some(h.join().expect("the dense stage's thread panicked")?),
-                None => None,
-            };
-            Ok((
-                ga,
-                polished,
-                (pure[0], pure[1]),
-                t_ga,
-                t_polish,
-                beside,
-                evaluator.describe(),
-            ))
-        })?;
+    let (search, beside) = std::thread::scope(|scope| {
+        let beside = (params.dense == Dense::Nicp && !ga_landmarks)
+            .then(|| scope.spawn(|| dense_stage(&[])));
+        let search = search_points(
+            proto,
+            tgt,
+            params,
+            backend,
+            &reduced,
+            &free_initial,
+            on_generation,
+        );
+        let beside = beside
+            .map(|h| h.join().expect("the dense stage's thread panicked"))
+            .transpose();
+        Ok::<_, FitError>((search?, beside?))
+    })?;
+    let Search {
+        ga,
+        polished,
+        error_e,
+        t_ga,
+        t_polish,
+        evaluator,
+    } = search;
 
-    let t2 = Instant::now();
     let mut y = initial.clone();
     for (j, &k) in reduced.free.iter().enumerate() {
         y[k] = polished.best[j];
@@ -599,6 +558,7 @@ pub fn fit_prepared(
             (r.positions, r.steps, t)
         }
     };
+    let t_finish = Instant::now();
     if params.refine == Refine::Cylindrical {
         let limit = params.refine_max * tgt.points.breadth;
         for p in &mut morphed_frame {
@@ -650,7 +610,7 @@ pub fn fit_prepared(
         .iter()
         .map(|p| back.apply(sim.apply(*p)))
         .collect();
-    let t_finish = t2.elapsed().as_secs_f64() - if ga_landmarks { t_dense } else { 0.0 };
+    let t_finish = t_finish.elapsed().as_secs_f64();
     Ok(FitResult {
         morphed,
         ga_morph,
@@ -676,6 +636,78 @@ pub fn fit_prepared(
             ("dense".into(), t_dense),
             ("finish".into(), t_finish),
         ],
-        evaluator: evaluator_name,
+        evaluator,
+    })
+}
+
+/// What the GA and the polish after it found, the paper's E before and after, their
+/// times, and the evaluator they ran on.
+struct Search {
+    ga: GaResult,
+    polished: PolishResult,
+    error_e: (f64, f64),
+    t_ga: f64,
+    t_polish: f64,
+    evaluator: String,
+}
+
+/// The GA, then the polish, over the free points of `reduced` from `free_initial`.
+fn search_points(
+    proto: &PreparedPrototype,
+    tgt: &PreparedTarget,
+    params: &FitParams,
+    backend: &Backend,
+    reduced: &Arc<crate::rbf::ReducedMorph>,
+    free_initial: &[DVec3],
+    on_generation: &mut dyn FnMut(&GenerationStats),
+) -> Result<Search, FitError> {
+    let t1 = Instant::now();
+    let samples = tgt.setup.grid.len() as f64;
+    let searched = reduced.free.len().max(1) as f64;
+    let mut evaluator: Box<dyn Evaluator> = Box::new(crate::eval::Anchored {
+        inner: backend.evaluator(reduced.clone(), proto.triangles.clone(), tgt.setup.clone())?,
+        anchor: free_initial.to_vec(),
+        weight: params.anchor * params.anchor * samples / searched,
+    });
+    let project = |p: DVec3| tgt.range.project(p);
+    let problem = GaProblem {
+        initial: free_initial.to_vec(),
+        cube_side: params.ga.cube * tgt.points.breadth,
+        project: &project,
+    };
+    let ga = run_ga(&problem, &params.ga, evaluator.as_mut(), on_generation)?;
+    let t_ga = t1.elapsed().as_secs_f64();
+    let t_polish = Instant::now();
+    let quantum = Codec {
+        centers: Vec::new(),
+        side: problem.cube_side,
+        bits: params.ga.bits,
+    }
+    .quantum();
+    let polished = polish(
+        &problem,
+        &PolishParams {
+            rounds: params.polish,
+            step: problem.cube_side / 16.0,
+            min_step: 0.5 * quantum,
+            cube_side: problem.cube_side,
+            project: params.ga.projection != Projection::None,
+            time_limit: params.ga.time_limit.map(|t| (t - t_ga).max(0.0)),
+        },
+        ga.best.clone(),
+        ga.best_error,
+        evaluator.as_mut(),
+    )?;
+    let t_polish = t_polish.elapsed().as_secs_f64();
+    // The paper's E alone (the GA's objective adds the anchor), of the start and the end.
+    let pure = CpuEvaluator::new(reduced.clone(), proto.triangles.clone(), tgt.setup.clone())
+        .evaluate(&[free_initial.to_vec(), polished.best.clone()])?;
+    Ok(Search {
+        ga,
+        polished,
+        error_e: (pure[0], pure[1]),
+        t_ga,
+        t_polish,
+        evaluator: evaluator.describe(),
     })
 }
