@@ -164,22 +164,37 @@ def score(fm, rig, morphed, case_dir, mm_per_unit):
             "whole_p95": s["all_p95_mm"], "landmarks": s["landmark_mean_mm"], "surface": s["surface_mean_mm"]}
 
 
-def point_errors(np, fit_dir, case_dir, mm_per_unit):
-    """Mean distance (mm) of the fit's feature points from where their rig vertices belong:
-    all 49, and by group (the detected six, the ones the GA searched, the ones it held)."""
+def point_errors(np, trimesh, fit_dir, case_dir, mm_per_unit):
+    """Mean distance (mm) of the fit's feature points from where they belong: all 49,
+    and by group (the detected six, the ones the GA searched, the ones it held). A
+    point at a rig vertex belongs at that vertex's ground truth; a detected point is
+    centred where the detector found it on the prototype (between vertices), so it
+    belongs at the ground truth of that surface point."""
     rig = json.load(open(os.path.join(fit_dir, "rig.json")))
-    searched = set(json.load(open(os.path.join(fit_dir, "report.json")))["searched"])
+    report = json.load(open(os.path.join(fit_dir, "report.json")))
+    searched = set(report["searched"])
     points = json.load(open(os.path.join(fit_dir, "feature_points.json")))
     truth_v = np.loadtxt([l for l in open(os.path.join(case_dir, "truth.obj")) if l.startswith("v ")],
                          usecols=(1, 2, 3))
     truth_f = np.loadtxt([l for l in open(os.path.join(case_dir, "truth.obj")) if l.startswith("f ")],
                          usecols=(1, 2, 3), dtype=np.int64) - 1
     corr = np.loadtxt(os.path.join(SHARED, "prototype_5k_correspondence.csv"), delimiter=",", skiprows=1)
+
+    def truth_of_vertex(v):
+        row = corr[v]
+        tri = truth_f[int(row[1])]
+        return row[2] * truth_v[tri[0]] + row[3] * truth_v[tri[1]] + row[4] * truth_v[tri[2]]
+
+    proto = trimesh.load(os.path.join(SHARED, "prototype_5k.obj"), process=False)
     groups = {"all": [], "detected": [], "searched": [], "held": []}
     for fp in rig["feature_points"]:
-        row = corr[fp["vertex"]]
-        tri = truth_f[int(row[1])]
-        gt = row[2] * truth_v[tri[0]] + row[3] * truth_v[tri[1]] + row[4] * truth_v[tri[2]]
+        gt = truth_of_vertex(fp["vertex"])
+        if fp.get("detect") and fp["detect"] in report.get("prototype_detected", {}):
+            q = np.asarray([report["prototype_detected"][fp["detect"]]])
+            closest, _, tri = trimesh.proximity.closest_point(proto, q)
+            corners = proto.faces[tri[0]]
+            w = trimesh.triangles.points_to_barycentric(proto.vertices[corners][None], closest)[0]
+            gt = sum(wi * truth_of_vertex(c) for wi, c in zip(w, corners))
         e = np.linalg.norm(np.asarray(points[fp["name"]]) - gt) * mm_per_unit
         group = "detected" if fp.get("detect") else ("searched" if fp["name"] in searched else "held")
         groups["all"].append(e)
@@ -308,7 +323,7 @@ def main():
             row["ours"] = score(fm, rig, os.path.join(fit_dir, "morphed.obj"), cd, mm)
             row["ga"] = score(fm, rig, os.path.join(fit_dir, "ga_morph.obj"), cd, mm)
             row["overlay"] = score(fm, rig, os.path.join(fit_dir, "placed_prototype.obj"), cd, mm)
-            row["points"] = point_errors(np, fit_dir, cd, mm)
+            row["points"] = point_errors(np, trimesh, fit_dir, cd, mm)
         else:
             row["error"] = open(os.path.join(fit_dir, "error.txt")).read().strip().splitlines()[-1]
         if not a.no_peer:

@@ -45,7 +45,7 @@ impl BenchCase {
     ) -> Result<BenchCase, FitError> {
         let proto = PreparedPrototype::new(prototype, params.rbf)?;
         let target = PreparedTarget::new(target, &params, &proto.framed, &proto.points)?;
-        let space = SearchSpace::new(&proto, &target, &params)?;
+        let space = SearchSpace::new(&proto, &target, &params, None)?;
         Ok(BenchCase {
             name: name.to_string(),
             proto,

@@ -11,7 +11,7 @@ use facemorph::mesh::TriMesh;
 use facemorph::score::{distance_to_mesh, score};
 use glam::DVec3;
 
-use crate::support::quick;
+use crate::support::searching;
 use crate::support::warped_case as case;
 
 /// `mesh` without the triangles that touch any vertex within `radius` of one of
@@ -57,9 +57,11 @@ fn front_half(mesh: &TriMesh) -> (TriMesh, f64) {
     (compact(mesh, kept), mid)
 }
 
+/// A fit whose GA searches from the overlay, so that its morph is the paper's result
+/// (the dense stage does not depend on where the GA starts).
 fn fit_case(target: &TriMesh, seed: u64) -> FitResult {
     let (p, _) = case();
-    fit(p, target, &quick(seed), &Backend::Cpu, &mut |_| {}).unwrap()
+    fit(p, target, &searching(seed), &Backend::Cpu, &mut |_| {}).unwrap()
 }
 
 #[test]
@@ -103,7 +105,7 @@ fn the_dense_stage_beats_the_ga_morph_and_the_overlay_on_a_warped_remeshed_targe
         dense.surface_mean
     );
     // `none` is the paper's result: the GA's morph, bit for bit.
-    let mut paper = quick(8);
+    let mut paper = searching(8);
     paper.dense = Dense::None;
     let plain = fit(p, &t.mesh, &paper, &Backend::Cpu, &mut |_| {}).unwrap();
     assert!(plain.dense_steps.is_empty());
@@ -248,7 +250,7 @@ fn a_front_half_target_fits_and_the_report_names_what_it_lacks() {
         r.target_points.missing[5],
         "the back of the head is missing"
     );
-    let report = facemorph::fit::FitReport::new(&r, &quick(6), "built-in", "front half");
+    let report = facemorph::fit::FitReport::new(&r, &searching(6), "built-in", "front half");
     assert_eq!(report.not_found, vec!["back_of_head".to_string()]);
     let face = p.rig.region_mask("face").unwrap();
     let (a, c) = (

@@ -10,8 +10,8 @@ use facemorph::rig::Prototype;
 use facemorph::score::score;
 use glam::DVec3;
 
-use crate::support::quick;
 use crate::support::warped_case as case;
+use crate::support::{quick, searching};
 
 fn face_mask(p: &Prototype) -> Vec<bool> {
     p.rig.region_mask("face").unwrap()
@@ -25,7 +25,7 @@ fn run(params: &FitParams) -> FitResult {
 #[test]
 fn the_ga_beats_its_starting_point_and_the_unchanged_prototype() {
     let (p, t) = case();
-    let r = run(&quick(7));
+    let r = run(&searching(7));
     let face = face_mask(p);
     let lm = p.rig.landmarks68.as_deref();
     let s = |m: &[DVec3]| score(m, &t.ground_truth, &face, lm, &t.mesh);
@@ -71,7 +71,7 @@ fn the_ga_beats_its_starting_point_and_the_unchanged_prototype() {
     assert!(r.ga.history.windows(2).all(|w| w[1].best <= w[0].best));
     assert!(r.polish.best_error <= r.ga.best_error);
     assert!(r.polish.rounds >= 1 && r.polish.evaluations > 0);
-    let mut no_polish = quick(7);
+    let mut no_polish = searching(7);
     no_polish.polish = 0;
     let plain = run(&no_polish);
     assert_eq!(plain.ga.best_error.to_bits(), r.ga.best_error.to_bits());
@@ -90,8 +90,59 @@ fn the_same_seed_gives_the_same_fit_and_another_seed_another() {
     let b = run(&quick(11));
     assert_eq!(a.ga.best_error.to_bits(), b.ga.best_error.to_bits());
     assert_eq!(a.morphed.positions, b.morphed.positions);
-    let c = run(&quick(12));
+    assert_eq!(a.feature_points, b.feature_points);
+    // Another seed: another search (from the overlay, where the GA moves every point).
+    let a = run(&searching(11));
+    let c = run(&searching(12));
     assert_ne!(a.ga.best_error.to_bits(), c.ga.best_error.to_bits());
+}
+
+#[test]
+fn from_the_dense_stages_points_the_ga_ends_nearer_the_truth_than_searching_and_never_above_its_start()
+ {
+    let (p, t) = case();
+    let dense = run(&quick(13));
+    let searched = run(&searching(13));
+    assert_eq!(
+        dense.start,
+        Start::Dense,
+        "auto starts from the dense stage"
+    );
+    assert_eq!(searched.start, Start::Detected);
+    // The feature points at vertices (not the detected six, which are centred where
+    // the detectors find them) against where those vertices belong.
+    let error = |r: &FitResult| -> f64 {
+        let at_vertices: Vec<f64> = (p.rig.feature_points.iter().zip(&r.feature_points))
+            .filter(|(f, _)| f.detect.is_none())
+            .map(|(f, y)| y.distance(t.ground_truth[f.vertex as usize]))
+            .collect();
+        at_vertices.iter().sum::<f64>() / at_vertices.len() as f64
+    };
+    let (from_dense, from_searched) = (error(&dense), error(&searched));
+    eprintln!(
+        "feature points: {from_dense:.3} cm from the dense start, {from_searched:.3} from the detected pairs"
+    );
+    assert!(
+        from_dense < 0.7 * from_searched,
+        "{from_dense} vs {from_searched}"
+    );
+    // The objective is E plus the anchor (0 at the start), and the answer is never
+    // worse than the start by it, so E cannot end above the start's.
+    assert!(
+        dense.error_e.1 <= dense.error_e.0 * (1.0 + 1e-12),
+        "E {} -> {}",
+        dense.error_e.0,
+        dense.error_e.1
+    );
+    assert!(dense.polish.best_error <= dense.ga.initial_error);
+    // The dense stage is the same whichever start the GA takes.
+    assert_eq!(dense.morphed.positions, searched.morphed.positions);
+    // `--start dense` needs the dense stage first.
+    let mut bad = quick(13);
+    bad.start = Start::Dense;
+    bad.dense = facemorph::fit::Dense::None;
+    let err = bad.check().unwrap_err().to_string();
+    assert!(err.contains("--start"), "{err}");
 }
 
 #[test]
@@ -134,7 +185,7 @@ fn a_z_up_millimetre_target_fits_alike_and_comes_back_in_its_own_units() {
 #[test]
 fn both_projection_modes_and_no_projection_run_and_improve() {
     for projection in [Projection::Replace, Projection::Evaluate, Projection::None] {
-        let mut params = quick(3);
+        let mut params = searching(3);
         params.ga.projection = projection;
         params.ga.generations = 15;
         let r = run(&params);
@@ -248,7 +299,10 @@ fn a_target_tilted_by_ten_degrees_lands_where_the_plain_one_does_and_fits_alike(
 
 #[test]
 fn the_auto_start_is_the_lower_e_of_the_two_and_the_result_says_which() {
+    // Without the dense stage first (here: without the dense stage), auto takes the
+    // lower-E of the overlay and the detected pairs.
     let mut params = quick(1);
+    params.dense = facemorph::fit::Dense::None;
     let auto = run(&params);
     assert_ne!(auto.start, Start::Auto);
     let other = if auto.start == Start::Overlay {

@@ -355,9 +355,10 @@ pub struct SearchArgs {
     /// Candidates per generation.
     #[arg(long, default_value_t = GaParams::default().population)]
     pub population: usize,
-    /// Most generations.
-    #[arg(long, default_value_t = GaParams::default().generations)]
-    pub generations: usize,
+    /// Most generations [default: 10 from the dense stage's points (the default
+    /// start), 50 from `--start overlay|detected` or with `--dense none`].
+    #[arg(long)]
+    pub generations: Option<usize>,
     /// Stop after this many generations without improvement.
     #[arg(long, default_value_t = GaParams::default().stagnation)]
     pub stagnation: usize,
@@ -399,12 +400,15 @@ pub struct SearchArgs {
     #[arg(long, value_enum, default_value_t = RbfVariant::of(&FitParams::default().rbf))]
     pub rbf: RbfVariant,
     /// Pull of each searched point towards its initial guess (0 = the paper's E alone):
-    /// moving every point by d costs as much as a gap of ANCHOR·d on every sample.
-    #[arg(long, default_value_t = FitParams::default().anchor)]
-    pub anchor: f64,
-    /// Where the GA starts the points it searches: the prototype's own points on the
-    /// target it is laid over (overlay, measured best), or the paper's RBF from the
-    /// detected pairs (detected).
+    /// moving every point by d costs as much as a gap of ANCHOR·d on every sample
+    /// [default: 2 from the dense stage's points, 0.5 otherwise].
+    #[arg(long)]
+    pub anchor: Option<f64>,
+    /// Where the GA starts the points: where the dense stage put them (dense; what
+    /// auto picks when the dense stage runs without --landmark-weight), the prototype's
+    /// own points on the target it is laid over (overlay), or the paper's RBF from the
+    /// detected pairs (detected); auto otherwise takes whichever of the last two has
+    /// the lower E.
     #[arg(long, value_enum, default_value_t = FitParams::default().start)]
     pub start: crate::fit::Start,
     /// The dense stage after the GA: optimal-step non-rigid ICP of the prototype as
@@ -464,9 +468,10 @@ pub struct SearchArgs {
     /// Rounds of compass search after the GA (0 = the GA's answer as it is): every
     /// searched point tried a step each way along each axis, the step halved when none
     /// helps. It lowers the objective by 0.4–11% on the ICT heads and removes the
-    /// worst fits; the spread between seeds stays.
-    #[arg(long, default_value_t = FitParams::default().polish)]
-    pub polish: usize,
+    /// worst fits; the spread between seeds stays [default: 5 from the dense stage's
+    /// points, 10 otherwise].
+    #[arg(long)]
+    pub polish: Option<usize>,
     /// Seed of every random choice; the report records it.
     #[arg(long, default_value_t = GaParams::default().seed)]
     pub seed: u64,

@@ -539,7 +539,7 @@ fn demo(a: &DemoArgs) -> Result<()> {
     let mut rows = vec![
         ("prototype unchanged", unchanged),
         ("RBF, detected points only", detected_only),
-        ("GA fit (paper's RBF morph)", &result.ga_morph),
+        ("GA fit (RBF of its points)", &result.ga_morph),
     ];
     if !result.dense_steps.is_empty() {
         rows.push(("dense stage (the answer)", &result.morphed.positions));
@@ -557,10 +557,16 @@ fn demo(a: &DemoArgs) -> Result<()> {
         );
     }
     println!(
-        "E {:.4} -> {:.4} in {} generations; {:.1} s",
+        "GA from {} points: E {:.4} -> {:.4} in {} generations{}; {:.1} s",
+        serde_json::to_value(result.start)?.as_str().unwrap_or("?"),
         result.error_e.0,
         result.error_e.1,
         rep.generations,
+        if result.kept_start {
+            " (nothing better than the start)"
+        } else {
+            ""
+        },
         start.elapsed().as_secs_f64()
     );
     Ok(())

@@ -76,7 +76,6 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
         },
         ga: GaParams {
             population: s.population,
-            generations: s.generations,
             stagnation: s.stagnation,
             time_limit: s.time_limit,
             bits: s.bits,
@@ -93,8 +92,6 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
             ..d.ga
         },
         refine: s.refine,
-        anchor: s.anchor,
-        polish: s.polish,
         start: s.start,
         dense: s.dense,
         dense_params: DenseParams {
@@ -113,7 +110,19 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
         },
         ..d
     };
-    if s.preset == Some(super::args::Preset::Paper) {
+    // The GA's budget suits where it starts, unless given; the paper's preset fixes
+    // the polish and the anchor (none).
+    let paper = s.preset == Some(super::args::Preset::Paper);
+    if paper {
+        p = p.paper_method();
+    }
+    let budget = p.default_budget();
+    p = p.with_budget(crate::fit::Budget {
+        generations: s.generations.unwrap_or(budget.generations),
+        polish: s.polish.filter(|_| !paper).unwrap_or(budget.polish),
+        anchor: s.anchor.filter(|_| !paper).unwrap_or(budget.anchor),
+    });
+    if paper {
         p = p.paper_method();
     }
     p.check()?;

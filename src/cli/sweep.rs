@@ -158,6 +158,8 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
     };
     let mut one_mode = a.search.clone();
     one_mode.projection.clear();
+    // The GA alone (below): its budget is the search's, not the dense start's.
+    one_mode.dense = crate::fit::Dense::None;
     let (proto, _) = load_prototype(a.prototype.as_deref())?;
     let (target, target_name) = match &a.target {
         Some(t) => (

@@ -61,7 +61,8 @@ pub enum Dense {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum Start {
-    /// Whichever of the two below has the lower E.
+    /// `dense` where the dense stage runs without the GA's points as landmarks;
+    /// otherwise whichever of `overlay` and `detected` has the lower E.
     #[default]
     Auto,
     /// The prototype's own points, projected onto the target it is laid over (the
@@ -70,6 +71,38 @@ pub enum Start {
     /// The paper's §2: an RBF trained on the detected pairs sends them to the target,
     /// then they are projected onto it.
     Detected,
+    /// Where the dense stage (run first) puts every feature point, the detected ones
+    /// too: the whole surface places them better than the detectors' extremes.
+    Dense,
+}
+
+/// How long the GA searches and how hard its points are held to where they start.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Budget {
+    pub generations: usize,
+    /// Rounds of compass search after the GA.
+    pub polish: usize,
+    /// See [`FitParams::anchor`].
+    pub anchor: f64,
+}
+
+impl Budget {
+    /// From the dense stage's points, which start near the answer (held-out tune set,
+    /// docs/ga-stage.md): 10 generations kept the points and the GA's morph where 20
+    /// and 50 put them, and a firmer anchor kept the points nearer the registration's
+    /// (which E cannot tell apart from points slid along the surface).
+    pub const REFINE: Budget = Budget {
+        generations: 10,
+        polish: 5,
+        anchor: 2.0,
+    };
+    /// From the overlay or the detected pairs: the search of docs/ga-stage.md, "The
+    /// fit's budget".
+    pub const SEARCH: Budget = Budget {
+        generations: 50,
+        polish: 10,
+        anchor: 0.5,
+    };
 }
 
 /// Radius over which the rig's points blend the dense stage's vertex displacements,
@@ -128,13 +161,15 @@ impl Default for FitParams {
                 displacement: false,
             },
             sampling: SamplingParams::default(),
-            ga: GaParams::default(),
+            ga: GaParams {
+                generations: Budget::REFINE.generations,
+                ..GaParams::default()
+            },
             refine: Refine::None,
             refine_max: 0.03,
             search_all: false,
-            anchor: 0.5,
-            // With the GA's 50 generations (see GaParams::default).
-            polish: 10,
+            anchor: Budget::REFINE.anchor,
+            polish: Budget::REFINE.polish,
             start: Start::Auto,
             dense: Dense::Nicp,
             dense_params: DenseParams::default(),
@@ -146,6 +181,8 @@ impl FitParams {
     /// These parameters with the paper's method as published in place of what this
     /// crate adds (`--preset paper`): RBF of positions, no anchor, no polish, the start
     /// from the detected pairs, roulette selection, no refinement.
+    /// The GA's generations stay as they are (`with_budget(Budget::SEARCH)` gives the
+    /// search's).
     pub fn paper_method(mut self) -> FitParams {
         self.rbf.affine = false;
         self.rbf.displacement = false;
@@ -158,6 +195,31 @@ impl FitParams {
         self
     }
 
+    /// Whether the GA starts from the dense stage's points: `--start dense`, or `auto`
+    /// where the dense stage runs first (on, without the GA's points as landmarks).
+    pub fn starts_dense(&self) -> bool {
+        let dense_first = self.dense == Dense::Nicp && self.dense_params.landmark_weight == 0.0;
+        self.start == Start::Dense || (self.start == Start::Auto && dense_first)
+    }
+
+    /// The budget that suits where the GA starts: [`Budget::REFINE`] from the dense
+    /// stage's points, [`Budget::SEARCH`] otherwise.
+    pub fn default_budget(&self) -> Budget {
+        if self.starts_dense() {
+            Budget::REFINE
+        } else {
+            Budget::SEARCH
+        }
+    }
+
+    /// These parameters with the GA's generations, polish and anchor from `budget`.
+    pub fn with_budget(mut self, budget: Budget) -> FitParams {
+        self.ga.generations = budget.generations;
+        self.polish = budget.polish;
+        self.anchor = budget.anchor;
+        self
+    }
+
     /// Every option inside the range it works in.
     ///
     /// # Errors
@@ -166,7 +228,14 @@ impl FitParams {
         let g = &self.ga;
         let s = &self.sampling;
         let fine = |x: f64| x.is_finite();
+        let dense_first = self.dense == Dense::Nicp && self.dense_params.landmark_weight == 0.0;
         let rules = [
+            (
+                self.start != Start::Dense || dense_first,
+                "--start",
+                "dense".to_string(),
+                "used with the dense stage on (--dense nicp) and --landmark-weight 0",
+            ),
             (
                 g.population >= 2,
                 "--population",
@@ -315,13 +384,19 @@ pub struct FitResult {
     /// the target's: the baseline "similarity from detected points only".
     pub similarity_prototype: Vec<DVec3>,
     pub ga: GaResult,
-    /// The compass search after the GA: its answer is the fit's.
+    /// The compass search after the GA: its answer is the fit's, unless `kept_start`.
     pub polish: PolishResult,
+    /// The start's objective was no worse than the GA's and the polish's answer, so
+    /// the start is the answer.
+    pub kept_start: bool,
     /// The paper's E (without the anchor) of the initial guess and of the answer.
     pub error_e: (f64, f64),
     /// How the target was framed, and the points detected on it (frame coordinates).
     pub target_frame: crate::mesh::HeadFrame,
     pub target_points: crate::detect::HeadPoints,
+    /// The detectors' points on the prototype, its own coordinates: the RBF centres of
+    /// the detected feature points (between vertices), where their target points belong.
+    pub prototype_detected: Vec<DVec3>,
     /// The transferred rig for the morphed face.
     pub rig: Rig,
     /// Wall time of each stage, seconds.
@@ -362,13 +437,14 @@ pub fn fit(
 #[derive(Debug, Clone)]
 pub struct SearchSpace {
     /// (feature point, position in the target frame); the first `detected` are the
-    /// detected pairs.
+    /// detected points.
     pub fixed: Vec<(usize, DVec3)>,
     pub detected: usize,
+    /// The detected pairs as the detectors found them (target frame).
+    pub pairs: Vec<(usize, DVec3)>,
     /// Initial guess of every feature point (where the GA starts), target frame.
     pub initial: Vec<DVec3>,
-    /// Which start `initial` is: [`Start::Overlay`] or [`Start::Detected`], never
-    /// [`Start::Auto`] (which picks one of them).
+    /// Which start `initial` is: never [`Start::Auto`] (which picks one of the others).
     pub start: Start,
     /// Every feature point as the RBF trained on the detected pairs places it (paper
     /// §2), projected: the baseline "RBF from the detected points only".
@@ -388,25 +464,52 @@ impl SearchSpace {
         proto: &PreparedPrototype,
         tgt: &PreparedTarget,
         params: &FitParams,
+        registered: Option<&[DVec3]>,
     ) -> Result<SearchSpace, FitError> {
         let rig = &proto.prototype.rig;
+        // Where the dense registration puts each feature point: its vertex, or for a
+        // detected point (centred where the detector finds it, between vertices) the
+        // registration's displacement field there.
+        let dense_points: Option<Vec<DVec3>> = match (params.start, registered) {
+            (Start::Auto | Start::Dense, Some(moved)) => {
+                let field = DisplacementField::new(
+                    &proto.framed.positions,
+                    moved,
+                    RIG_FIELD_RADIUS * tgt.points.breadth,
+                );
+                Some(
+                    (rig.feature_points.iter().zip(&proto.centers))
+                        .map(|(f, c)| match f.detect {
+                            None => moved[f.vertex as usize],
+                            Some(_) => tgt.range.project(field.apply(*c)),
+                        })
+                        .collect(),
+                )
+            }
+            (Start::Dense, None) => {
+                return Err(FitError::BadParameter(
+                    "--start dense needs the dense stage's registration".into(),
+                ));
+            }
+            _ => None,
+        };
         // Detected pairs.
-        let fixed: Vec<(usize, DVec3)> = rig
+        let pairs: Vec<(usize, DVec3)> = rig
             .feature_points
             .iter()
             .enumerate()
             .filter_map(|(k, f)| f.detect.map(|d| (k, tgt.points.point(d))))
             .collect();
-        if fixed.is_empty() {
+        if pairs.is_empty() {
             return Err(FitError::NoDetectedPoints);
         }
-        let detected = fixed.len();
+        let detected = pairs.len();
         // Initial guess (paper §2): an RBF trained on the detected pairs sends the other
         // prototype feature points to the target, then they are projected onto it.
-        let det_centers: Vec<DVec3> = fixed.iter().map(|&(k, _)| proto.centers[k]).collect();
-        let det_targets: Vec<DVec3> = fixed.iter().map(|&(_, y)| y).collect();
+        let det_centers: Vec<DVec3> = pairs.iter().map(|&(k, _)| proto.centers[k]).collect();
+        let det_targets: Vec<DVec3> = pairs.iter().map(|&(_, y)| y).collect();
         let initial_net = RbfNetwork::new(&det_centers, params.initial_rbf)?;
-        let guess = |k: usize, c: DVec3, overlay: bool| match fixed.iter().find(|f| f.0 == k) {
+        let guess = |k: usize, c: DVec3, overlay: bool| match pairs.iter().find(|f| f.0 == k) {
             Some(&(_, y)) => y,
             None if overlay => tgt.range.project(c),
             None => tgt.range.project(initial_net.map_point(c, &det_targets)),
@@ -419,13 +522,14 @@ impl SearchSpace {
                 .map(|(k, c)| guess(k, *c, true))
                 .collect()
         };
-        let (initial, start): (Vec<DVec3>, Start) = match params.start {
-            Start::Detected => (detected_only.clone(), Start::Detected),
-            Start::Overlay => (overlay(), Start::Overlay),
-            Start::Auto => {
+        let (initial, start): (Vec<DVec3>, Start) = match (params.start, dense_points) {
+            (Start::Detected, _) => (detected_only.clone(), Start::Detected),
+            (Start::Overlay, _) => (overlay(), Start::Overlay),
+            (_, Some(y)) => (y, Start::Dense),
+            (Start::Auto | Start::Dense, None) => {
                 // E of both starts, every non-detected point free: the lower one wins.
                 let both = [overlay(), detected_only.clone()];
-                let reduced = Arc::new(proto.operator.reduce(&fixed));
+                let reduced = Arc::new(proto.operator.reduce(&pairs));
                 let free =
                     |y: &[DVec3]| -> Vec<DVec3> { reduced.free.iter().map(|&k| y[k]).collect() };
                 let e =
@@ -448,7 +552,12 @@ impl SearchSpace {
         let visible = |p: DVec3| {
             p.y >= y_lo && p.y <= y_hi && (p.x - grid.axis_x).atan2(p.z - grid.axis_z).abs() <= amax
         };
-        let mut fixed = fixed;
+        // From the dense start the detected points, too, are where the registration
+        // put them: the whole surface places them better than the detectors' extremes.
+        let mut fixed: Vec<(usize, DVec3)> = match start {
+            Start::Dense => pairs.iter().map(|&(k, _)| (k, initial[k])).collect(),
+            _ => pairs.clone(),
+        };
         for (k, p) in initial.iter().enumerate() {
             if rig.feature_points[k].detect.is_none() && !(params.search_all || visible(*p)) {
                 fixed.push((k, *p));
@@ -459,6 +568,7 @@ impl SearchSpace {
         Ok(SearchSpace {
             fixed,
             detected,
+            pairs,
             initial,
             start,
             detected_only,
@@ -481,27 +591,6 @@ pub fn fit_prepared(
 ) -> Result<FitResult, FitError> {
     params.check()?;
     let t0 = Instant::now();
-    let space = SearchSpace::new(proto, tgt, params)?;
-    let SearchSpace {
-        fixed,
-        detected,
-        initial,
-        start,
-        detected_only,
-        reduced,
-        free_initial,
-    } = space;
-    let det_centers: Vec<DVec3> = fixed[..detected]
-        .iter()
-        .map(|&(k, _)| proto.centers[k])
-        .collect();
-    let det_targets: Vec<DVec3> = fixed[..detected].iter().map(|&(_, y)| y).collect();
-    let t_setup = t0.elapsed().as_secs_f64();
-
-    // The dense stage starts from the prototype as overlaid; it needs the GA only for
-    // its points as landmarks. Without them (the default) it runs on its own thread
-    // beside the GA: its solves are single-threaded, so the two share the cores, and
-    // on a GPU evaluator the CPU would otherwise idle during the GA.
     let ga_landmarks = params.dense_params.landmark_weight != 0.0;
     let dense_stage = |landmarks: &[(usize, DVec3)]| -> Result<(DenseResult, f64), FitError> {
         let t = Instant::now();
@@ -514,8 +603,38 @@ pub fn fit_prepared(
         )?;
         Ok((r, t.elapsed().as_secs_f64()))
     };
+    // From `--start dense` the GA starts where the dense stage put the points, so the
+    // dense stage comes first.
+    let first = params
+        .starts_dense()
+        .then(|| dense_stage(&[]))
+        .transpose()?;
+    let space = SearchSpace::new(
+        proto,
+        tgt,
+        params,
+        first.as_ref().map(|(r, _)| r.positions.as_slice()),
+    )?;
+    let SearchSpace {
+        pairs,
+        initial,
+        fixed: _,
+        detected: _,
+        start,
+        detected_only,
+        reduced,
+        free_initial,
+    } = space;
+    let det_centers: Vec<DVec3> = pairs.iter().map(|&(k, _)| proto.centers[k]).collect();
+    let det_targets: Vec<DVec3> = pairs.iter().map(|&(_, y)| y).collect();
+    let t_setup = t0.elapsed().as_secs_f64() - first.as_ref().map_or(0.0, |(_, t)| *t);
+
+    // The dense stage starts from the prototype as overlaid; it needs the GA only for
+    // its points as landmarks. Without them (the default) it runs on its own thread
+    // beside the GA: its solves are single-threaded, so the two share the cores, and
+    // on a GPU evaluator the CPU would otherwise idle during the GA.
     let (search, beside) = std::thread::scope(|scope| {
-        let beside = (params.dense == Dense::Nicp && !ga_landmarks)
+        let beside = (params.dense == Dense::Nicp && !ga_landmarks && first.is_none())
             .then(|| scope.spawn(|| dense_stage(&[])));
         let search = search_points(
             proto,
@@ -526,14 +645,19 @@ pub fn fit_prepared(
             &free_initial,
             on_generation,
         );
-        let beside = beside
-            .map(|h| h.join().expect("the dense stage's thread panicked"))
-            .transpose();
+        let beside = match beside {
+            Some(h) => h
+                .join()
+                .expect("the dense stage's thread panicked")
+                .map(Some),
+            None => Ok(first),
+        };
         Ok::<_, FitError>((search?, beside?))
     })?;
     let Search {
         ga,
         polished,
+        kept_start,
         error_e,
         t_ga,
         t_polish,
@@ -625,9 +749,17 @@ pub fn fit_prepared(
         similarity_prototype,
         ga,
         polish: polished,
+        kept_start,
         error_e,
         target_frame: tgt.frame,
         target_points: tgt.points,
+        prototype_detected: {
+            let back = proto.frame.to_frame.inverse();
+            crate::detect::DETECTED
+                .iter()
+                .map(|&d| back.apply(proto.points.point(d)))
+                .collect()
+        },
         rig,
         timings: vec![
             ("setup".into(), t_setup),
@@ -645,6 +777,8 @@ pub fn fit_prepared(
 struct Search {
     ga: GaResult,
     polished: PolishResult,
+    /// Whether the start beat what the GA and the polish found (and is the answer).
+    kept_start: bool,
     error_e: (f64, f64),
     t_ga: f64,
     t_polish: f64,
@@ -684,7 +818,7 @@ fn search_points(
         bits: params.ga.bits,
     }
     .quantum();
-    let polished = polish(
+    let mut polished = polish(
         &problem,
         &PolishParams {
             rounds: params.polish,
@@ -699,12 +833,23 @@ fn search_points(
         evaluator.as_mut(),
     )?;
     let t_polish = t_polish.elapsed().as_secs_f64();
+    // The GA's chromosomes are projected onto the range image, which moves points that
+    // lie on the surface where a ray from the axis meets it twice (under the nose and
+    // the chin): from a start already on the surface (the dense stage's) the search
+    // can end worse than it began. Then the start is the answer.
+    let start_objective = evaluator.evaluate(&[free_initial.to_vec()])?[0];
+    let kept_start = start_objective <= polished.best_error;
+    if kept_start {
+        polished.best = free_initial.to_vec();
+        polished.best_error = start_objective;
+    }
     // The paper's E alone (the GA's objective adds the anchor), of the start and the end.
     let pure = CpuEvaluator::new(reduced.clone(), proto.triangles.clone(), tgt.setup.clone())
         .evaluate(&[free_initial.to_vec(), polished.best.clone()])?;
     Ok(Search {
         ga,
         polished,
+        kept_start,
         error_e: (pure[0], pure[1]),
         t_ga,
         t_polish,

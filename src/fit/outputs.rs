@@ -99,11 +99,15 @@ pub struct FitReport {
     pub target_frame: HeadFrame,
     /// Detected points on the target, its own coordinates.
     pub detected: BTreeMap<String, [f64; 3]>,
+    /// The same detectors' points on the prototype, its own coordinates (where each
+    /// target point belongs, to score them).
+    pub prototype_detected: BTreeMap<String, [f64; 3]>,
     /// Detected points the target does not have (a partial scan): taken from the
     /// prototype laid over it.
     pub not_found: Vec<String>,
     pub skull_breadth_frame_units: f64,
-    /// Where the GA started: `overlay` or `detected` (what `--start auto` picked).
+    /// Where the GA started: `dense`, `overlay` or `detected` (what `--start auto`
+    /// picked).
     pub start: Start,
     /// The paper's E of the initial guess and of the answer.
     pub initial_e: f64,
@@ -113,6 +117,8 @@ pub struct FitReport {
     pub initial_objective: f64,
     pub final_objective: f64,
     pub ga_objective: f64,
+    /// The GA and the polish found nothing better than the start, which is the answer.
+    pub kept_start: bool,
     pub generations: usize,
     /// Every candidate evaluated, the GA's and the polish's.
     pub evaluations: usize,
@@ -150,7 +156,11 @@ impl FitReport {
             .filter(|(_, m)| *m)
             .map(|(&d, _)| detector_name(d).to_string())
             .collect();
+        let prototype_detected = (DETECTED.iter().zip(&result.prototype_detected))
+            .map(|(&d, q)| (detector_name(d).to_string(), q.to_array()))
+            .collect();
         FitReport {
+            prototype_detected,
             not_found,
             facemorph_version: env!("CARGO_PKG_VERSION").into(),
             prototype: prototype.into(),
@@ -167,6 +177,7 @@ impl FitReport {
             initial_objective: result.ga.initial_error,
             final_objective: result.polish.best_error,
             ga_objective: result.ga.best_error,
+            kept_start: result.kept_start,
             polish_rounds: result.polish.rounds,
             polish_evaluations: result.polish.evaluations,
             generations: result.ga.history.len().saturating_sub(1),

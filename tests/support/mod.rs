@@ -77,6 +77,19 @@ pub fn quick(seed: u64) -> facemorph::fit::FitParams {
     }
 }
 
+/// [`quick`] with the GA searching from the paper's start (the RBF of the detected
+/// pairs, the lower-E start on this case) with the search's anchor, not refining the
+/// dense stage's points: the paper's search, which the GA's own tests and the dense
+/// stage's comparisons are about.
+pub fn searching(seed: u64) -> facemorph::fit::FitParams {
+    use facemorph::fit::{Budget, FitParams, Start};
+    FitParams {
+        start: Start::Detected,
+        anchor: Budget::SEARCH.anchor,
+        ..quick(seed)
+    }
+}
+
 /// The built-in prototype and the demo's target (the head remeshed and warped by the
 /// default warp, in the frame), built once per test binary.
 pub fn warped_case() -> &'static (
