@@ -3,7 +3,6 @@
 //! normals disagree, and where the target is far. And the nearest point of the target's
 //! rims, for the prototype's own rims (mouth, eyes, neck).
 
-use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
 use glam::DVec3;
@@ -33,8 +32,11 @@ pub struct SurfaceMatcher {
     triangles: Vec<[u32; 3]>,
     normals: Vec<DVec3>,
     vertex_normals: Vec<DVec3>,
-    boundary_edges: HashSet<(u32, u32)>,
-    boundary_vertices: HashSet<u32>,
+    /// Per target vertex: on an open edge. Per triangle: which sides are open (bit i
+    /// for side i, v_i to v_(i+1), parry's edge order AB, BC, CA). Looked up for every
+    /// match, so flat arrays rather than hashed sets (hashing was 7% of the stage).
+    boundary_vertex: Vec<bool>,
+    open_sides: Vec<u8>,
     /// The target's vertices off its boundary, with unit normals: the samples the
     /// backward matches start from.
     samples: Vec<(DVec3, DVec3)>,
@@ -49,7 +51,10 @@ impl std::fmt::Debug for SurfaceMatcher {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("SurfaceMatcher")
             .field("triangles", &self.triangles.len())
-            .field("boundary_edges", &self.boundary_edges.len())
+            .field(
+                "boundary_vertices",
+                &self.boundary_vertex.iter().filter(|&&b| b).count(),
+            )
             .finish()
     }
 }
@@ -111,8 +116,18 @@ impl SurfaceMatcher {
         })?;
         // Open edges are the boundary (holes, cuts, the neck).
         let open = open_edges(&topology, &target.triangles);
-        let boundary_edges: HashSet<(u32, u32)> = open.iter().map(|&(a, b, _)| (a, b)).collect();
-        let boundary_vertices: HashSet<u32> = open.iter().flat_map(|&(a, b, _)| [a, b]).collect();
+        let mut boundary_vertex = vec![false; target.vertex_count()];
+        for &(a, b, _) in &open {
+            boundary_vertex[a as usize] = true;
+            boundary_vertex[b as usize] = true;
+        }
+        let open_sides: Vec<u8> = (topology.triangle_edges.iter())
+            .map(|sides| {
+                (0..3)
+                    .filter(|&i| topology.edge_triangles[sides[i] as usize][1] == NO_TRIANGLE)
+                    .fold(0u8, |bits, i| bits | (1 << i))
+            })
+            .collect();
         let normals = (0..target.triangle_count())
             .map(|t| target.triangle_normal(t).normalize_or_zero())
             .collect();
@@ -123,7 +138,7 @@ impl SurfaceMatcher {
             .iter()
             .zip(vertex_normals.iter().copied())
             .enumerate())
-        .filter(|&(i, _)| referenced[i] && !boundary_vertices.contains(&(i as u32)))
+        .filter(|&(i, _)| referenced[i] && !boundary_vertex[i])
         .map(|(_, (p, n))| (*p, n))
         .collect();
         // Rim samples: four pieces of every open edge, each knowing its edge, and the
@@ -156,8 +171,8 @@ impl SurfaceMatcher {
             triangles: target.triangles.clone(),
             normals,
             vertex_normals,
-            boundary_edges,
-            boundary_vertices,
+            boundary_vertex,
+            open_sides,
         })
     }
 
@@ -170,16 +185,9 @@ impl SurfaceMatcher {
         let q = DVec3::new(proj.point.x, proj.point.y, proj.point.z);
         let tri = self.triangles[t as usize];
         let on_boundary = match loc {
-            TrianglePointLocation::OnVertex(i) => self.boundary_vertices.contains(&tri[i as usize]),
-            // parry's edges: 0 = AB, 1 = BC, 2 = AC.
-            TrianglePointLocation::OnEdge(i, _) => {
-                let (a, b) = match i {
-                    0 => (tri[0], tri[1]),
-                    1 => (tri[1], tri[2]),
-                    _ => (tri[0], tri[2]),
-                };
-                self.boundary_edges.contains(&(a.min(b), a.max(b)))
-            }
+            TrianglePointLocation::OnVertex(i) => self.boundary_vertex[tri[i as usize] as usize],
+            // parry's edges: 0 = AB, 1 = BC, 2 = AC, the sides' order.
+            TrianglePointLocation::OnEdge(i, _) => self.open_sides[t as usize] & (1 << i) != 0,
             _ => false,
         };
         let normal = self.normals[t as usize];
