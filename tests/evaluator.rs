@@ -305,4 +305,15 @@ fn auto_on_a_software_adapter_races_the_two_evaluators_and_says_which_won() {
         let cpu = fit(&p, &t.mesh, &params, &Backend::Cpu, &mut |_| {}).unwrap();
         assert_eq!(raced.ga.best, cpu.ga.best);
     }
+    // A GA too short to repay a race gets the CPU evaluator without one, and says so.
+    let mut short = params;
+    short.ga.generations = facemorph::eval::RACE_MIN_GENERATIONS - 1;
+    let unraced = fit(&p, &t.mesh, &short, &auto, &mut |_| {}).unwrap();
+    let e = &unraced.evaluator;
+    assert!(
+        e.starts_with("cpu") && e.contains("too short to repay a race"),
+        "{e}"
+    );
+    let cpu = fit(&p, &t.mesh, &short, &Backend::Cpu, &mut |_| {}).unwrap();
+    assert_eq!(unraced.ga.best, cpu.ga.best);
 }

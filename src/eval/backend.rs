@@ -18,11 +18,37 @@ use crate::sampling::SamplingSetup;
 pub enum BackendChoice {
     /// The GPU when a hardware adapter opens; on a software one (lavapipe), each fit's
     /// first generations race the two evaluators and the faster does the rest (the
-    /// report says which, at what rates); with no adapter, the CPU.
+    /// report says which, at what rates), or the CPU alone where the GA is too short
+    /// to repay a race (under 16 generations, as from the dense stage's points); with
+    /// no adapter, the CPU.
     #[default]
     Auto,
     Gpu,
     Cpu,
+}
+
+/// The shortest GA that races a software adapter against the CPU evaluator (auto).
+/// The race evaluates its first [`super::race::RACE_ROUNDS`] generations on both, the
+/// adapter's first with its set-up; lavapipe, on the same cores, has reached 0.7× the
+/// CPU evaluator here (docs/gpu-evaluator.md), so a short GA cannot win back what
+/// racing costs. The default GA from the dense stage's points runs 10; the search from
+/// the overlay 50.
+pub const RACE_MIN_GENERATIONS: usize = 16;
+
+/// The CPU evaluator where auto chose it without a race, saying why.
+struct Unraced {
+    cpu: CpuEvaluator,
+    why: String,
+}
+
+impl Evaluator for Unraced {
+    fn evaluate(&mut self, population: &[Vec<glam::DVec3>]) -> Result<Vec<f64>, EvalError> {
+        self.cpu.evaluate(population)
+    }
+
+    fn describe(&self) -> String {
+        format!("{} ({})", self.cpu.describe(), self.why)
+    }
 }
 
 /// An opened evaluator backend.
@@ -68,7 +94,9 @@ impl Backend {
         }
     }
 
-    /// The evaluator of one fit.
+    /// The evaluator of one fit whose GA runs `generations` generations. On a software
+    /// adapter (auto), a GA shorter than [`RACE_MIN_GENERATIONS`] gets the CPU evaluator
+    /// without a race, which it could not repay.
     ///
     /// # Errors
     /// GPU errors (a candidate too large for the device, a lost device).
@@ -77,9 +105,20 @@ impl Backend {
         morph: Arc<ReducedMorph>,
         triangles: Arc<Vec<[u32; 3]>>,
         setup: Arc<SamplingSetup>,
+        generations: usize,
     ) -> Result<Box<dyn Evaluator>, EvalError> {
         Ok(match self {
             Backend::Cpu => Box::new(CpuEvaluator::new(morph, triangles, setup)),
+            Backend::Gpu {
+                ctx, race: true, ..
+            } if generations < RACE_MIN_GENERATIONS => Box::new(Unraced {
+                cpu: CpuEvaluator::new(morph, triangles, setup),
+                why: format!(
+                    "auto: {} is a software adapter, and a GA of {generations} generations \
+                         is too short to repay a race",
+                    ctx.describe()
+                ),
+            }),
             Backend::Gpu {
                 ctx,
                 kernels,

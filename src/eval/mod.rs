@@ -8,7 +8,7 @@ mod cpu;
 mod race;
 
 pub use anchored::Anchored;
-pub use backend::{Backend, BackendChoice};
+pub use backend::{Backend, BackendChoice, RACE_MIN_GENERATIONS};
 pub use cpu::CpuEvaluator;
 pub use race::Race;
 

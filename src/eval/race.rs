@@ -12,7 +12,7 @@ use super::{EvalError, Evaluator};
 
 /// Evaluations both evaluators make: the first warms each up (threads, pipelines, first
 /// submits) and is not timed; the rest are.
-const RACE_ROUNDS: usize = 3;
+pub const RACE_ROUNDS: usize = 3;
 
 /// Two evaluators of one fit, raced on its first generations.
 pub struct Race {

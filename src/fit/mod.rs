@@ -799,7 +799,12 @@ fn search_points(
     let samples = tgt.setup.grid.len() as f64;
     let searched = reduced.free.len().max(1) as f64;
     let mut evaluator: Box<dyn Evaluator> = Box::new(crate::eval::Anchored {
-        inner: backend.evaluator(reduced.clone(), proto.triangles.clone(), tgt.setup.clone())?,
+        inner: backend.evaluator(
+            reduced.clone(),
+            proto.triangles.clone(),
+            tgt.setup.clone(),
+            params.ga.generations,
+        )?,
         anchor: free_initial.to_vec(),
         weight: params.anchor * params.anchor * samples / searched,
     });
