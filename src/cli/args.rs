@@ -375,7 +375,8 @@ pub struct SearchArgs {
     #[arg(long, value_enum, default_value_t = GaParams::default().selection)]
     pub selection: crate::ga::Selection,
     /// Projection onto the target: replace solutions by their projections (fast, gets
-    /// stuck), use them only to evaluate (slower, better; the default), or none.
+    /// stuck), use them only to evaluate (slower, better), or none [default: none from
+    /// the dense stage's points, which lie on the target already; evaluate otherwise].
     /// `sweep` takes a comma-separated list and runs every mode (default: both).
     #[arg(long, value_enum, value_delimiter = ',')]
     pub projection: Vec<crate::ga::Projection>,

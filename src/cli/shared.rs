@@ -82,7 +82,7 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
             cube: s.cube,
             selection: s.selection,
             projection: match s.projection.as_slice() {
-                [] => d.ga.projection,
+                [] => d.ga.projection, // replaced by the plan's below
                 [one] => *one,
                 _ => bail!(
                     "--projection takes one mode here; a list of modes is for `facemorph sweep`"
@@ -110,17 +110,18 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
         },
         ..d
     };
-    // The GA's budget suits where it starts, unless given; the paper's preset fixes
+    // The GA's plan suits where it starts, unless given; the paper's preset fixes
     // the polish and the anchor (none).
     let paper = s.preset == Some(super::args::Preset::Paper);
     if paper {
         p = p.paper_method();
     }
-    let budget = p.default_budget();
-    p = p.with_budget(crate::fit::Budget {
-        generations: s.generations.unwrap_or(budget.generations),
-        polish: s.polish.filter(|_| !paper).unwrap_or(budget.polish),
-        anchor: s.anchor.filter(|_| !paper).unwrap_or(budget.anchor),
+    let plan = p.default_plan();
+    p = p.with_plan(crate::fit::GaPlan {
+        generations: s.generations.unwrap_or(plan.generations),
+        polish: s.polish.filter(|_| !paper).unwrap_or(plan.polish),
+        anchor: s.anchor.filter(|_| !paper).unwrap_or(plan.anchor),
+        projection: s.projection.first().copied().unwrap_or(plan.projection),
     });
     if paper {
         p = p.paper_method();

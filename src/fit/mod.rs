@@ -76,32 +76,39 @@ pub enum Start {
     Dense,
 }
 
-/// How long the GA searches and how hard its points are held to where they start.
+/// How the GA runs from its start: how long, how hard its points are held to where
+/// they start, and whether its candidates are projected onto the target.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Budget {
+pub struct GaPlan {
     pub generations: usize,
     /// Rounds of compass search after the GA.
     pub polish: usize,
     /// See [`FitParams::anchor`].
     pub anchor: f64,
+    pub projection: Projection,
 }
 
-impl Budget {
+impl GaPlan {
     /// From the dense stage's points, which start near the answer (held-out tune set,
     /// docs/ga-stage.md): 10 generations kept the points and the GA's morph where 20
-    /// and 50 put them, and a firmer anchor kept the points nearer the registration's
-    /// (which E cannot tell apart from points slid along the surface).
-    pub const REFINE: Budget = Budget {
+    /// put them; a firmer anchor kept the points nearer the registration's (which E
+    /// cannot tell from points slid along the surface); and no projection, since the
+    /// points lie on the target already and the range image's projection moves those
+    /// where a ray from the axis meets the surface twice (under the nose and the chin:
+    /// it raised the start's E 300-fold on the built-in head).
+    pub const REFINE: GaPlan = GaPlan {
         generations: 10,
         polish: 5,
         anchor: 2.0,
+        projection: Projection::None,
     };
     /// From the overlay or the detected pairs: the search of docs/ga-stage.md, "The
     /// fit's budget".
-    pub const SEARCH: Budget = Budget {
+    pub const SEARCH: GaPlan = GaPlan {
         generations: 50,
         polish: 10,
         anchor: 0.5,
+        projection: Projection::Evaluate,
     };
 }
 
@@ -162,14 +169,15 @@ impl Default for FitParams {
             },
             sampling: SamplingParams::default(),
             ga: GaParams {
-                generations: Budget::REFINE.generations,
+                generations: GaPlan::REFINE.generations,
+                projection: GaPlan::REFINE.projection,
                 ..GaParams::default()
             },
             refine: Refine::None,
             refine_max: 0.03,
             search_all: false,
-            anchor: Budget::REFINE.anchor,
-            polish: Budget::REFINE.polish,
+            anchor: GaPlan::REFINE.anchor,
+            polish: GaPlan::REFINE.polish,
             start: Start::Auto,
             dense: Dense::Nicp,
             dense_params: DenseParams::default(),
@@ -181,8 +189,8 @@ impl FitParams {
     /// These parameters with the paper's method as published in place of what this
     /// crate adds (`--preset paper`): RBF of positions, no anchor, no polish, the start
     /// from the detected pairs, roulette selection, no refinement.
-    /// The GA's generations stay as they are (`with_budget(Budget::SEARCH)` gives the
-    /// search's).
+    /// The GA's generations and projection stay as they are (`with_plan(GaPlan::SEARCH)`
+    /// gives the search's).
     pub fn paper_method(mut self) -> FitParams {
         self.rbf.affine = false;
         self.rbf.displacement = false;
@@ -202,21 +210,23 @@ impl FitParams {
         self.start == Start::Dense || (self.start == Start::Auto && dense_first)
     }
 
-    /// The budget that suits where the GA starts: [`Budget::REFINE`] from the dense
-    /// stage's points, [`Budget::SEARCH`] otherwise.
-    pub fn default_budget(&self) -> Budget {
+    /// The plan that suits where the GA starts: [`GaPlan::REFINE`] from the dense
+    /// stage's points, [`GaPlan::SEARCH`] otherwise.
+    pub fn default_plan(&self) -> GaPlan {
         if self.starts_dense() {
-            Budget::REFINE
+            GaPlan::REFINE
         } else {
-            Budget::SEARCH
+            GaPlan::SEARCH
         }
     }
 
-    /// These parameters with the GA's generations, polish and anchor from `budget`.
-    pub fn with_budget(mut self, budget: Budget) -> FitParams {
-        self.ga.generations = budget.generations;
-        self.polish = budget.polish;
-        self.anchor = budget.anchor;
+    /// These parameters with the GA's generations, polish, anchor and projection from
+    /// `plan`.
+    pub fn with_plan(mut self, plan: GaPlan) -> FitParams {
+        self.ga.generations = plan.generations;
+        self.ga.projection = plan.projection;
+        self.polish = plan.polish;
+        self.anchor = plan.anchor;
         self
     }
 
@@ -838,9 +848,9 @@ fn search_points(
         evaluator.as_mut(),
     )?;
     let t_polish = t_polish.elapsed().as_secs_f64();
-    // The GA's chromosomes are projected onto the range image, which moves points that
+    // Where the GA projects its candidates onto the range image, it moves points that
     // lie on the surface where a ray from the axis meets it twice (under the nose and
-    // the chin): from a start already on the surface (the dense stage's) the search
+    // the chin): from a start already on the surface (the dense stage's) such a search
     // can end worse than it began. Then the start is the answer.
     let start_objective = evaluator.evaluate(&[free_initial.to_vec()])?[0];
     let kept_start = start_objective <= polished.best_error;

@@ -82,11 +82,17 @@ pub fn quick(seed: u64) -> facemorph::fit::FitParams {
 /// dense stage's points: the paper's search, which the GA's own tests and the dense
 /// stage's comparisons are about.
 pub fn searching(seed: u64) -> facemorph::fit::FitParams {
-    use facemorph::fit::{Budget, FitParams, Start};
+    use facemorph::fit::{FitParams, GaPlan, Start};
+    use facemorph::ga::GaParams;
+    let q = quick(seed);
     FitParams {
         start: Start::Detected,
-        anchor: Budget::SEARCH.anchor,
-        ..quick(seed)
+        anchor: GaPlan::SEARCH.anchor,
+        ga: GaParams {
+            projection: GaPlan::SEARCH.projection,
+            ..q.ga
+        },
+        ..q
     }
 }
 
