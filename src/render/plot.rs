@@ -113,9 +113,9 @@ pub fn convergence_plot(
                 .draw_series(LineSeries::new(line(f), color.stroke_width(2)))
                 .map_err(|e| e.to_string())?;
             if labels {
-                series
-                    .label(name)
-                    .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], color));
+                series.label(name).legend(move |(x, y)| {
+                    PathElement::new([(x, y), (x + 16, y)], color.stroke_width(2))
+                });
             }
         }
         if labels {
@@ -190,9 +190,9 @@ pub fn lines_plot(
                 .draw_series(LineSeries::new(points, color.stroke_width(2)))
                 .map_err(|e| e.to_string())?;
             if labels && !c.label.is_empty() {
-                series
-                    .label(c.label.clone())
-                    .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], color));
+                series.label(c.label.clone()).legend(move |(x, y)| {
+                    PathElement::new([(x, y), (x + 16, y)], color.stroke_width(2))
+                });
             }
         }
         if labels {
