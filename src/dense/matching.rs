@@ -43,6 +43,10 @@ pub struct SurfaceMatcher {
     /// The target's open edges (end points, and the unit direction in which the
     /// surface ends there), and points along them bucketed for the nearest-rim query.
     rim: Vec<(DVec3, DVec3, DVec3)>,
+    /// The span (bounding-box diagonal) of each open edge's boundary loop: a
+    /// prototype's eye or mouth rim belongs on a rim of its own size, not on a scan's
+    /// small hole.
+    rim_span: Vec<f64>,
     rim_grid: Option<PointGrid>,
     rim_owner: Vec<u32>,
 }
@@ -78,6 +82,12 @@ pub(crate) fn open_edges(topology: &MeshTopology, triangles: &[[u32; 3]]) -> Vec
             (a, b, c)
         })
         .collect()
+}
+
+/// The bounding-box diagonal of the points of one boundary loop.
+pub(crate) fn loop_span_of(l: &[u32], positions: &[DVec3]) -> f64 {
+    crate::mesh::Aabb::from_points(l.iter().map(|&v| &positions[v as usize]))
+        .map_or(0.0, |b| b.diagonal())
 }
 
 /// The barycentric coordinates of `q` (in the plane of a, b, c) in triangle (a, b, c);
@@ -150,6 +160,17 @@ impl SurfaceMatcher {
                 (pa, pb, outward(pa, pb, pc))
             })
             .collect();
+        let mut loop_span = vec![0.0; target.vertex_count()];
+        for l in &topology.boundary_loops {
+            let span = loop_span_of(l, &target.positions);
+            for &v in l {
+                loop_span[v as usize] = span;
+            }
+        }
+        let rim_span: Vec<f64> = open
+            .iter()
+            .map(|&(a, _, _)| loop_span[a as usize])
+            .collect();
         let mut rim_points = Vec::with_capacity(5 * rim.len());
         let mut rim_owner = Vec::with_capacity(5 * rim.len());
         for (e, (a, b, _)) in rim.iter().enumerate() {
@@ -164,6 +185,7 @@ impl SurfaceMatcher {
         });
         Ok(SurfaceMatcher {
             rim,
+            rim_span,
             rim_grid,
             rim_owner,
             samples,
@@ -213,22 +235,25 @@ impl SurfaceMatcher {
 
     /// The point of the target's boundary (its holes' and cuts' rims) nearest `p`
     /// whose rim runs out the same way (`out`: the unit direction, in the surface, in
-    /// which a prototype's rim vertex leaves its surface; within `max_angle`), if one
-    /// lies within `max_distance`: where a prototype's own rim (the mouth, the eyes)
-    /// belongs. The direction keeps an upper lip off a lower one.
+    /// which a prototype's rim vertex leaves its surface; within `max_angle`) and whose
+    /// boundary loop spans at least `min_span`, if one lies within `max_distance`:
+    /// where a prototype's own rim (the mouth, the eyes) belongs. The direction keeps an
+    /// upper lip off a lower one; the span keeps an eye off a scan's hole beside it.
     pub fn nearest_rim(
         &self,
         p: DVec3,
         out: DVec3,
         max_distance: f64,
         max_angle: f64,
+        min_span: f64,
     ) -> Option<Match> {
         let grid = self.rim_grid.as_ref()?;
         let cos = max_angle.cos();
         let mut best: Option<Match> = None;
         grid.for_each_within(p, max_distance, |i, _| {
-            let (a, b, dir) = self.rim[self.rim_owner[i] as usize];
-            if dir.dot(out) < cos {
+            let edge = self.rim_owner[i] as usize;
+            let (a, b, dir) = self.rim[edge];
+            if dir.dot(out) < cos || self.rim_span[edge] < min_span {
                 return;
             }
             let ab = b - a;
@@ -343,19 +368,25 @@ mod tests {
         let m = SurfaceMatcher::new(&square()).unwrap();
         // Near the right side, running out along +x: the right side's rim.
         let r = m
-            .nearest_rim(DVec3::new(1.1, 0.3, 0.0), DVec3::X, 0.5, 0.5)
+            .nearest_rim(DVec3::new(1.1, 0.3, 0.0), DVec3::X, 0.5, 0.5, 0.0)
             .unwrap();
         assert!((r.point - DVec3::new(1.0, 0.3, 0.0)).length() < 1e-12);
         assert!((r.normal - DVec3::X).length() < 1e-12);
         // Running out along −x, the right side does not match, and the left is too far.
         assert!(
-            m.nearest_rim(DVec3::new(1.1, 0.3, 0.0), -DVec3::X, 0.5, 0.5)
+            m.nearest_rim(DVec3::new(1.1, 0.3, 0.0), -DVec3::X, 0.5, 0.5, 0.0)
                 .is_none()
         );
         // Near the bottom side running out along −y.
         let r = m
-            .nearest_rim(DVec3::new(0.4, 0.05, 0.1), -DVec3::Y, 0.5, 0.5)
+            .nearest_rim(DVec3::new(0.4, 0.05, 0.1), -DVec3::Y, 0.5, 0.5, 0.0)
             .unwrap();
         assert!((r.point - DVec3::new(0.4, 0.0, 0.0)).length() < 1e-12);
+        // The square's one loop spans its diagonal, √2: a rim asking for a loop at least
+        // that large still finds it, one asking for more (a hole too small for an eye's
+        // rim, seen from the eye) does not.
+        let near = |span: f64| m.nearest_rim(DVec3::new(0.4, 0.05, 0.1), -DVec3::Y, 0.5, 0.5, span);
+        assert!(near(1.4).is_some());
+        assert!(near(1.5).is_none());
     }
 }

@@ -6,7 +6,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::matching::{SurfaceMatcher, open_edges, outward};
+use super::matching::{SurfaceMatcher, loop_span_of, open_edges, outward};
 use super::system::{Pull, SolveState, StiffnessSystem, SystemError};
 use std::path::Path;
 
@@ -178,6 +178,15 @@ pub fn register_nicp(
     } else {
         Vec::new()
     };
+    // A rim vertex matches only target rims whose loop spans at least half its own
+    // loop's (an eye's rim is not a scan's hole of a few millimetres beside it).
+    let mut min_rim_span = vec![0.0; template.positions.len()];
+    for l in &topology.boundary_loops {
+        let span = RIM_SPAN_SHARE * loop_span_of(l, &template.positions);
+        for &v in l {
+            min_rim_span[v as usize] = span;
+        }
+    }
     // The template as it moves: its positions are replaced after each solve.
     let mut mesh = template.clone();
     let mut steps = Vec::with_capacity(schedule.len());
@@ -199,10 +208,10 @@ pub fn register_nicp(
             let normals = mesh.vertex_normals();
             let rim_out = rim_directions(current, &rims);
             let matches: Vec<Option<super::Match>> = (current.par_iter().zip(normals.par_iter()))
-                .zip(rim_out.par_iter())
-                .map(|((p, n), out)| {
+                .zip(rim_out.par_iter().zip(min_rim_span.par_iter()))
+                .map(|((p, n), (out, span))| {
                     if let Some(out) = out {
-                        matcher.nearest_rim(*p, *out, max_distance, max_angle)
+                        matcher.nearest_rim(*p, *out, max_distance, max_angle, *span)
                     } else {
                         matcher.trusted(*p, *n, max_distance, max_angle)
                     }
@@ -267,6 +276,13 @@ pub fn register_nicp(
         steps,
     })
 }
+
+/// A prototype's rim vertex matches target rims whose boundary loop spans at least this
+/// share of its own loop's span. Without it, on the tune set's noise-and-holes surface
+/// the eyes' and mouth's rims took the rims of 6 mm holes nearby: the prototype's
+/// vertices within 5 mm of its rims (away from the holes) went from 0.78 mm on the
+/// clean surface to 1.82 with the holes.
+const RIM_SPAN_SHARE: f64 = 0.5;
 
 /// The move that all but 1% of the vertices stay under, from `before` to `after`.
 fn settled_move(after: &[DVec3], before: &[DVec3]) -> f64 {
