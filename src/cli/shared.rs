@@ -60,6 +60,9 @@ pub(super) fn open_backend(s: &SearchArgs) -> Result<Backend> {
 
 /// The fit's parameters from the command line, checked before any work.
 pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<FitParams> {
+    if s.projection.len() > 1 {
+        bail!("--projection takes one mode here; a list of modes is for `facemorph sweep`");
+    }
     let d = FitParams::default();
     let mut p = FitParams {
         target_convention: convention,
@@ -81,13 +84,6 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
             bits: s.bits,
             cube: s.cube,
             selection: s.selection,
-            projection: match s.projection.as_slice() {
-                [] => d.ga.projection, // replaced by the plan's below
-                [one] => *one,
-                _ => bail!(
-                    "--projection takes one mode here; a list of modes is for `facemorph sweep`"
-                ),
-            },
             seed: s.seed,
             ..d.ga
         },
@@ -110,17 +106,14 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
         },
         ..d
     };
-    // The GA's plan suits where it starts, unless given; the paper's preset fixes
-    // the polish and the anchor (none).
+    // The GA's plan suits where it starts (the paper's start under its preset), unless
+    // given; the preset then fixes the polish and the anchor (none).
     let paper = s.preset == Some(super::args::Preset::Paper);
-    if paper {
-        p = p.paper_method();
-    }
-    let plan = p.default_plan();
+    let plan = if paper { p.paper_method() } else { p }.default_plan();
     p = p.with_plan(crate::fit::GaPlan {
         generations: s.generations.unwrap_or(plan.generations),
-        polish: s.polish.filter(|_| !paper).unwrap_or(plan.polish),
-        anchor: s.anchor.filter(|_| !paper).unwrap_or(plan.anchor),
+        polish: s.polish.unwrap_or(plan.polish),
+        anchor: s.anchor.unwrap_or(plan.anchor),
         projection: s.projection.first().copied().unwrap_or(plan.projection),
     });
     if paper {

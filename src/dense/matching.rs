@@ -84,10 +84,18 @@ pub(crate) fn open_edges(topology: &MeshTopology, triangles: &[[u32; 3]]) -> Vec
         .collect()
 }
 
-/// The bounding-box diagonal of the points of one boundary loop.
-pub(crate) fn loop_span_of(l: &[u32], positions: &[DVec3]) -> f64 {
-    crate::mesh::Aabb::from_points(l.iter().map(|&v| &positions[v as usize]))
-        .map_or(0.0, |b| b.diagonal())
+/// For each vertex, the span (bounding-box diagonal) of the boundary loop it lies on;
+/// 0 off the boundary.
+pub(crate) fn loop_spans(topology: &MeshTopology, positions: &[DVec3]) -> Vec<f64> {
+    let mut spans = vec![0.0; positions.len()];
+    for l in &topology.boundary_loops {
+        let span = crate::mesh::Aabb::from_points(l.iter().map(|&v| &positions[v as usize]))
+            .map_or(0.0, |b| b.diagonal());
+        for &v in l {
+            spans[v as usize] = span;
+        }
+    }
+    spans
 }
 
 /// The barycentric coordinates of `q` (in the plane of a, b, c) in triangle (a, b, c);
@@ -160,13 +168,7 @@ impl SurfaceMatcher {
                 (pa, pb, outward(pa, pb, pc))
             })
             .collect();
-        let mut loop_span = vec![0.0; target.vertex_count()];
-        for l in &topology.boundary_loops {
-            let span = loop_span_of(l, &target.positions);
-            for &v in l {
-                loop_span[v as usize] = span;
-            }
-        }
+        let loop_span = loop_spans(&topology, &target.positions);
         let rim_span: Vec<f64> = open
             .iter()
             .map(|&(a, _, _)| loop_span[a as usize])

@@ -6,7 +6,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::matching::{SurfaceMatcher, loop_span_of, open_edges, outward};
+use super::matching::{SurfaceMatcher, loop_spans, open_edges, outward};
 use super::system::{Pull, SolveState, StiffnessSystem, SystemError};
 use std::path::Path;
 
@@ -180,13 +180,9 @@ pub fn register_nicp(
     };
     // A rim vertex matches only target rims whose loop spans at least half its own
     // loop's (an eye's rim is not a scan's hole of a few millimetres beside it).
-    let mut min_rim_span = vec![0.0; template.positions.len()];
-    for l in &topology.boundary_loops {
-        let span = RIM_SPAN_SHARE * loop_span_of(l, &template.positions);
-        for &v in l {
-            min_rim_span[v as usize] = span;
-        }
-    }
+    let min_rim_span: Vec<f64> = (loop_spans(&topology, &template.positions).iter())
+        .map(|s| RIM_SPAN_SHARE * s)
+        .collect();
     // The template as it moves: its positions are replaced after each solve.
     let mut mesh = template.clone();
     let mut steps = Vec::with_capacity(schedule.len());

@@ -206,8 +206,13 @@ impl FitParams {
     /// Whether the GA starts from the dense stage's points: `--start dense`, or `auto`
     /// where the dense stage runs first (on, without the GA's points as landmarks).
     pub fn starts_dense(&self) -> bool {
-        let dense_first = self.dense == Dense::Nicp && self.dense_params.landmark_weight == 0.0;
-        self.start == Start::Dense || (self.start == Start::Auto && dense_first)
+        self.start == Start::Dense || (self.start == Start::Auto && self.dense_needs_no_ga())
+    }
+
+    /// Whether the dense stage runs and needs nothing from the GA (no landmark weight):
+    /// then it can run first, or beside the GA.
+    fn dense_needs_no_ga(&self) -> bool {
+        self.dense == Dense::Nicp && self.dense_params.landmark_weight == 0.0
     }
 
     /// The plan that suits where the GA starts: [`GaPlan::REFINE`] from the dense
@@ -238,10 +243,9 @@ impl FitParams {
         let g = &self.ga;
         let s = &self.sampling;
         let fine = |x: f64| x.is_finite();
-        let dense_first = self.dense == Dense::Nicp && self.dense_params.landmark_weight == 0.0;
         let rules = [
             (
-                self.start != Start::Dense || dense_first,
+                self.start != Start::Dense || self.dense_needs_no_ga(),
                 "--start",
                 "dense".to_string(),
                 "used with the dense stage on (--dense nicp) and --landmark-weight 0",
@@ -601,7 +605,6 @@ pub fn fit_prepared(
 ) -> Result<FitResult, FitError> {
     params.check()?;
     let t0 = Instant::now();
-    let ga_landmarks = params.dense_params.landmark_weight != 0.0;
     let dense_stage = |landmarks: &[(usize, DVec3)]| -> Result<(DenseResult, f64), FitError> {
         let t = Instant::now();
         let r = register_nicp(
@@ -644,7 +647,7 @@ pub fn fit_prepared(
     // beside the GA: its solves are single-threaded, so the two share the cores, and
     // on a GPU evaluator the CPU would otherwise idle during the GA.
     let (search, beside) = std::thread::scope(|scope| {
-        let beside = (params.dense == Dense::Nicp && !ga_landmarks && first.is_none())
+        let beside = (params.dense_needs_no_ga() && first.is_none())
             .then(|| scope.spawn(|| dense_stage(&[])));
         let search = search_points(
             proto,
@@ -848,19 +851,20 @@ fn search_points(
         evaluator.as_mut(),
     )?;
     let t_polish = t_polish.elapsed().as_secs_f64();
+    // The paper's E alone (the GA's objective adds the anchor), of the start and the end.
+    let mut pure = CpuEvaluator::new(reduced.clone(), proto.triangles.clone(), tgt.setup.clone())
+        .evaluate(&[free_initial.to_vec(), polished.best.clone()])?;
     // Where the GA projects its candidates onto the range image, it moves points that
     // lie on the surface where a ray from the axis meets it twice (under the nose and
     // the chin): from a start already on the surface (the dense stage's) such a search
-    // can end worse than it began. Then the start is the answer.
-    let start_objective = evaluator.evaluate(&[free_initial.to_vec()])?[0];
-    let kept_start = start_objective <= polished.best_error;
+    // can end worse than it began. Then the start is the answer. Its objective is its E
+    // (the anchor is zero there).
+    let kept_start = pure[0] <= polished.best_error;
     if kept_start {
         polished.best = free_initial.to_vec();
-        polished.best_error = start_objective;
+        polished.best_error = pure[0];
+        pure[1] = pure[0];
     }
-    // The paper's E alone (the GA's objective adds the anchor), of the start and the end.
-    let pure = CpuEvaluator::new(reduced.clone(), proto.triangles.clone(), tgt.setup.clone())
-        .evaluate(&[free_initial.to_vec(), polished.best.clone()])?;
     Ok(Search {
         ga,
         polished,
