@@ -32,7 +32,9 @@ import venv
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SHARED = os.path.join(ROOT, "..", "shared", "data", "ict-facekit")
 VENV = os.path.join(ROOT, "target", "peer-venv")
-SEEDS = {"tune": 71, "test": 1009}
+# tune2 and tune3 are more tune heads (the same kinds, other draws), for choices that one
+# head per kind cannot decide; never reported.
+SEEDS = {"tune": 71, "tune2": 72, "tune3": 73, "test": 1009}
 FACE_PART = 9409
 
 
@@ -278,7 +280,7 @@ def tessellation(np, trimesh, fm, rig, base, cases_dir, flags):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--set", choices=["tune", "test"], default="test")
+    ap.add_argument("--set", choices=sorted(SEEDS), default="test")
     ap.add_argument("--out", default=os.path.join(ROOT, "target", "heldout"))
     ap.add_argument("--flags", default="", help="extra flags for facemorph fit")
     ap.add_argument("--label", default="default")
