@@ -199,6 +199,35 @@ fn ict_heads_with_holes_and_shoulders_detect_consistently() {
 }
 
 #[test]
+fn a_flat_nose_is_refused_alone_and_accepted_once_laid_over_the_prototype() {
+    use facemorph::detect::detect_head_points_partial;
+    let head = builtin_head();
+    let full = detect_head_points(&head.mesh).unwrap();
+    // Squashed front to back: the nose sticks out 0.4 times as far (about 0.08
+    // breadths), as on the widest ICT identities.
+    let z_mid = head.mesh.bbox().center().z;
+    let flat = TriMesh::new(
+        (head.mesh.positions.iter())
+            .map(|p| DVec3::new(p.x, p.y, z_mid + 0.4 * (p.z - z_mid)))
+            .collect(),
+        head.mesh.triangles.clone(),
+    );
+    let e = detect_head_points(&flat).unwrap_err();
+    assert!(
+        matches!(e, DetectError::NoNose { protrusion } if protrusion > 0.05),
+        "{e}"
+    );
+    let e = detect_head_points_partial(&flat, &full, false).unwrap_err();
+    assert!(matches!(e, DetectError::NoNose { .. }), "{e}");
+    let p = detect_head_points_partial(&flat, &full, true).unwrap();
+    assert_eq!(p.missing, [false; 6]);
+    assert!(
+        (p.nose_tip.x - full.nose_tip.x).abs() < 1e-9
+            && (p.nose_tip.y - full.nose_tip.y).abs() < 1e-9
+    );
+}
+
+#[test]
 fn a_front_half_head_has_no_back_and_says_so() {
     use facemorph::detect::detect_head_points_partial;
     let head = builtin_head();
@@ -222,7 +251,7 @@ fn a_front_half_head_has_no_back_and_says_so() {
         back_of_head: DVec3::new(0.0, 1.0, -9.0),
         ..full
     };
-    let p = detect_head_points_partial(&front, &fallback).unwrap();
+    let p = detect_head_points_partial(&front, &fallback, true).unwrap();
     assert_eq!(p.missing, [false, false, false, false, false, true]);
     assert_eq!(p.back_of_head, fallback.back_of_head);
     assert_eq!(p.nose_tip, full.nose_tip);

@@ -134,25 +134,49 @@ fn slice_center(vs: &[(u32, DVec3)], y: f64, half: f64) -> (f64, f64) {
 /// # Errors
 /// [`DetectError`] when the mesh does not look like a head in the frame.
 pub fn detect_head_points(mesh: &TriMesh) -> Result<HeadPoints, DetectError> {
-    detect(mesh, None)
+    detect(mesh, None, NOSE_MIN)
 }
 
 /// As [`detect_head_points`], for a scan that may cover only part of the head: where a
 /// ray from the skull's centre finds no surface (the back of a front-half scan, the
 /// top or sides of a face-only one), the point is taken from `fallback` (the
 /// prototype's point, where the prototype laid over the target has it) and marked in
-/// [`HeadPoints::missing`]. The nose and chin must be there.
+/// [`HeadPoints::missing`]. The nose and chin must be there. `lined_up`: the mesh has
+/// been laid over the prototype (turned by under 45°), so the frame is known to be
+/// near the prototype's and a flatter nose is accepted ([`NOSE_MIN_LINED_UP`]).
 ///
 /// # Errors
 /// [`DetectError`] when the mesh does not look like a head's front in the frame.
 pub fn detect_head_points_partial(
     mesh: &TriMesh,
     fallback: &HeadPoints,
+    lined_up: bool,
 ) -> Result<HeadPoints, DetectError> {
-    detect(mesh, Some(fallback))
+    let min_nose = if lined_up {
+        NOSE_MIN_LINED_UP
+    } else {
+        NOSE_MIN
+    };
+    detect(mesh, Some(fallback), min_nose)
 }
 
-fn detect(mesh: &TriMesh, fallback: Option<&HeadPoints>) -> Result<HeadPoints, DetectError> {
+/// How far the nose tip must stick out past the cheeks (skull breadths) for a mesh to
+/// count as a head facing +Z. Heads measured 0.14–0.24 (ICT's, the built-in head 0.20,
+/// Demosthenes 0.19); turned backwards the back of the built-in head gave 0.095 and
+/// Demosthenes' 0.010, so this catches many wrong frames but not all (one ICT head's
+/// back gave 0.125).
+const NOSE_MIN: f64 = 0.1;
+
+/// The same once the mesh has been laid over the prototype: the widest identities have
+/// flat noses between full cheeks (one σ = 1.8 ICT head measured 0.071 and was refused
+/// as "no nose" at [`NOSE_MIN`]).
+const NOSE_MIN_LINED_UP: f64 = 0.05;
+
+fn detect(
+    mesh: &TriMesh,
+    fallback: Option<&HeadPoints>,
+    min_nose: f64,
+) -> Result<HeadPoints, DetectError> {
     let vs = used_vertices(mesh);
     let bbox = mesh.bbox();
     let pick = |what: &str, filter: &dyn Fn(DVec3) -> bool, key: &dyn Fn(DVec3) -> f64| {
@@ -192,7 +216,7 @@ fn detect(mesh: &TriMesh, fallback: Option<&HeadPoints>) -> Result<HeadPoints, D
     };
     let cheeks = 0.5 * (cheek(1.0) + cheek(-1.0));
     let protrusion = (nose.z - cheeks) / b;
-    if protrusion.is_nan() || protrusion <= 0.1 {
+    if protrusion.is_nan() || protrusion <= min_nose {
         return Err(DetectError::NoNose {
             protrusion: if protrusion.is_finite() {
                 protrusion

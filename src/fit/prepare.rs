@@ -108,13 +108,15 @@ impl PreparedTarget {
             .acos();
         // A turn of more than 45° means the frame flags are wrong, not a tilt: the
         // detector then says what it does not find.
-        if angle < 45f64.to_radians() && overlay.scale.is_finite() && overlay.scale > 0.0 {
+        let lined_up =
+            angle < 45f64.to_radians() && overlay.scale.is_finite() && overlay.scale > 0.0;
+        if lined_up {
             frame.to_frame = overlay.inverse().after(&frame.to_frame);
         }
         let framed = frame.to_frame_mesh(target);
         // A scan may cover part of the head: points it does not have come from the
         // prototype laid over it (the report names them).
-        let points = detect_head_points_partial(&framed, reference)?;
+        let points = detect_head_points_partial(&framed, reference, lined_up)?;
         let setup = SamplingSetup::new(&points, params.sampling, |g| {
             g.scatter(&framed.positions, &framed.triangles)
         });
