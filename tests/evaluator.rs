@@ -237,7 +237,7 @@ fn gpu_and_cpu_fits_with_one_seed_end_at_the_same_solution() {
     let t = synthetic_target(&p.mesh, &Warp::default(), &Similarity::IDENTITY);
     let params = crate::support::quick(11);
     let gpu = Backend::Gpu {
-        kernels: Arc::new(PopulationKernels::new(&ctx).unwrap()),
+        kernels: Arc::new(PopulationKernels::new(&ctx).unwrap()).into(),
         ctx,
         options: GpuEvaluatorOptions::default(),
         race: false,

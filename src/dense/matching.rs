@@ -182,7 +182,11 @@ impl SurfaceMatcher {
             }
         }
         let rim_grid = (!rim_points.is_empty()).then(|| {
-            let cell = target.bbox().diagonal() / 100.0;
+            // A rim query looks within the match limit (0.15 breadths by default, about
+            // a twelfth of a head's diagonal): cells of a sixteenth keep it to 125
+            // cells. Cells of a hundredth made it visit 4913, and the rims' queries
+            // were a tenth of a fit's time.
+            let cell = target.bbox().diagonal() / 16.0;
             PointGrid::new(rim_points, cell.max(1e-12))
         });
         Ok(SurfaceMatcher {

@@ -1,7 +1,7 @@
 //! Which evaluator a fit uses. Opened once and shared by every fit of a run, so the
 //! GPU device and its compiled kernels are made once.
 
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 use serde::{Deserialize, Serialize};
 
@@ -56,7 +56,9 @@ pub enum Backend {
     Cpu,
     Gpu {
         ctx: Arc<GpuContext>,
-        kernels: Arc<PopulationKernels>,
+        /// Compiled for the first GPU evaluator, so a run that auto gives the CPU (a
+        /// short GA on lavapipe) does not compile them.
+        kernels: OnceLock<Arc<PopulationKernels>>,
         options: GpuEvaluatorOptions,
         /// Auto on a software adapter: race it against the CPU evaluator.
         race: bool,
@@ -76,9 +78,15 @@ impl Backend {
     ) -> Result<(Backend, Option<String>), GpuError> {
         let open = || -> Result<Backend, GpuError> {
             let ctx = Arc::new(GpuContext::new(gpu)?);
-            let kernels = Arc::new(PopulationKernels::new(&ctx)?);
+            let race = choice == BackendChoice::Auto && ctx.is_cpu();
+            let kernels = OnceLock::new();
+            // On a hardware adapter (or when asked for) the kernels are compiled now,
+            // so a kernel that does not build is reported before any fit starts.
+            if !race {
+                let _ = kernels.set(Arc::new(PopulationKernels::new(&ctx)?));
+            }
             Ok(Backend::Gpu {
-                race: choice == BackendChoice::Auto && ctx.is_cpu(),
+                race,
                 ctx,
                 kernels,
                 options: options.clone(),
@@ -125,9 +133,24 @@ impl Backend {
                 options,
                 race,
             } => {
+                // Not compiled yet only under auto on a software adapter, where a
+                // kernel that does not build leaves the fit to the CPU, as auto does
+                // when no adapter opens.
+                let kernels = match kernels.get() {
+                    Some(k) => k.clone(),
+                    None => match PopulationKernels::new(ctx) {
+                        Ok(k) => kernels.get_or_init(|| Arc::new(k)).clone(),
+                        Err(e) => {
+                            return Ok(Box::new(Unraced {
+                                cpu: CpuEvaluator::new(morph, triangles, setup),
+                                why: format!("auto: the GPU kernels did not build: {e}"),
+                            }));
+                        }
+                    },
+                };
                 let gpu = Box::new(GpuEvaluator::new(
                     ctx.clone(),
-                    kernels.clone(),
+                    kernels,
                     &morph,
                     &triangles,
                     &setup,

@@ -2,22 +2,23 @@
 //! alignment needs many times per fit, where a search over all triangles per query
 //! would dominate.
 
-use std::collections::HashMap;
-
 use glam::DVec3;
+use rustc_hash::FxHashMap;
 
 /// Points bucketed in cubic cells of side `cell`.
 #[derive(Debug, Clone)]
 pub struct PointGrid {
     points: Vec<DVec3>,
     cell: f64,
-    cells: HashMap<(i64, i64, i64), Vec<u32>>,
+    /// Cell keys are small integer triples queried millions of times a fit: a fast
+    /// non-cryptographic hash (SipHash was 6% of a fit's profile).
+    cells: FxHashMap<(i64, i64, i64), Vec<u32>>,
 }
 
 impl PointGrid {
     /// Buckets `points` in cells of side `cell` (> 0).
     pub fn new(points: Vec<DVec3>, cell: f64) -> PointGrid {
-        let mut cells: HashMap<(i64, i64, i64), Vec<u32>> = HashMap::new();
+        let mut cells: FxHashMap<(i64, i64, i64), Vec<u32>> = FxHashMap::default();
         for (i, p) in points.iter().enumerate() {
             cells.entry(key(*p, cell)).or_default().push(i as u32);
         }
