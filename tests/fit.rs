@@ -173,9 +173,16 @@ fn a_z_up_millimetre_target_fits_alike_and_comes_back_in_its_own_units() {
     let s_moved = score(&r.morphed.positions, &truth_moved, &face, None, &moved);
     // The frame takes the convention, the units and the place out, and the overlay
     // settles to the same pose, so the GA sees the same problem: the same fit.
+    // The same to the dense stage's stop, not to rounding: each stiffness step ends
+    // once its vertices move by under 2e-4 breadths, so starts a rounding apart end
+    // up to about that apart (here under 8e-4 units on a head 25 tall).
+    let apart = (plain.morphed.positions.iter().zip(&r.morphed.positions))
+        .map(|(a, b)| place.apply(*a).distance(*b) / 10.0)
+        .fold(0.0, f64::max);
+    assert!(apart < 2e-3, "the fits are {apart} units apart");
     let ratio = (s_moved.face_mean / 10.0) / s_plain.face_mean;
     assert!(
-        (ratio - 1.0).abs() < 1e-3,
+        (ratio - 1.0).abs() < 5e-3,
         "face error {} mm vs {} mm (ratio {ratio})",
         s_moved.face_mean,
         10.0 * s_plain.face_mean

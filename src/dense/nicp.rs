@@ -72,10 +72,15 @@ impl Default for DenseParams {
         // 1.60, worst 3.62 and 2.62). With plane pulls 25 iterations a step are enough:
         // 40 -> 25 moved no tune head by more than 0.11 mm (worst 2.61 -> 2.59, mean
         // 1.727 -> 1.723) and took a fifth off the time; 15 cost a wide head 0.7 mm.
+        // Then, on 48 tune heads (three draws, docs/dense-stage.md), starting at the
+        // old schedule's fourth step (6.3, the same steps after it) moved one head's
+        // face error by more than 0.1 mm (a jaw open, 2.42 -> 1.70; median 1.666 ->
+        // 1.662, mean 1.843 -> 1.827) and took the dense stage's median from 2.53 to
+        // 1.85 s: the three stiffest steps (50, 25, 12.6) barely moved the template.
         DenseParams {
-            stiffness_start: 50.0,
+            stiffness_start: 6.3,
             stiffness_end: 0.1,
-            steps: 10,
+            steps: 7,
             iterations: 25,
             tolerance: 2e-4,
             landmark_weight: 0.0,
