@@ -244,8 +244,9 @@ def summary(np, values):
     return {"median": float(np.median(v)), "p95": float(np.percentile(v, 95)), "worst": float(v.max()), "n": len(v)}
 
 
-def tessellation(np, trimesh, fm, rig, base, cases_dir, flags):
-    """One surface at five tessellations, each fitted and scored against the same truth."""
+def tessellation(np, trimesh, fm, rig, base, cases_dir, flags, label):
+    """One surface at five tessellations, each fitted and scored against the same truth
+    (fits kept per --label, like the sets', so a new label refits)."""
     import fast_simplification
 
     src = os.path.join(cases_dir, "identity_a")
@@ -265,12 +266,13 @@ def tessellation(np, trimesh, fm, rig, base, cases_dir, flags):
         write_obj(os.path.join(d, "target.obj"), lv, lf, "identity_a, %s" % name)
         os.link(os.path.join(src, "truth.obj"), os.path.join(d, "truth.obj")) if not os.path.exists(
             os.path.join(d, "truth.obj")) else None
-        secs = run_ours(fm, rig, d, os.path.join(d, "fit"), flags)
+        fit_dir = os.path.join(d, "fits", label)
+        secs = run_ours(fm, rig, d, fit_dir, flags)
         if secs is None:
-            why = open(os.path.join(d, "fit", "error.txt")).read().strip().splitlines()[-1]
+            why = open(os.path.join(fit_dir, "error.txt")).read().strip().splitlines()[-1]
             print("| %s | %d | refused: %s | | | |" % (name, len(lf), why.split(": ")[-1]))
             continue
-        s = score(fm, rig, os.path.join(d, "fit", "morphed.obj"), d, 10.0)
+        s = score(fm, rig, os.path.join(fit_dir, "morphed.obj"), d, 10.0)
         faces.append(s["face"])
         print("| %s | %d | %.2f | %.2f | %.2f | %.1f |" % (name, len(lf), s["face"], s["face_p95"], s["whole"], secs))
         sys.stdout.flush()
@@ -309,7 +311,7 @@ def main():
     if not os.path.exists(os.path.join(cases_dir, KINDS[-1], "case.json")):
         make_cases(np, trimesh, cases_dir, SEEDS[a.set])
     if a.tessellation:
-        return tessellation(np, trimesh, fm, rig, base, cases_dir, a.flags)
+        return tessellation(np, trimesh, fm, rig, base, cases_dir, a.flags, a.label)
     kinds = a.only.split(",") if a.only else KINDS
     rows = []
     print("| case | tris | ours face | ours p95 | ours whole | GA (paper) face | overlay face | peer face | peer whole | points | ours s | peer s |")
