@@ -104,6 +104,29 @@ fn seeded() -> (u64, rand::rngs::StdRng) {
 }
 
 #[test]
+fn the_cpu_evaluators_batched_morph_equals_morphing_each_candidate_alone() {
+    // 21 candidates: two chunks of the GEMM and a part chunk. The reference morphs each
+    // alone with the operator's scalar loop (`error_of`), not the GEMM.
+    let (_, mut rng) = seeded();
+    let pop = population(&mut rng, 21);
+    let mut ev = cpu();
+    let batched = ev.evaluate(&pop).unwrap();
+    let c = case();
+    let nv = c.space.reduced.vertices;
+    let (mut pos, mut samples) = (vec![DVec3::ZERO; nv], vec![0.0; c.target.setup.grid.len()]);
+    let mut scratch = facemorph::sampling::ScatterScratch::default();
+    for (i, cand) in pop.iter().enumerate() {
+        let alone = ev.error_of(cand, &mut pos, &mut samples, &mut scratch);
+        let rel = (batched[i] - alone).abs() / alone.abs().max(1e-300);
+        assert!(
+            rel < 1e-9,
+            "candidate {i}: batched {} alone {alone}",
+            batched[i]
+        );
+    }
+}
+
+#[test]
 fn gpu_errors_equal_cpu_errors_on_fresh_populations() {
     let Some(ctx) = gpu_or_skip() else { return };
     let ctx = Arc::new(ctx);

@@ -1,9 +1,12 @@
-//! The CPU evaluator: per candidate, morph the prototype with the reduced operator,
+//! The CPU evaluator: morph a chunk of candidates at once, as one matrix product of the
+//! reduced operator with their stacked free points (faer's GEMM), then per candidate
 //! scatter the morphed triangles onto the sampling grid and compare with the target's
-//! samples; candidates in parallel on all cores (rayon), with per-thread buffers.
+//! samples; chunks in parallel on all cores (rayon), with per-thread buffers.
 
 use std::sync::Arc;
 
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, Par};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -16,8 +19,25 @@ use crate::sampling::{SamplingSetup, ScatterScratch};
 #[derive(Debug, Clone)]
 pub struct CpuEvaluator {
     morph: Arc<ReducedMorph>,
+    /// The reduced operator as a #V × #free column-major matrix, for the GEMM.
+    operator: Arc<Mat<f64>>,
     triangles: Arc<Vec<[u32; 3]>>,
     setup: Arc<SamplingSetup>,
+}
+
+/// Candidates morphed by one product: 8 candidates make a #free × 24 right-hand side,
+/// wide enough for the GEMM's kernels, and their #V × 24 positions (500 KB on an ICT
+/// prototype) stay in a core's cache for the scatters that follow.
+const CHUNK: usize = 8;
+
+/// One thread's buffers: the stacked free points, the morphed positions of a chunk,
+/// one candidate's positions and samples, and the scatter's scratch.
+struct ChunkBuffers {
+    free: Mat<f64>,
+    morphed: Mat<f64>,
+    positions: Vec<DVec3>,
+    samples: Vec<f64>,
+    scratch: ScatterScratch,
 }
 
 impl CpuEvaluator {
@@ -26,11 +46,61 @@ impl CpuEvaluator {
         triangles: Arc<Vec<[u32; 3]>>,
         setup: Arc<SamplingSetup>,
     ) -> CpuEvaluator {
+        let k = morph.free.len();
+        let operator = Arc::new(Mat::from_fn(morph.vertices, k, |v, c| morph.m[v * k + c]));
         CpuEvaluator {
             morph,
+            operator,
             triangles,
             setup,
         }
+    }
+
+    /// E of each candidate of `chunk` (at most [`CHUNK`]): their morphs as one product,
+    /// base + M·Y, then a scatter each.
+    fn errors_of_chunk(&self, chunk: &[Vec<DVec3>], b: &mut ChunkBuffers) -> Vec<f64> {
+        let cols = 3 * chunk.len();
+        for (c, cand) in chunk.iter().enumerate() {
+            for (j, p) in cand.iter().enumerate() {
+                b.free[(j, 3 * c)] = p.x;
+                b.free[(j, 3 * c + 1)] = p.y;
+                b.free[(j, 3 * c + 2)] = p.z;
+            }
+        }
+        for c in 0..chunk.len() {
+            for (v, q) in self.morph.base.iter().enumerate() {
+                b.morphed[(v, 3 * c)] = q.x;
+                b.morphed[(v, 3 * c + 1)] = q.y;
+                b.morphed[(v, 3 * c + 2)] = q.z;
+            }
+        }
+        matmul(
+            b.morphed.as_mut().subcols_mut(0, cols),
+            Accum::Add,
+            self.operator.as_ref(),
+            b.free.as_ref().subcols(0, cols),
+            1.0,
+            Par::Seq,
+        );
+        (0..chunk.len())
+            .map(|c| {
+                let (x, y, z) = (
+                    b.morphed.col(3 * c),
+                    b.morphed.col(3 * c + 1),
+                    b.morphed.col(3 * c + 2),
+                );
+                for (v, p) in b.positions.iter_mut().enumerate() {
+                    *p = DVec3::new(x[v], y[v], z[v]);
+                }
+                self.setup.grid.scatter_into(
+                    &b.positions,
+                    &self.triangles,
+                    &mut b.samples,
+                    &mut b.scratch,
+                );
+                self.setup.error(&b.samples)
+            })
+            .collect()
     }
 
     /// E of one candidate, with caller buffers (#V positions, grid samples, the
@@ -52,22 +122,24 @@ impl CpuEvaluator {
 
 impl Evaluator for CpuEvaluator {
     fn evaluate(&mut self, population: &[Vec<DVec3>]) -> Result<Vec<f64>, EvalError> {
-        check_population(population, self.morph.free.len())?;
+        let k = self.morph.free.len();
+        check_population(population, k)?;
         let nv = self.morph.vertices;
         let ns = self.setup.grid.len();
-        Ok(population
-            .par_iter()
+        let errors: Vec<Vec<f64>> = population
+            .par_chunks(CHUNK)
             .map_init(
-                || {
-                    (
-                        vec![DVec3::ZERO; nv],
-                        vec![0.0; ns],
-                        ScatterScratch::default(),
-                    )
+                || ChunkBuffers {
+                    free: Mat::zeros(k, 3 * CHUNK),
+                    morphed: Mat::zeros(nv, 3 * CHUNK),
+                    positions: vec![DVec3::ZERO; nv],
+                    samples: vec![0.0; ns],
+                    scratch: ScatterScratch::default(),
                 },
-                |(pos, samples, scratch), cand| self.error_of(cand, pos, samples, scratch),
+                |b, chunk| self.errors_of_chunk(chunk, b),
             )
-            .collect())
+            .collect();
+        Ok(errors.into_iter().flatten().collect())
     }
 
     fn describe(&self) -> String {
