@@ -172,10 +172,10 @@ fn a_z_up_millimetre_target_fits_alike_and_comes_back_in_its_own_units() {
     );
     let s_moved = score(&r.morphed.positions, &truth_moved, &face, None, &moved);
     // The frame takes the convention, the units and the place out, and the overlay
-    // settles to the same pose, so the GA sees the same problem: the same fit.
-    // The same to the dense stage's stop, not to rounding: each stiffness step ends
-    // once its vertices move by under 2e-4 breadths, so starts a rounding apart end
-    // up to about that apart (here under 8e-4 units on a head 25 tall).
+    // settles to the same pose: the same fit, to the dense stage's stop rather than to
+    // rounding (a step ends once 99% of the vertices move by under 2e-4 breadths, so
+    // starts a rounding apart end up to about that apart: under 8e-4 units here, on a
+    // head 25 tall).
     let apart = (plain.morphed.positions.iter().zip(&r.morphed.positions))
         .map(|(a, b)| place.apply(*a).distance(*b) / 10.0)
         .fold(0.0, f64::max);

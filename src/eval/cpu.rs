@@ -57,7 +57,7 @@ impl CpuEvaluator {
     }
 
     /// E of each candidate of `chunk` (at most [`CHUNK`]): their morphs as one product,
-    /// base + M·Y, then a scatter each.
+    /// M·Y, then per candidate base + its columns, scattered.
     fn errors_of_chunk(&self, chunk: &[Vec<DVec3>], b: &mut ChunkBuffers) -> Vec<f64> {
         let cols = 3 * chunk.len();
         for (c, cand) in chunk.iter().enumerate() {
@@ -67,16 +67,9 @@ impl CpuEvaluator {
                 b.free[(j, 3 * c + 2)] = p.z;
             }
         }
-        for c in 0..chunk.len() {
-            for (v, q) in self.morph.base.iter().enumerate() {
-                b.morphed[(v, 3 * c)] = q.x;
-                b.morphed[(v, 3 * c + 1)] = q.y;
-                b.morphed[(v, 3 * c + 2)] = q.z;
-            }
-        }
         matmul(
             b.morphed.as_mut().subcols_mut(0, cols),
-            Accum::Add,
+            Accum::Replace,
             self.operator.as_ref(),
             b.free.as_ref().subcols(0, cols),
             1.0,
@@ -89,22 +82,17 @@ impl CpuEvaluator {
                     b.morphed.col(3 * c + 1),
                     b.morphed.col(3 * c + 2),
                 );
-                for (v, p) in b.positions.iter_mut().enumerate() {
-                    *p = DVec3::new(x[v], y[v], z[v]);
+                for (v, (p, q)) in b.positions.iter_mut().zip(&self.morph.base).enumerate() {
+                    *p = *q + DVec3::new(x[v], y[v], z[v]);
                 }
-                self.setup.grid.scatter_into(
-                    &b.positions,
-                    &self.triangles,
-                    &mut b.samples,
-                    &mut b.scratch,
-                );
-                self.setup.error(&b.samples)
+                self.error_of_morphed(&b.positions, &mut b.samples, &mut b.scratch)
             })
             .collect()
     }
 
     /// E of one candidate, with caller buffers (#V positions, grid samples, the
-    /// scatter's scratch).
+    /// scatter's scratch), morphed alone by the operator's scalar loop: the reference
+    /// the batched morph is tested against.
     pub fn error_of(
         &self,
         free: &[DVec3],
@@ -113,6 +101,16 @@ impl CpuEvaluator {
         scratch: &mut ScatterScratch,
     ) -> f64 {
         self.morph.apply_into(free, positions);
+        self.error_of_morphed(positions, samples, scratch)
+    }
+
+    /// E of a morphed prototype: scatter its triangles, compare with the target's samples.
+    fn error_of_morphed(
+        &self,
+        positions: &[DVec3],
+        samples: &mut [f64],
+        scratch: &mut ScatterScratch,
+    ) -> f64 {
         self.setup
             .grid
             .scatter_into(positions, &self.triangles, samples, scratch);
