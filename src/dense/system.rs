@@ -11,10 +11,10 @@
 //! and z; plane terms couple them, and conjugate gradients preconditioned by that
 //! factorisation solve the coupled system.
 
-use faer::linalg::solvers::Solve;
-use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::sparse::linalg::cholesky::{LltRef, SymbolicCholesky, factorize_symbolic_cholesky};
 use faer::sparse::{Argsort, Pair, SparseColMat, SymbolicSparseColMat};
-use faer::{MatMut, Side};
+use faer::{Conj, MatMut, Par, Side};
 use glam::DVec3;
 
 /// What pulls one vertex in one iteration: towards a point with `point_weight`, and onto
@@ -50,7 +50,7 @@ pub struct StiffnessSystem {
     degree: Vec<f64>,
     symbolic: SymbolicSparseColMat<usize>,
     argsort: Argsort<usize>,
-    llt: SymbolicLlt<usize>,
+    llt: std::sync::Arc<SymbolicCholesky<usize>>,
     /// Where conjugate gradients stop ([`CG_TOLERANCE`] unless set).
     cg_tolerance: f64,
 }
@@ -66,10 +66,19 @@ pub struct SolveState {
 
 /// A factorisation and what it was made for.
 struct Factor {
-    llt: Llt<usize, f64>,
+    values: FactorValues,
     alpha: f64,
     gamma: f64,
     weights: Vec<f64>,
+}
+
+/// The Cholesky factor's values: in f64 where it solves the system itself (point pulls
+/// only), in f32 where it only preconditions conjugate gradients (plane pulls), which
+/// halves the memory its triangular solves stream through, two thirds of a dense
+/// stage's solve; CG, in f64, still meets its tolerance.
+enum FactorValues {
+    Double(Vec<f64>),
+    Single(Vec<f32>),
 }
 
 /// Why a solve failed.
@@ -128,8 +137,14 @@ impl StiffnessSystem {
         let pairs = Self::pattern(n, &edges);
         let (symbolic, argsort) = SymbolicSparseColMat::try_new_from_indices(4 * n, 4 * n, &pairs)
             .map_err(|e| SystemError::Setup(format!("{e:?}")))?;
-        let llt = SymbolicLlt::try_new(symbolic.as_ref(), Side::Lower)
-            .map_err(|e| SystemError::Setup(format!("{e:?}")))?;
+        let llt = factorize_symbolic_cholesky(
+            symbolic.as_ref(),
+            Side::Lower,
+            Default::default(),
+            Default::default(),
+        )
+        .map(std::sync::Arc::new)
+        .map_err(|e| SystemError::Setup(format!("{e:?}")))?;
         Ok(StiffnessSystem {
             rest,
             edges,
@@ -238,14 +253,15 @@ impl StiffnessSystem {
             ),
             _ => None,
         };
+        let planes_pull = pulls.iter().any(|p| p.plane_weight != 0.0);
         let exact = match changed {
             Some(c) if c as f64 <= REFACTOR_SHARE * n as f64 => c == 0,
             _ => {
-                state.factor = Some(self.factorise(&weights, alpha, gamma)?);
+                state.factor = Some(self.factorise(&weights, alpha, gamma, planes_pull)?);
                 true
             }
         };
-        let llt = &state.factor.as_ref().expect("factorised above").llt;
+        let factor = &state.factor.as_ref().expect("factorised above").values;
         // Column-major 4n×3: column k holds every transform's column k.
         let m = 4 * n;
         let mut b = vec![0.0; 3 * m];
@@ -259,10 +275,38 @@ impl StiffnessSystem {
                 }
             }
         }
+        let scratch = std::cell::RefCell::new(MemBuffer::new(
+            self.llt.solve_in_place_scratch::<f64>(3, Par::Seq),
+        ));
+        let single = std::cell::RefCell::new(Vec::<f32>::new());
         let precondition = |v: &mut [f64]| {
-            llt.solve_in_place(MatMut::from_column_major_slice_mut(v, m, 3));
+            let mut scratch = scratch.borrow_mut();
+            let stack = MemStack::new(&mut scratch);
+            match factor {
+                FactorValues::Double(values) => LltRef::new(&self.llt, values)
+                    .solve_in_place_with_conj(
+                        Conj::No,
+                        MatMut::from_column_major_slice_mut(v, m, 3),
+                        Par::Seq,
+                        stack,
+                    ),
+                FactorValues::Single(values) => {
+                    let mut w = single.borrow_mut();
+                    w.clear();
+                    w.extend(v.iter().map(|&x| x as f32));
+                    LltRef::new(&self.llt, values).solve_in_place_with_conj(
+                        Conj::No,
+                        MatMut::from_column_major_slice_mut(&mut w, m, 3),
+                        Par::Seq,
+                        stack,
+                    );
+                    for (x, y) in v.iter_mut().zip(w.iter()) {
+                        *x = f64::from(*y);
+                    }
+                }
+            }
         };
-        let iterate = !exact || pulls.iter().any(|p| p.plane_weight != 0.0);
+        let iterate = !exact || planes_pull || matches!(factor, FactorValues::Single(_));
         let mut x = if iterate && state.transforms.len() == b.len() {
             std::mem::take(&mut state.transforms)
         } else {
@@ -290,8 +334,15 @@ impl StiffnessSystem {
     }
 
     /// The Cholesky factorisation of the system with every vertex pulled isotropically
-    /// with `weights` (the exact system of point pulls).
-    fn factorise(&self, weights: &[f64], alpha: f64, gamma: f64) -> Result<Factor, SystemError> {
+    /// with `weights` (the exact system of point pulls), in f32 when it will only
+    /// precondition (`single`).
+    fn factorise(
+        &self,
+        weights: &[f64],
+        alpha: f64,
+        gamma: f64,
+        single: bool,
+    ) -> Result<Factor, SystemError> {
         let (a2, g2, ridge) = stiffness_terms(alpha, gamma);
         let mut values = Vec::with_capacity(10 * weights.len() + 4 * self.edges.len());
         for ((rest, w), degree) in self.rest.iter().zip(weights).zip(&self.degree) {
@@ -309,16 +360,44 @@ impl StiffnessSystem {
                 values.push(-a2 * g);
             }
         }
-        let mat = SparseColMat::new_from_argsort(self.symbolic.clone(), &self.argsort, &values)
-            .map_err(|e| SystemError::Setup(format!("{e:?}")))?;
-        let llt = Llt::try_new_with_symbolic(self.llt.clone(), mat.as_ref(), Side::Lower)
-            .map_err(|_| SystemError::Singular)?;
+        let values = if single {
+            FactorValues::Single(self.factor_values(values.iter().map(|&v| v as f32).collect())?)
+        } else {
+            FactorValues::Double(self.factor_values(values)?)
+        };
         Ok(Factor {
-            llt,
+            values,
             alpha,
             gamma,
             weights: weights.to_vec(),
         })
+    }
+
+    /// The Cholesky factor's values of the system whose values (in the pattern's order)
+    /// are `values`.
+    fn factor_values<T: faer::traits::ComplexField + Copy>(
+        &self,
+        values: Vec<T>,
+    ) -> Result<Vec<T>, SystemError> {
+        let mat = SparseColMat::new_from_argsort(self.symbolic.clone(), &self.argsort, &values)
+            .map_err(|e| SystemError::Setup(format!("{e:?}")))?;
+        let mut factor = vec![values[0]; self.llt.len_val()];
+        let mut scratch = MemBuffer::new(
+            self.llt
+                .factorize_numeric_llt_scratch::<T>(Par::Seq, Default::default()),
+        );
+        self.llt
+            .factorize_numeric_llt(
+                &mut factor,
+                mat.as_ref(),
+                Side::Lower,
+                Default::default(),
+                Par::Seq,
+                MemStack::new(&mut scratch),
+                Default::default(),
+            )
+            .map_err(|_| SystemError::Singular)?;
+        Ok(factor)
     }
 
     /// `out` = the system's matrix (plane pulls included) times `x`, both 4n×3 column-major.

@@ -28,6 +28,8 @@ pub struct SampleGrid {
     sin_cos: Vec<(f64, f64)>,
     /// Whether `angles` ascend, so the planes a triangle can meet form one index range.
     ascending: bool,
+    /// (#planes − 1) / (last angle − first): one over the mean spacing.
+    per_spacing: f64,
 }
 
 impl SampleGrid {
@@ -36,6 +38,12 @@ impl SampleGrid {
     pub fn new(axis_x: f64, axis_z: f64, angles: Vec<f64>, heights: Vec<f64>) -> SampleGrid {
         let sin_cos = angles.iter().map(|a| a.sin_cos()).collect();
         let ascending = angles.windows(2).all(|w| w[0] < w[1]);
+        let per_spacing = match (angles.first(), angles.last()) {
+            (Some(a), Some(b)) if ascending && angles.len() > 1 => {
+                (angles.len() - 1) as f64 / (b - a)
+            }
+            _ => 0.0,
+        };
         SampleGrid {
             axis_x,
             axis_z,
@@ -43,6 +51,7 @@ impl SampleGrid {
             heights,
             sin_cos,
             ascending,
+            per_spacing,
         }
     }
 
@@ -61,7 +70,33 @@ impl SampleGrid {
         DVec3::new(s, 0.0, c)
     }
 
+    /// How many planes' angles are below `x` (`angles.partition_point(|a| a < x)`).
+    /// The grid's planes are evenly spaced, so the count is guessed from the spacing
+    /// and corrected against the angles themselves: exact for any ascending angles,
+    /// and a binary search's unpredictable branches cost a fifth of the scatter.
+    #[inline(always)]
+    fn planes_below(&self, x: f64) -> usize {
+        let n = self.angles.len();
+        if !self.ascending || n < 2 {
+            return self.angles.partition_point(|&a| a < x);
+        }
+        let guess = (x - self.angles[0]) * self.per_spacing;
+        let mut k = if guess <= 0.0 {
+            0
+        } else {
+            (guess as usize).saturating_add(1).min(n)
+        };
+        while k > 0 && self.angles[k - 1] >= x {
+            k -= 1;
+        }
+        while k < n && self.angles[k] < x {
+            k += 1;
+        }
+        k
+    }
+
     /// Signed distance of `p` from the full plane `i` (normal d_i × Y).
+    #[inline(always)]
     fn side(&self, i: usize, p: DVec3) -> f64 {
         let (s, c) = self.sin_cos[i];
         (p.x - self.axis_x) * c - (p.z - self.axis_z) * s
@@ -69,6 +104,7 @@ impl SampleGrid {
 
     /// Adds the crossings of segment q0–q1 (lying in plane `i`) with the sample heights
     /// to `out` (row i), keeping the outermost radius.
+    #[inline(always)]
     pub fn add_segment(&self, i: usize, q0: DVec3, q1: DVec3, out: &mut [f64]) {
         let n = self.heights.len();
         if n == 0 {
@@ -98,6 +134,7 @@ impl SampleGrid {
     /// Indices of the sample heights that may lie in [lo, hi], one more each way than
     /// the arithmetic says: the callers' test on the height itself decides, so two
     /// segments sharing an end cannot both miss a height at it by rounding.
+    #[inline(always)]
     fn heights_within(&self, lo: f64, hi: f64) -> std::ops::Range<usize> {
         let n = self.heights.len();
         let y0 = self.heights[0];
@@ -156,6 +193,7 @@ impl SampleGrid {
     /// found exactly once. Each edge's crossing is computed from its lower-indexed
     /// vertex, so the two triangles of an edge give bit-identical points and the cut
     /// curve has no cracks, in f64 here and in f32 on the GPU.
+    #[inline(always)]
     pub fn cut(&self, i: usize, tri: [DVec3; 3], ids: [u32; 3]) -> Option<(DVec3, DVec3)> {
         let f = tri.map(|p| self.side(i, p));
         let pos = f.map(|v| v >= 0.0);
@@ -235,19 +273,21 @@ impl SampleGrid {
         scratch.wedges.clear();
         scratch.wedges.extend(positions.iter().map(|p| {
             let theta = fast_atan2(p.x - self.axis_x, p.z - self.axis_z);
-            let start = self.angles.partition_point(|&a| a < theta - WEDGE_MARGIN);
-            let end = self.angles.partition_point(|&a| a <= theta + WEDGE_MARGIN);
+            let start = self.planes_below(theta - WEDGE_MARGIN);
+            // The wedge's end is at or just after its start (planes are far apart next
+            // to the margin): a short scan, not a second search.
+            let end = start
+                + self.angles[start..]
+                    .iter()
+                    .take_while(|&&a| a <= theta + WEDGE_MARGIN)
+                    .count();
             (theta, start as u32, end as u32)
         }));
         let wedges = &scratch.wedges;
         for t in triangles {
             let [a, b, c] = t.map(|v| v as usize);
-            let tri = [positions[a], positions[b], positions[c]];
-            let ymin = tri[0].y.min(tri[1].y).min(tri[2].y);
-            let ymax = tri[0].y.max(tri[1].y).max(tri[2].y);
-            if ymax < y_lo || ymin > y_hi {
-                continue;
-            }
+            // The planes first: most triangles lie between two planes and are done
+            // without reading their corners.
             let range = if self.ascending {
                 let (wa, wb, wc) = (wedges[a], wedges[b], wedges[c]);
                 let lo = wa.0.min(wb.0).min(wc.0);
@@ -260,6 +300,15 @@ impl SampleGrid {
             } else {
                 0..planes
             };
+            if range.is_empty() {
+                continue;
+            }
+            let tri = [positions[a], positions[b], positions[c]];
+            let ymin = tri[0].y.min(tri[1].y).min(tri[2].y);
+            let ymax = tri[0].y.max(tri[1].y).max(tri[2].y);
+            if ymax < y_lo || ymin > y_hi {
+                continue;
+            }
             for i in range {
                 if let Some((q0, q1)) = self.cut(i, tri, *t) {
                     self.add_segment(i, q0, q1, out);
