@@ -12,7 +12,9 @@
 //! factorisation solve the coupled system.
 
 use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::sparse::linalg::cholesky::{LltRef, SymbolicCholesky, factorize_symbolic_cholesky};
+use faer::sparse::linalg::cholesky::{
+    LltRef, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
+};
 use faer::sparse::{Argsort, Pair, SparseColMat, SymbolicSparseColMat};
 use faer::{Conj, MatMut, Par, Side};
 use glam::DVec3;
@@ -43,10 +45,20 @@ impl Pull {
 /// The template's vertices and edges, with the symbolic factorisation of their system.
 #[derive(Debug, Clone)]
 pub struct StiffnessSystem {
-    /// Template vertices (#V), in the units the caller normalised to.
+    /// Template vertices (#V), in the units the caller normalised to, in the
+    /// system's order.
     rest: Vec<DVec3>,
-    /// Unique undirected edges (a < b).
+    /// Unique undirected edges (a < b), in the caller's numbering...
     edges: Vec<[u32; 2]>,
+    /// ...and in the system's.
+    inner_edges: Vec<[u32; 2]>,
+    /// The system numbers the vertices in a fill-reducing order (AMD's on the
+    /// template's graph), so its factor needs no permutation of its own: faer's solve
+    /// would otherwise copy every right-hand side through one before and after, a
+    /// tenth of a dense stage. `order[k]` is the caller's vertex at place k, `rank` the
+    /// inverse.
+    order: Vec<u32>,
+    rank: Vec<u32>,
     degree: Vec<f64>,
     symbolic: SymbolicSparseColMat<usize>,
     argsort: Argsort<usize>,
@@ -92,7 +104,8 @@ pub enum SystemError {
     Singular,
 }
 
-/// Entries of vertex i's diagonal block, lower triangle, in a fixed order.
+/// Entries (row ≥ column) of vertex i's diagonal block, in a fixed order; the system
+/// stores their mirror images, its upper triangle.
 const BLOCK: [(usize, usize); 10] = [
     (0, 0),
     (1, 0),
@@ -128,26 +141,40 @@ impl StiffnessSystem {
     /// [`SystemError::Setup`] when faer cannot analyse the pattern (out of memory).
     pub fn new(rest: Vec<DVec3>, edges: &[[u32; 2]]) -> Result<StiffnessSystem, SystemError> {
         let n = rest.len();
-        let edges = edges.to_vec();
+        let order = vertex_order(n, edges)?;
+        let mut rank = vec![0u32; n];
+        for (k, &v) in order.iter().enumerate() {
+            rank[v as usize] = k as u32;
+        }
+        let inner_edges: Vec<[u32; 2]> = edges
+            .iter()
+            .map(|&[a, b]| {
+                let (a, b) = (rank[a as usize], rank[b as usize]);
+                [a.min(b), a.max(b)]
+            })
+            .collect();
         let mut degree = vec![0.0; n];
-        for &[a, b] in &edges {
+        for &[a, b] in &inner_edges {
             degree[a as usize] += 1.0;
             degree[b as usize] += 1.0;
         }
-        let pairs = Self::pattern(n, &edges);
+        let pairs = Self::pattern(n, &inner_edges);
         let (symbolic, argsort) = SymbolicSparseColMat::try_new_from_indices(4 * n, 4 * n, &pairs)
             .map_err(|e| SystemError::Setup(format!("{e:?}")))?;
         let llt = factorize_symbolic_cholesky(
             symbolic.as_ref(),
-            Side::Lower,
-            Default::default(),
+            Side::Upper,
+            SymmetricOrdering::Identity,
             Default::default(),
         )
         .map(std::sync::Arc::new)
         .map_err(|e| SystemError::Setup(format!("{e:?}")))?;
         Ok(StiffnessSystem {
-            rest,
-            edges,
+            rest: order.iter().map(|&v| rest[v as usize]).collect(),
+            edges: edges.to_vec(),
+            inner_edges,
+            order,
+            rank,
             degree,
             symbolic,
             argsort,
@@ -167,12 +194,12 @@ impl StiffnessSystem {
         let mut pairs = Vec::with_capacity(10 * n + 4 * edges.len());
         for i in 0..n {
             for (r, c) in BLOCK {
-                pairs.push(Pair::new(4 * i + r, 4 * i + c));
+                pairs.push(Pair::new(4 * i + c, 4 * i + r));
             }
         }
         for &[a, b] in edges {
             for r in 0..4 {
-                pairs.push(Pair::new(4 * b as usize + r, 4 * a as usize + r));
+                pairs.push(Pair::new(4 * a as usize + r, 4 * b as usize + r));
             }
         }
         pairs
@@ -230,10 +257,10 @@ impl StiffnessSystem {
         let (a2, g2, ridge) = stiffness_terms(alpha, gamma);
         // Landmarks and the data's point pull add up into one weighted point; the
         // plane keeps its own point.
+        let mut pulls: Vec<Pull> = self.order.iter().map(|&v| pulls[v as usize]).collect();
         let planes: Vec<f64> = pulls.iter().map(|p| p.normal.dot(p.target)).collect();
-        let mut pulls = pulls.to_vec();
         for &(i, y, beta) in landmarks {
-            let p = &mut pulls[i];
+            let p = &mut pulls[self.rank[i] as usize];
             let w = p.point_weight + beta * beta;
             if w > 0.0 {
                 p.target = (p.point_weight * p.target + beta * beta * y) / w;
@@ -319,8 +346,9 @@ impl StiffnessSystem {
             conjugate_gradients(apply, precondition, &b, &mut x, self.cg_tolerance);
         }
 
-        let out: Vec<DVec3> = (0..n)
-            .map(|i| {
+        let out: Vec<DVec3> = (self.rank.iter())
+            .map(|&i| {
+                let i = i as usize;
                 let d = self.rest[i].extend(1.0).to_array();
                 let col = |k: usize| (0..4).map(|r| d[r] * x[k * m + 4 * i + r]).sum::<f64>();
                 DVec3::new(col(0), col(1), col(2))
@@ -344,7 +372,7 @@ impl StiffnessSystem {
         single: bool,
     ) -> Result<Factor, SystemError> {
         let (a2, g2, ridge) = stiffness_terms(alpha, gamma);
-        let mut values = Vec::with_capacity(10 * weights.len() + 4 * self.edges.len());
+        let mut values = Vec::with_capacity(10 * weights.len() + 4 * self.inner_edges.len());
         for ((rest, w), degree) in self.rest.iter().zip(weights).zip(&self.degree) {
             let d = rest.extend(1.0).to_array();
             for (r, c) in BLOCK {
@@ -355,7 +383,7 @@ impl StiffnessSystem {
                 values.push(v);
             }
         }
-        for _ in &self.edges {
+        for _ in &self.inner_edges {
             for g in g2 {
                 values.push(-a2 * g);
             }
@@ -390,7 +418,7 @@ impl StiffnessSystem {
             .factorize_numeric_llt(
                 &mut factor,
                 mat.as_ref(),
-                Side::Lower,
+                Side::Upper,
                 Default::default(),
                 Par::Seq,
                 MemStack::new(&mut scratch),
@@ -420,7 +448,7 @@ impl StiffnessSystem {
                 }
             }
         }
-        for &[a, b] in &self.edges {
+        for &[a, b] in &self.inner_edges {
             let (a, b) = (4 * a as usize, 4 * b as usize);
             for k in 0..3 {
                 for (r, g) in g2.iter().enumerate() {
@@ -439,6 +467,34 @@ impl StiffnessSystem {
 fn stiffness_terms(alpha: f64, gamma: f64) -> (f64, [f64; 4], f64) {
     let a2 = alpha * alpha;
     (a2, [1.0, 1.0, 1.0, gamma * gamma], 1e-9 * (a2 + 1.0))
+}
+
+/// A fill-reducing order of the `n` vertices of a mesh with `edges` (AMD's, on the
+/// vertex graph: each vertex's four unknowns stay together).
+fn vertex_order(n: usize, edges: &[[u32; 2]]) -> Result<Vec<u32>, SystemError> {
+    use faer::sparse::linalg::amd;
+    let setup = |e: &dyn std::fmt::Debug| SystemError::Setup(format!("{e:?}"));
+    let pairs: Vec<Pair<usize, usize>> = (0..n)
+        .map(|i| Pair::new(i, i))
+        .chain(
+            edges
+                .iter()
+                .map(|&[a, b]| Pair::new(a as usize, b as usize)),
+        )
+        .collect();
+    let (graph, _) =
+        SymbolicSparseColMat::try_new_from_indices(n, n, &pairs).map_err(|e| setup(&e))?;
+    let (mut perm, mut perm_inv) = (vec![0usize; n], vec![0usize; n]);
+    let mut scratch = MemBuffer::new(amd::order_scratch::<usize>(n, pairs.len()));
+    amd::order(
+        &mut perm,
+        &mut perm_inv,
+        graph.as_ref(),
+        Default::default(),
+        MemStack::new(&mut scratch),
+    )
+    .map_err(|e| setup(&e))?;
+    Ok(perm.into_iter().map(|v| v as u32).collect())
 }
 
 /// Preconditioned conjugate gradients for `apply(x) = b`, from `x`, with the
