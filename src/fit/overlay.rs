@@ -5,6 +5,7 @@
 //! and ends like a run with another seed.
 
 use glam::{DMat3, DVec3};
+use rayon::prelude::*;
 
 use crate::detect::HeadPoints;
 use crate::mesh::{PointGrid, Similarity, TriMesh};
@@ -130,8 +131,10 @@ fn match_stage(sample: &[DVec3], surface: &SurfaceSamples, b: f64) -> Similarity
     let mut s = Similarity::IDENTITY;
     let (mut smallest, mut since_smallest) = (f64::INFINITY, 0);
     for _ in 0..MATCH_ROUNDS {
+        // In parallel, collected in order: the step sums the rows in the same order
+        // whatever the threads, so the pose is the same to the bit.
         let rows: Vec<Row> = sample
-            .iter()
+            .par_iter()
             .filter_map(|p| {
                 let m = s.apply(*p);
                 surface.grid.nearest_index(m).map(|i| {
@@ -179,7 +182,7 @@ fn settle_stage(
         // pose converts it, so a rescaled copy settles where the original does.
         let sigma = SIGMA * b * s.scale;
         let rows: Vec<Row> = sample
-            .iter()
+            .par_iter()
             .filter_map(|p| {
                 let m = s.apply(*p);
                 // w/(w + 1) fades out a point as its last sample leaves the radius,
