@@ -2,8 +2,10 @@
 //! on the CPU and GPU evaluators in one run, each GPU evaluation split into its stages;
 //! beside them the floor per candidate (flops of the morph and of the scatter, bytes of
 //! the morphed vertices) over the device's own FMA rate, measured in the same run, so
-//! each kernel's fraction of its floor shows; and the share of a GA generation spent
-//! outside GPU work. Medians over repeats, since shared machines are noisy.
+//! each kernel's fraction of its floor shows, and the CPU's floor over the rate of
+//! faer's GEMM on the morph's shape on all cores, measured in the same run; and the
+//! share of a GA generation spent outside GPU work. Medians over repeats, since shared
+//! machines are noisy.
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -20,6 +22,7 @@ use crate::gpu::{
     measure_fma_rate,
 };
 use crate::mesh::{Similarity, TriMesh};
+use crate::rbf::ReducedMorph;
 use crate::rig::Prototype;
 use crate::sampling::ScatterWork;
 
@@ -172,6 +175,10 @@ pub struct BenchRow {
     /// Floor time over measured time, per kernel (GPU only).
     pub morph_of_floor: Option<f64>,
     pub scatter_of_floor: Option<f64>,
+    /// The whole candidate's floor (morph and scatter flops, fused for the fused
+    /// kernel) at the evaluator's own rate (the device's FMA rate; on the CPU the GEMM
+    /// rate), over the measured time per candidate.
+    pub of_floor: Option<f64>,
     /// A GPU row's E against the CPU's on the same population (when the CPU ran).
     pub agreement: Option<Agreement>,
 }
@@ -228,6 +235,9 @@ pub struct BenchReport {
     pub device: Option<String>,
     /// The device's f32 flop rate from `fma_probe.wgsl` (FMA = 2 flops).
     pub fma_flops_per_s: Option<f64>,
+    /// faer's f64 GEMM rate on the morph's shape (#V × #free times #free × 3·1024, all
+    /// cores): the CPU's floor (when the CPU ran).
+    pub cpu_gemm_flops_per_s: Option<f64>,
     pub floor: Floor,
     pub rows: Vec<BenchRow>,
     pub ga: Option<GaShare>,
@@ -373,6 +383,13 @@ pub fn run_bench(
         None => Vec::new(),
     };
     let mut cpu = case.cpu_evaluator();
+    let gemm = if opts.cpu {
+        let rate = cpu_gemm_rate(&case.space.reduced, 1024, opts.repeats.max(3));
+        log(&format!("cpu gemm: {:.1} GFLOP/s (faer, f64)", rate * 1e-9));
+        Some(rate)
+    } else {
+        None
+    };
     for &p in &opts.populations {
         let pop = case.population(p, &mut rng);
         let mut reference = None;
@@ -388,6 +405,8 @@ pub fn run_bench(
                 stages: None,
                 morph_of_floor: None,
                 scatter_of_floor: None,
+                of_floor: gemm
+                    .map(|rate| (floor.morph_flops + floor.scatter_flops) / rate / (s / p as f64)),
                 agreement: None,
             });
             log(&format!("cpu P={p}: {:.0} candidates/s", p as f64 / s));
@@ -400,14 +419,16 @@ pub fn run_bench(
             let stages = stages.expect("a profiling evaluator");
             let rate = fma.expect("fma rate");
             let per = |t: f64| t / p as f64;
-            let (morph_of_floor, scatter_of_floor) = match variant {
+            let (morph_of_floor, scatter_of_floor, whole) = match variant {
                 GpuVariant::Separate => (
                     Some(floor.morph_flops / rate / per(stages.morph)),
                     Some(floor.scatter_flops / rate / per(stages.scatter)),
+                    floor.morph_flops + floor.scatter_flops,
                 ),
                 GpuVariant::Fused => (
                     None,
                     Some(floor.fused_scatter_flops / rate / per(stages.scatter)),
+                    floor.fused_scatter_flops,
                 ),
             };
             rows.push(BenchRow {
@@ -419,6 +440,7 @@ pub fn run_bench(
                 stages: Some(stages),
                 morph_of_floor,
                 scatter_of_floor,
+                of_floor: Some(whole / rate / per(s)),
                 agreement,
             });
             log(&format!(
@@ -475,10 +497,51 @@ pub fn run_bench(
         cpu: cpu.describe(),
         device: gpu.as_ref().map(|c| c.describe()),
         fma_flops_per_s: fma,
+        cpu_gemm_flops_per_s: gemm,
         floor,
         rows,
         ga,
     })
+}
+
+/// faer's GEMM rate (flops/s, f64, all cores) on the morph's shape as the CPU evaluator
+/// runs it: the reduced operator (#V × #free) times chunks of eight candidates' stacked
+/// free points (#free × 24), each product sequential, the chunks on all cores; the
+/// median over `repeats` passes over `candidates` candidates.
+pub fn cpu_gemm_rate(morph: &ReducedMorph, candidates: usize, repeats: usize) -> f64 {
+    use faer::linalg::matmul::matmul;
+    use faer::{Accum, Mat, Par};
+    use rayon::prelude::*;
+    const COLUMNS: usize = 24;
+    let (v, k) = (morph.vertices, morph.free.len());
+    let chunks = candidates.div_ceil(8).max(1);
+    let a = Mat::from_fn(v, k, |i, j| morph.m[i * k + j]);
+    let b = Mat::from_fn(k, COLUMNS, |i, j| ((i * 31 + j * 17) % 97) as f64 / 97.0);
+    let pass = || {
+        (0..chunks).into_par_iter().for_each_init(
+            || Mat::<f64>::zeros(v, COLUMNS),
+            |c, _| {
+                matmul(
+                    c.as_mut(),
+                    Accum::Replace,
+                    a.as_ref(),
+                    b.as_ref(),
+                    1.0,
+                    Par::Seq,
+                );
+                std::hint::black_box(&*c);
+            },
+        )
+    };
+    pass(); // a warm-up
+    let secs: Vec<f64> = (0..repeats.max(1))
+        .map(|_| {
+            let t = Instant::now();
+            pass();
+            t.elapsed().as_secs_f64()
+        })
+        .collect();
+    2.0 * (v * k * COLUMNS * chunks) as f64 / median(secs)
 }
 
 #[cfg(test)]

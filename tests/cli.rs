@@ -267,6 +267,14 @@ fn bench_prints_every_backend_and_population_asked_for() {
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("b.json")).unwrap()).unwrap();
     assert_eq!(report["rows"].as_array().unwrap().len(), 6);
     assert!(report["fma_flops_per_s"].as_f64().unwrap() > 1e8);
+    // The CPU's floor is measured too, and every evaluator runs below its floor: the
+    // floor counts flops alone, at a rate no kernel with branches and loads reaches.
+    assert!(report["cpu_gemm_flops_per_s"].as_f64().unwrap() > 1e8);
+    assert!(out.contains("cpu gemm"), "{out}");
+    for row in report["rows"].as_array().unwrap() {
+        let f = row["of_floor"].as_f64().unwrap();
+        assert!(f > 0.0 && f < 1.0, "{row}");
+    }
 }
 
 #[test]

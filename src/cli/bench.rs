@@ -72,6 +72,12 @@ fn print_report(r: &BenchReport) {
             rate * 1e-9
         );
     }
+    if let Some(rate) = r.cpu_gemm_flops_per_s {
+        println!(
+            "cpu gemm {:.1} GFLOP/s measured (faer's f64 matmul on the morph's shape, all cores): the CPU's floor",
+            rate * 1e-9
+        );
+    }
     println!(
         "floor    per candidate: morph {:.0} kflop; scatter {:.0} kflop ({} triangles in band, {} plane tests, {} cuts, {} crossings); fused {:.0} kflop; morphed vertices {:.0} KB",
         f.morph_flops * 1e-3,
@@ -84,7 +90,7 @@ fn print_report(r: &BenchReport) {
         f.morphed_bytes * 1e-3
     );
     println!(
-        "{:<14} {:>6} {:>11} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>7} {:>9}",
+        "{:<14} {:>6} {:>11} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>7} {:>7} {:>9}",
         "backend",
         "P",
         "cand/s",
@@ -95,11 +101,12 @@ fn print_report(r: &BenchReport) {
         "rest",
         "morph",
         "scatter",
+        "all",
         "vs cpu E"
     );
     println!(
-        "{:<14} {:>6} {:>11} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>7} {:>9}",
-        "", "", "", "ms", "ms", "ms", "ms", "ms", "%floor", "%floor", "max rel"
+        "{:<14} {:>6} {:>11} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>7} {:>7} {:>9}",
+        "", "", "", "ms", "ms", "ms", "ms", "ms", "%floor", "%floor", "%floor", "max rel"
     );
     let ms = |x: f64| format!("{:.2}", 1e3 * x);
     let pct = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{:.1}", 100.0 * v));
@@ -123,7 +130,7 @@ fn print_report(r: &BenchReport) {
             format!("{:.1e}{over}", a.max_relative)
         });
         println!(
-            "{:<14} {:>6} {:>11.0} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>7} {:>9}",
+            "{:<14} {:>6} {:>11.0} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>7} {:>7} {:>9}",
             row.backend,
             row.population,
             row.candidates_per_s,
@@ -134,6 +141,7 @@ fn print_report(r: &BenchReport) {
             rest,
             pct(row.morph_of_floor),
             pct(row.scatter_of_floor),
+            pct(row.of_floor),
             agree
         );
     }
