@@ -572,6 +572,77 @@ mod tests {
     }
 
     #[test]
+    fn the_answer_does_not_depend_on_how_the_vertices_are_numbered() {
+        // The system renumbers the vertices in its own fill-reducing order; a template
+        // given in another numbering must get the same positions, vertex for vertex,
+        // with point pulls (solved exactly) and with plane pulls (CG).
+        let k = 8u32;
+        let mut v = Vec::new();
+        for j in 0..k {
+            for i in 0..k {
+                let (x, y) = (i as f64, j as f64);
+                v.push(DVec3::new(x, y, 0.1 * (x - 3.5).powi(2) - 0.05 * y * y));
+            }
+        }
+        let mut t = Vec::new();
+        for j in 0..k - 1 {
+            for i in 0..k - 1 {
+                let a = k * j + i;
+                t.push([a, a + 1, a + k + 1]);
+                t.push([a, a + k + 1, a + k]);
+            }
+        }
+        let pull = |i: usize, plane: bool| {
+            let p = v[i];
+            let target = p + DVec3::new((p.y * 0.7).sin(), 0.2 * p.x, 0.3 * (p.x * p.y).cos());
+            Pull {
+                target,
+                point_weight: if i % 5 == 0 { 0.0 } else { 0.1 },
+                normal: DVec3::new(0.2, -0.1, 1.0).normalize(),
+                plane_weight: if plane && i % 5 != 0 { 0.9 } else { 0.0 },
+            }
+        };
+        // The numbering reversed and interleaved: vertex i is given as `shuffled[i]`.
+        let n = v.len();
+        let shuffled: Vec<usize> = (0..n).map(|i| (i * 37 + 11) % n).collect();
+        let mut place = vec![0usize; n];
+        for (new, &old) in shuffled.iter().enumerate() {
+            place[old] = new;
+        }
+        let v2: Vec<DVec3> = shuffled.iter().map(|&old| v[old]).collect();
+        let t2: Vec<[u32; 3]> = t
+            .iter()
+            .map(|tri| tri.map(|x| place[x as usize] as u32))
+            .collect();
+        // CG solved well past the default tolerance, so both reach the exact answer
+        // rather than two answers within 1e-5 of it.
+        let sys = StiffnessSystem::new(v.clone(), &edges(&v, &t))
+            .unwrap()
+            .with_cg_tolerance(1e-12);
+        let sys2 = StiffnessSystem::new(v2.clone(), &edges(&v2, &t2))
+            .unwrap()
+            .with_cg_tolerance(1e-12);
+        assert!(
+            sys.order.iter().enumerate().any(|(k, &o)| k != o as usize),
+            "the system keeps the given order: the test proves nothing"
+        );
+        for (plane, tolerance) in [(false, 1e-9), (true, 1e-8)] {
+            let pulls: Vec<Pull> = (0..n).map(|i| pull(i, plane)).collect();
+            let pulls2: Vec<Pull> = shuffled.iter().map(|&old| pulls[old]).collect();
+            let landmark = [(9usize, DVec3::new(1.0, 1.0, 0.5), 1.0)];
+            let landmark2 = [(place[9], landmark[0].1, 1.0)];
+            let a = sys.solve(&pulls, 0.5, 1.0, &landmark).unwrap();
+            let b = sys2.solve(&pulls2, 0.5, 1.0, &landmark2).unwrap();
+            for i in 0..n {
+                let d = a[i].distance(b[place[i]]);
+                assert!(d < tolerance, "plane {plane}, vertex {i}: {d}");
+            }
+            // And the pulls did move the template.
+            assert!(a.iter().zip(&v).any(|(p, q)| p.distance(*q) > 0.1));
+        }
+    }
+
+    #[test]
     fn an_affine_motion_of_every_target_is_reproduced_exactly() {
         // Stiffness costs nothing when every vertex has the same transform, so targets
         // moved by one affine map are met exactly whatever α is.

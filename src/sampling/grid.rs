@@ -371,6 +371,28 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_planes_below_an_angle_are_counted_as_a_search_counts_them() {
+        // The guess from the mean spacing, corrected, must be the binary search's count
+        // for evenly spaced planes, for uneven ones, and at and beyond the ends.
+        let even: Vec<f64> = (0..36).map(|i| -1.5 + 3.0 * i as f64 / 35.0).collect();
+        let uneven: Vec<f64> = (0..20).map(|i| -1.0 + 0.01 * (i * i) as f64).collect();
+        for angles in [even, uneven, vec![0.3], vec![]] {
+            let grid = SampleGrid::new(0.0, 0.0, angles.clone(), vec![0.0, 1.0]);
+            let mut xs: Vec<f64> = (0..2000).map(|i| -4.0 + 8.0 * i as f64 / 1999.0).collect();
+            xs.extend(angles.iter().copied());
+            xs.extend(angles.iter().map(|a| a + 1e-15));
+            for x in xs {
+                assert_eq!(
+                    grid.planes_below(x),
+                    angles.partition_point(|&a| a < x),
+                    "x = {x}, {} planes",
+                    angles.len()
+                );
+            }
+        }
+    }
+
+    #[test]
     fn fast_atan2_is_within_its_stated_error_all_round() {
         let mut worst: f64 = 0.0;
         for i in 0..100_000 {
