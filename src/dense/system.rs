@@ -597,9 +597,13 @@ mod tests {
             let target = p + DVec3::new((p.y * 0.7).sin(), 0.2 * p.x, 0.3 * (p.x * p.y).cos());
             Pull {
                 target,
-                point_weight: if i % 5 == 0 { 0.0 } else { 0.1 },
+                point_weight: if i.is_multiple_of(5) { 0.0 } else { 0.1 },
                 normal: DVec3::new(0.2, -0.1, 1.0).normalize(),
-                plane_weight: if plane && i % 5 != 0 { 0.9 } else { 0.0 },
+                plane_weight: if plane && !i.is_multiple_of(5) {
+                    0.9
+                } else {
+                    0.0
+                },
             }
         };
         // The numbering reversed and interleaved: vertex i is given as `shuffled[i]`.
