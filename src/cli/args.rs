@@ -460,6 +460,11 @@ pub struct SearchArgs {
     /// trusted.
     #[arg(long, default_value_t = DenseParams::default().max_angle_deg)]
     pub match_angle: f64,
+    /// Dense stage: weight of the translation part in the stiffness (Amberg's γ): how
+    /// much neighbouring vertices' translations may differ against their linear parts
+    /// (coordinates in skull breadths).
+    #[arg(long, default_value_t = DenseParams::default().gamma)]
+    pub translation_weight: f64,
     /// `paper`: the paper's method as published, overriding the options it fixes:
     /// RBF of positions (--rbf positions), no anchor (--anchor 0), no polish
     /// (--polish 0), start from the detected pairs (--start detected), roulette

@@ -102,6 +102,7 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
             iterations: s.dense_iterations,
             plane_share: s.plane_share,
             max_angle_deg: s.match_angle,
+            gamma: s.translation_weight,
             ..d.dense_params
         },
         ..d

@@ -48,7 +48,9 @@ pub struct DenseParams {
     /// rejected, leaving the mouth corners to the stiffness).
     #[serde(default)]
     pub rims: bool,
-    /// Weight of the translation part in the stiffness (Amberg's γ).
+    /// Weight of the translation part in the stiffness (Amberg's γ): how much a
+    /// difference between neighbouring vertices' translations costs against the same
+    /// difference in their linear parts.
     pub gamma: f64,
     /// Share of the surface matches' pull that is point-to-plane (along the target's
     /// normal, free to slide along the surface); the rest is point-to-point, which
@@ -77,6 +79,12 @@ impl Default for DenseParams {
         // face error by more than 0.1 mm (a jaw open, 2.42 -> 1.70; median 1.666 ->
         // 1.662, mean 1.843 -> 1.827) and took the dense stage's median from 2.53 to
         // 1.85 s: the three stiffest steps (50, 25, 12.6) barely moved the template.
+        // Then γ = 2 (session 10, the same 48 heads): the prototype's vertices lie about
+        // half a breadth from its centre, so a change of a vertex's linear part moves it
+        // about half as far as the same change of its translation, and at γ = 1 the
+        // stiffness let neighbours differ by translation (slide) at a quarter of the
+        // cost of differing by shape. γ = 1, 2, 3, 5: face median 1.647, 1.639, 1.645,
+        // 1.651, mean 1.824, 1.806, 1.799, 1.811, worst 4.233, 4.017, 4.075, 4.196.
         DenseParams {
             stiffness_start: 6.3,
             stiffness_end: 0.1,
@@ -89,7 +97,7 @@ impl Default for DenseParams {
             max_angle_deg: 60.0,
             backward_weight: 0.0,
             rims: true,
-            gamma: 1.0,
+            gamma: 2.0,
             plane_share: 0.9,
         }
     }
