@@ -571,17 +571,13 @@ mod tests {
         (v, t)
     }
 
-    #[test]
-    fn the_answer_does_not_depend_on_how_the_vertices_are_numbered() {
-        // The system renumbers the vertices in its own fill-reducing order; a template
-        // given in another numbering must get the same positions, vertex for vertex,
-        // with point pulls (solved exactly) and with plane pulls (CG).
-        let k = 8u32;
+    /// A k×k grid of vertices at (i, j, height(i, j)), 2(k − 1)² triangles.
+    fn bent_grid(k: u32, height: impl Fn(f64, f64) -> f64) -> (Vec<DVec3>, Vec<[u32; 3]>) {
         let mut v = Vec::new();
         for j in 0..k {
             for i in 0..k {
                 let (x, y) = (i as f64, j as f64);
-                v.push(DVec3::new(x, y, 0.1 * (x - 3.5).powi(2) - 0.05 * y * y));
+                v.push(DVec3::new(x, y, height(x, y)));
             }
         }
         let mut t = Vec::new();
@@ -592,6 +588,15 @@ mod tests {
                 t.push([a, a + k + 1, a + k]);
             }
         }
+        (v, t)
+    }
+
+    #[test]
+    fn the_answer_does_not_depend_on_how_the_vertices_are_numbered() {
+        // The system renumbers the vertices in its own fill-reducing order; a template
+        // given in another numbering must get the same positions, vertex for vertex,
+        // with point pulls (solved exactly) and with plane pulls (CG).
+        let (v, t) = bent_grid(8, |x, y| 0.1 * (x - 3.5).powi(2) - 0.05 * y * y);
         let pull = |i: usize, plane: bool| {
             let p = v[i];
             let target = p + DVec3::new((p.y * 0.7).sin(), 0.2 * p.x, 0.3 * (p.x * p.y).cos());
@@ -843,22 +848,7 @@ mod tests {
         // Between two solves of one stiffness a few matches are trusted or lost; the
         // last factorisation then only preconditions, and CG must reach the exact
         // solution of the changed system, point pulls included.
-        let k = 10u32;
-        let mut v = Vec::new();
-        for j in 0..k {
-            for i in 0..k {
-                let (x, y) = (i as f64, j as f64);
-                v.push(DVec3::new(x, y, 0.05 * (x - 4.5).powi(2) + 0.03 * y * y));
-            }
-        }
-        let mut t = Vec::new();
-        for j in 0..k - 1 {
-            for i in 0..k - 1 {
-                let a = k * j + i;
-                t.push([a, a + 1, a + k + 1]);
-                t.push([a, a + k + 1, a + k]);
-            }
-        }
+        let (v, t) = bent_grid(10, |x, y| 0.05 * (x - 4.5).powi(2) + 0.03 * y * y);
         let sys = StiffnessSystem::new(v.clone(), &edges(&v, &t))
             .unwrap()
             .with_cg_tolerance(1e-12);
