@@ -14,7 +14,7 @@ use glam::DVec3;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
-use crate::eval::{CpuEvaluator, EvalError, Evaluator};
+use crate::eval::{CHUNK, CpuEvaluator, EvalError, Evaluator};
 use crate::fit::{FitError, FitParams, PreparedPrototype, PreparedTarget, SearchSpace};
 use crate::ga::{GaParams, GaProblem, run_ga};
 use crate::gpu::{
@@ -22,7 +22,6 @@ use crate::gpu::{
     measure_fma_rate,
 };
 use crate::mesh::{Similarity, TriMesh};
-use crate::rbf::ReducedMorph;
 use crate::rig::Prototype;
 use crate::sampling::ScatterWork;
 
@@ -235,8 +234,8 @@ pub struct BenchReport {
     pub device: Option<String>,
     /// The device's f32 flop rate from `fma_probe.wgsl` (FMA = 2 flops).
     pub fma_flops_per_s: Option<f64>,
-    /// faer's f64 GEMM rate on the morph's shape (#V × #free times #free × 3·1024, all
-    /// cores): the CPU's floor (when the CPU ran).
+    /// faer's f64 GEMM rate on the morph's shape as the CPU evaluator runs it
+    /// ([`cpu_gemm_rate`]): the CPU's floor (when the CPU ran).
     pub cpu_gemm_flops_per_s: Option<f64>,
     pub floor: Floor,
     pub rows: Vec<BenchRow>,
@@ -384,7 +383,7 @@ pub fn run_bench(
     };
     let mut cpu = case.cpu_evaluator();
     let gemm = if opts.cpu {
-        let rate = cpu_gemm_rate(&case.space.reduced, 1024, opts.repeats.max(3));
+        let rate = cpu_gemm_rate(&cpu, 1024, opts.repeats.max(3));
         log(&format!("cpu gemm: {:.1} GFLOP/s (faer, f64)", rate * 1e-9));
         Some(rate)
     } else {
@@ -504,22 +503,21 @@ pub fn run_bench(
     })
 }
 
-/// faer's GEMM rate (flops/s, f64, all cores) on the morph's shape as the CPU evaluator
-/// runs it: the reduced operator (#V × #free) times chunks of eight candidates' stacked
-/// free points (#free × 24), each product sequential, the chunks on all cores; the
-/// median over `repeats` passes over `candidates` candidates.
-pub fn cpu_gemm_rate(morph: &ReducedMorph, candidates: usize, repeats: usize) -> f64 {
+/// faer's GEMM rate (flops/s, f64, all cores) on the morph's shape as `cpu` runs it: its
+/// operator (#V × #free) times chunks of [`CHUNK`] candidates' stacked free points, each
+/// product sequential, the chunks on all cores; the median over `repeats` passes over
+/// `candidates` candidates.
+pub fn cpu_gemm_rate(cpu: &CpuEvaluator, candidates: usize, repeats: usize) -> f64 {
     use faer::linalg::matmul::matmul;
     use faer::{Accum, Mat, Par};
     use rayon::prelude::*;
-    const COLUMNS: usize = 24;
-    let (v, k) = (morph.vertices, morph.free.len());
-    let chunks = candidates.div_ceil(8).max(1);
-    let a = Mat::from_fn(v, k, |i, j| morph.m[i * k + j]);
-    let b = Mat::from_fn(k, COLUMNS, |i, j| ((i * 31 + j * 17) % 97) as f64 / 97.0);
+    let a = cpu.operator();
+    let (v, k, columns) = (a.nrows(), a.ncols(), 3 * CHUNK);
+    let chunks = candidates.div_ceil(CHUNK).max(1);
+    let b = Mat::from_fn(k, columns, |i, j| ((i * 31 + j * 17) % 97) as f64 / 97.0);
     let pass = || {
         (0..chunks).into_par_iter().for_each_init(
-            || Mat::<f64>::zeros(v, COLUMNS),
+            || Mat::<f64>::zeros(v, columns),
             |c, _| {
                 matmul(
                     c.as_mut(),
@@ -541,7 +539,7 @@ pub fn cpu_gemm_rate(morph: &ReducedMorph, candidates: usize, repeats: usize) ->
             t.elapsed().as_secs_f64()
         })
         .collect();
-    2.0 * (v * k * COLUMNS * chunks) as f64 / median(secs)
+    2.0 * (v * k * columns * chunks) as f64 / median(secs)
 }
 
 #[cfg(test)]

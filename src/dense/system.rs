@@ -48,9 +48,7 @@ pub struct StiffnessSystem {
     /// Template vertices (#V), in the units the caller normalised to, in the
     /// system's order.
     rest: Vec<DVec3>,
-    /// Unique undirected edges (a < b), in the caller's numbering...
-    edges: Vec<[u32; 2]>,
-    /// ...and in the system's.
+    /// Unique undirected edges (a < b), in the system's numbering.
     inner_edges: Vec<[u32; 2]>,
     /// The system numbers the vertices in a fill-reducing order (AMD's on the
     /// template's graph), so its factor needs no permutation of its own: faer's solve
@@ -171,7 +169,6 @@ impl StiffnessSystem {
         .map_err(|e| SystemError::Setup(format!("{e:?}")))?;
         Ok(StiffnessSystem {
             rest: order.iter().map(|&v| rest[v as usize]).collect(),
-            edges: edges.to_vec(),
             inner_edges,
             order,
             rank,
@@ -210,9 +207,14 @@ impl StiffnessSystem {
         self.rest.len()
     }
 
-    /// The template's unique edges.
-    pub fn edges(&self) -> &[[u32; 2]] {
-        &self.edges
+    /// The template's unique edges (a < b), in the caller's numbering.
+    pub fn edges(&self) -> Vec<[u32; 2]> {
+        (self.inner_edges.iter())
+            .map(|&[a, b]| {
+                let (a, b) = (self.order[a as usize], self.order[b as usize]);
+                [a.min(b), a.max(b)]
+            })
+            .collect()
     }
 
     /// Solves one iteration: a pull per vertex (both weights 0 for a vertex without a
@@ -403,13 +405,13 @@ impl StiffnessSystem {
 
     /// The Cholesky factor's values of the system whose values (in the pattern's order)
     /// are `values`.
-    fn factor_values<T: faer::traits::ComplexField + Copy>(
+    fn factor_values<T: faer::traits::ComplexField + Copy + Default>(
         &self,
         values: Vec<T>,
     ) -> Result<Vec<T>, SystemError> {
         let mat = SparseColMat::new_from_argsort(self.symbolic.clone(), &self.argsort, &values)
             .map_err(|e| SystemError::Setup(format!("{e:?}")))?;
-        let mut factor = vec![values[0]; self.llt.len_val()];
+        let mut factor = vec![T::default(); self.llt.len_val()];
         let mut scratch = MemBuffer::new(
             self.llt
                 .factorize_numeric_llt_scratch::<T>(Par::Seq, Default::default()),
@@ -709,7 +711,7 @@ mod tests {
                 add_point(i, targets[i], weights[i]);
             }
             add_point(8, landmark[0].1, 4.0);
-            for &[p, q] in sys.edges() {
+            for [p, q] in sys.edges() {
                 for r in 0..4 {
                     let (p, q) = (4 * p as usize + r, 4 * q as usize + r);
                     let s = alpha * alpha;
@@ -801,7 +803,7 @@ mod tests {
                     }
                 }
             }
-            for &[p, q] in sys.edges() {
+            for [p, q] in sys.edges() {
                 for k in 0..3 {
                     for r in 0..4 {
                         let (p, q) = (u(p as usize, r, k), u(q as usize, r, k));

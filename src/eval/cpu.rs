@@ -28,7 +28,7 @@ pub struct CpuEvaluator {
 /// Candidates morphed by one product: 8 candidates make a #free × 24 right-hand side,
 /// wide enough for the GEMM's kernels, and their #V × 24 positions (500 KB on an ICT
 /// prototype) stay in a core's cache for the scatters that follow.
-const CHUNK: usize = 8;
+pub(crate) const CHUNK: usize = 8;
 
 /// One thread's buffers: the stacked free points, the morphed positions of a chunk,
 /// one candidate's positions and samples, and the scatter's scratch.
@@ -54,6 +54,11 @@ impl CpuEvaluator {
             triangles,
             setup,
         }
+    }
+
+    /// The reduced operator as the GEMM multiplies it (#V × #free).
+    pub(crate) fn operator(&self) -> &Mat<f64> {
+        &self.operator
     }
 
     /// E of each candidate of `chunk` (at most [`CHUNK`]): their morphs as one product,

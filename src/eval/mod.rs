@@ -9,6 +9,7 @@ mod race;
 
 pub use anchored::Anchored;
 pub use backend::{Backend, BackendChoice, RACE_MIN_GENERATIONS};
+pub(crate) use cpu::CHUNK;
 pub use cpu::CpuEvaluator;
 pub use race::Race;
 

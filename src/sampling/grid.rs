@@ -231,8 +231,20 @@ impl SampleGrid {
         if hi - lo > std::f64::consts::PI {
             return all;
         }
-        let start = self.angles.partition_point(|&a| a < lo - WEDGE_MARGIN);
-        let end = self.angles.partition_point(|&a| a <= hi + WEDGE_MARGIN);
+        self.wedge(lo, hi)
+    }
+
+    /// The planes (ascending angles) with an angle in [lo, hi] widened by the wedge
+    /// margin: the first is counted by [`SampleGrid::planes_below`], the last found by
+    /// a short scan from it (a wedge holds a plane or two, not a second search's worth).
+    #[inline(always)]
+    fn wedge(&self, lo: f64, hi: f64) -> std::ops::Range<usize> {
+        let start = self.planes_below(lo - WEDGE_MARGIN);
+        let end = start
+            + self.angles[start..]
+                .iter()
+                .take_while(|&&a| a <= hi + WEDGE_MARGIN)
+                .count();
         start..end
     }
 
@@ -273,15 +285,8 @@ impl SampleGrid {
         scratch.wedges.clear();
         scratch.wedges.extend(positions.iter().map(|p| {
             let theta = fast_atan2(p.x - self.axis_x, p.z - self.axis_z);
-            let start = self.planes_below(theta - WEDGE_MARGIN);
-            // The wedge's end is at or just after its start (planes are far apart next
-            // to the margin): a short scan, not a second search.
-            let end = start
-                + self.angles[start..]
-                    .iter()
-                    .take_while(|&&a| a <= theta + WEDGE_MARGIN)
-                    .count();
-            (theta, start as u32, end as u32)
+            let w = self.wedge(theta, theta);
+            (theta, w.start as u32, w.end as u32)
         }));
         let wedges = &scratch.wedges;
         for t in triangles {
