@@ -148,7 +148,7 @@ fn from_the_dense_stages_points_the_ga_ends_nearer_the_truth_than_searching_and_
 #[test]
 fn a_z_up_millimetre_target_fits_alike_and_comes_back_in_its_own_units() {
     let (p, t) = case();
-    let plain = run(&quick(5));
+    let plain = run(&settled(5));
     let conv = AxisConvention::new(Axis::PosZ, Axis::NegY).unwrap();
     let place = Similarity {
         rotation: conv.rotation().transpose() * glam::DMat3::from_rotation_y(0.0),
@@ -158,7 +158,7 @@ fn a_z_up_millimetre_target_fits_alike_and_comes_back_in_its_own_units() {
     let moved = t.mesh.transformed(&place);
     let params = FitParams {
         target_convention: conv,
-        ..quick(5)
+        ..settled(5)
     };
     let r = fit(p, &moved, &params, &Backend::Cpu, &mut |_| {}).unwrap();
     let face = face_mask(p);
@@ -173,9 +173,10 @@ fn a_z_up_millimetre_target_fits_alike_and_comes_back_in_its_own_units() {
     let s_moved = score(&r.morphed.positions, &truth_moved, &face, None, &moved);
     // The frame takes the convention, the units and the place out, and the overlay
     // settles to the same pose: the same fit, to the dense stage's stop rather than to
-    // rounding (a step ends once 99% of the vertices move by under 2e-4 breadths, so
-    // starts a rounding apart end up to about that apart: under 8e-4 units here, on a
-    // head 25 tall).
+    // rounding (a step ends once 99% of the vertices move by under its tolerance, so
+    // starts a rounding apart end up to about that apart; at the default 2e-4 breadths
+    // the fits with the shape prior ended 4e-3 units apart on a head 25
+    // tall, so these fits run to 2e-6).
     let apart = (plain.morphed.positions.iter().zip(&r.morphed.positions))
         .map(|(a, b)| place.apply(*a).distance(*b) / 10.0)
         .fold(0.0, f64::max);
@@ -249,7 +250,7 @@ fn outputs_are_written_and_the_rig_loads_with_the_morphed_face() {
 #[test]
 fn a_target_tilted_by_ten_degrees_lands_where_the_plain_one_does_and_fits_alike() {
     let (p, t) = case();
-    let plain = run(&quick(4));
+    let plain = run(&settled(4));
     let tilt = Similarity {
         rotation: glam::DMat3::from_axis_angle(
             DVec3::new(1.0, 1.0, 0.3).normalize(),
@@ -259,7 +260,7 @@ fn a_target_tilted_by_ten_degrees_lands_where_the_plain_one_does_and_fits_alike(
         translation: DVec3::ZERO,
     };
     let tilted = t.mesh.transformed(&tilt);
-    let r = fit(p, &tilted, &quick(4), &Backend::Cpu, &mut |_| {}).unwrap();
+    let r = fit(p, &tilted, &settled(4), &Backend::Cpu, &mut |_| {}).unwrap();
     // The frame undid the tilt: the tilted copy lands where the plain target lands,
     // turned, placed and sized alike, to rounding (the overlay settles on a smooth
     // surface to 1e-11 breadths).
@@ -331,4 +332,18 @@ fn the_auto_start_is_the_lower_e_of_the_two_and_the_result_says_which() {
         auto.error_e.0,
         not_taken.error_e.0
     );
+}
+
+/// [`quick`] with the dense stage run to a stop 100 times tighter than the default, for
+/// tests that compare two fits of one surface placed two ways.
+fn settled(seed: u64) -> facemorph::fit::FitParams {
+    let q = quick(seed);
+    facemorph::fit::FitParams {
+        dense_params: facemorph::dense::DenseParams {
+            tolerance: 2e-6,
+            iterations: 200,
+            ..q.dense_params
+        },
+        ..q
+    }
 }

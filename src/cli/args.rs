@@ -465,6 +465,16 @@ pub struct SearchArgs {
     /// (coordinates in skull breadths).
     #[arg(long, default_value_t = DenseParams::default().gamma)]
     pub translation_weight: f64,
+    /// Dense stage: weight of the shape prior, which keeps each matched vertex's local
+    /// shape near the prototype's as overlaid where the surface says nothing about
+    /// sliding (a neck, a scalp); 0 = Amberg's method as published.
+    #[arg(long, default_value_t = DenseParams::default().shape_weight)]
+    pub shape_weight: f64,
+    /// Dense stage: the shape prior fades in over this distance (skull breadths, along
+    /// the prototype's edges) from the vertices without a trusted match, so the fit
+    /// carries on into the parts a partial scan lacks.
+    #[arg(long, default_value_t = DenseParams::default().shape_fade)]
+    pub shape_fade: f64,
     /// `paper`: the paper's method as published, overriding the options it fixes:
     /// RBF of positions (--rbf positions), no anchor (--anchor 0), no polish
     /// (--polish 0), start from the detected pairs (--start detected), roulette

@@ -103,6 +103,8 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
             plane_share: s.plane_share,
             max_angle_deg: s.match_angle,
             gamma: s.translation_weight,
+            shape_weight: s.shape_weight,
+            shape_fade: s.shape_fade,
             ..d.dense_params
         },
         ..d

@@ -59,6 +59,20 @@ pub struct DenseParams {
     /// gradients.
     #[serde(default)]
     pub plane_share: f64,
+    /// Weight of the shape prior: each matched vertex's transform pays this times the
+    /// square of how far its linear part is from the identity, so the template keeps
+    /// its local shape, as overlaid, where the surface says nothing about sliding (a
+    /// neck, a scalp: plane pulls cost nothing along them and the stiffness only
+    /// prices differences between neighbours, so a smooth region could stretch and
+    /// slide as a whole for free). 0 = Amberg's method as published.
+    #[serde(default)]
+    pub shape_weight: f64,
+    /// The prior fades in over this distance (breadths, along the template's edges)
+    /// from the nearest vertex without a trusted match, so that the transforms at the
+    /// edge of what the target covers still carry the fit on into what it lacks (the
+    /// back of a front-half scan).
+    #[serde(default)]
+    pub shape_fade: f64,
 }
 
 impl Default for DenseParams {
@@ -85,6 +99,9 @@ impl Default for DenseParams {
         // stiffness let neighbours differ by translation (slide) at a quarter of the
         // cost of differing by shape. γ = 1, 2, 3, 5: face median 1.647, 1.639, 1.645,
         // 1.651, mean 1.824, 1.806, 1.799, 1.811, worst 4.233, 4.017, 4.075, 4.196.
+        // Then the shape prior (session 11, the same heads): weight 1e-4 fading over
+        // 0.6 breadths took the median 1.639 -> 1.61 and the mean 1.806 -> 1.78,
+        // better on 26 heads and worse on 3 by more than 0.02 mm (docs/dense-stage.md).
         DenseParams {
             stiffness_start: 6.3,
             stiffness_end: 0.1,
@@ -99,6 +116,8 @@ impl Default for DenseParams {
             rims: true,
             gamma: 2.0,
             plane_share: 0.9,
+            shape_weight: 1e-4,
+            shape_fade: 0.6,
         }
     }
 }
@@ -175,6 +194,12 @@ pub fn register_nicp(
     let from_unit = |p: DVec3| center + p * breadth;
     let rest: Vec<DVec3> = template.positions.iter().map(|p| to_unit(*p)).collect();
     let topology = MeshTopology::build(template, Path::new("prototype"))?;
+    let mut neighbours = vec![Vec::new(); rest.len()];
+    for &[a, b] in &topology.edges {
+        let length = rest[a as usize].distance(rest[b as usize]);
+        neighbours[a as usize].push((b, length));
+        neighbours[b as usize].push((a, length));
+    }
     let system = StiffnessSystem::new(rest, &topology.edges)?;
     let open = open_edges(&topology, &template.triangles);
     let max_angle = params.max_angle_deg.to_radians();
@@ -262,8 +287,9 @@ pub fn register_nicp(
                     p.point_weight = total;
                 }
             }
+            let shape = shape_weights(&pulls, &neighbours, params);
             let next: Vec<DVec3> = system
-                .solve_from(&pulls, alpha, params.gamma, &lm, &mut state)?
+                .solve_with_prior(&pulls, alpha, params.gamma, &shape, &lm, &mut state)?
                 .into_iter()
                 .map(from_unit)
                 .collect();
@@ -292,6 +318,72 @@ pub fn register_nicp(
 /// vertices within 5 mm of its rims (away from the holes) went from 0.78 mm on the
 /// clean surface to 1.82 with the holes.
 const RIM_SPAN_SHARE: f64 = 0.5;
+
+/// The shape prior's weight at each vertex: [`DenseParams::shape_weight`] times the
+/// vertex's pull (none without a trusted match), faded in from the vertices without one.
+fn shape_weights(pulls: &[Pull], neighbours: &[Vec<(u32, f64)>], params: &DenseParams) -> Vec<f64> {
+    if params.shape_weight <= 0.0 {
+        return Vec::new();
+    }
+    let pull = |p: &Pull| p.point_weight + p.plane_weight;
+    let fade = params.shape_fade;
+    let distance = if fade > 0.0 {
+        let sources: Vec<bool> = pulls.iter().map(|p| pull(p) == 0.0).collect();
+        distances_within(neighbours, &sources, fade)
+    } else {
+        vec![f64::INFINITY; pulls.len()]
+    };
+    (pulls.iter().zip(distance))
+        .map(|(p, d)| {
+            let faded = if fade > 0.0 { (d / fade).min(1.0) } else { 1.0 };
+            params.shape_weight * pull(p) * faded
+        })
+        .collect()
+}
+
+/// Each vertex's distance along the edges (`neighbours`: vertex, length) from the
+/// nearest `source`, where it is under `limit`; infinity elsewhere (Dijkstra).
+fn distances_within(neighbours: &[Vec<(u32, f64)>], sources: &[bool], limit: f64) -> Vec<f64> {
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+    /// A distance ordered for the heap.
+    struct Key(f64);
+    impl PartialEq for Key {
+        fn eq(&self, other: &Self) -> bool {
+            self.cmp(other).is_eq()
+        }
+    }
+    impl Eq for Key {}
+    impl PartialOrd for Key {
+        fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+            Some(self.cmp(other))
+        }
+    }
+    impl Ord for Key {
+        fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+            self.0.total_cmp(&other.0)
+        }
+    }
+    let mut distance = vec![f64::INFINITY; sources.len()];
+    let mut heap = BinaryHeap::new();
+    for (i, _) in sources.iter().enumerate().filter(|(_, s)| **s) {
+        distance[i] = 0.0;
+        heap.push(Reverse((Key(0.0), i as u32)));
+    }
+    while let Some(Reverse((Key(d), v))) = heap.pop() {
+        if d > distance[v as usize] {
+            continue;
+        }
+        for &(u, length) in &neighbours[v as usize] {
+            let e = d + length;
+            if e < distance[u as usize] && e < limit {
+                distance[u as usize] = e;
+                heap.push(Reverse((Key(e), u)));
+            }
+        }
+    }
+    distance
+}
 
 /// The move that all but 1% of the vertices stay under, from `before` to `after`.
 fn settled_move(after: &[DVec3], before: &[DVec3]) -> f64 {
@@ -368,4 +460,67 @@ fn rim_directions(positions: &[DVec3], rims: &[(u32, u32, u32)]) -> Vec<Option<D
     out.into_iter()
         .map(|d| (d != DVec3::ZERO).then(|| d.normalize_or_zero()))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shape_prior_fades_in_along_the_edges_from_unmatched_vertices() {
+        // A path of 8 vertices 0.1 apart, plus a branch: 3 —0.25— 8. Vertex 0 has no
+        // trusted match; the prior (fade 0.35) is 0 there and rises with the distance
+        // along the edges, the pull's weight scaling it.
+        let mut neighbours = vec![Vec::new(); 9];
+        let mut join = |a: u32, b: u32, l: f64| {
+            neighbours[a as usize].push((b, l));
+            neighbours[b as usize].push((a, l));
+        };
+        for i in 0..7 {
+            join(i, i + 1, 0.1);
+        }
+        join(3, 8, 0.25);
+        let pulls: Vec<Pull> = (0..9)
+            .map(|i| {
+                let w = match i {
+                    0 => 0.0,
+                    5 => 0.5,
+                    _ => 1.0,
+                };
+                Pull::point(DVec3::ZERO, w)
+            })
+            .collect();
+        let params = DenseParams {
+            shape_weight: 2.0,
+            shape_fade: 0.35,
+            ..DenseParams::default()
+        };
+        let w = shape_weights(&pulls, &neighbours, &params);
+        let want = [0.0, 0.1, 0.2, 0.3, 0.35, 0.35 * 0.5, 0.35, 0.35, 0.35].map(|d| 2.0 * d / 0.35);
+        for (i, (got, want)) in w.iter().zip(want).enumerate() {
+            assert!(
+                (got - want).abs() < 1e-12,
+                "vertex {i}: {got} against {want}"
+            );
+        }
+        // Without a fade every matched vertex has the whole prior; with no weight, none.
+        let flat = shape_weights(
+            &pulls,
+            &neighbours,
+            &DenseParams {
+                shape_fade: 0.0,
+                ..params
+            },
+        );
+        assert_eq!(flat, vec![0.0, 2.0, 2.0, 2.0, 2.0, 1.0, 2.0, 2.0, 2.0]);
+        let none = shape_weights(
+            &pulls,
+            &neighbours,
+            &DenseParams {
+                shape_weight: 0.0,
+                ..params
+            },
+        );
+        assert!(none.is_empty());
+    }
 }

@@ -6,7 +6,8 @@
 //! Unknowns: X (4n×3), vertex i's transform X_i (rows 4i..4i+4), so that vertex i goes
 //! to [v_i, 1]·X_i. The cost is
 //! Σ_i w_i |[v_i,1]X_i − u_i|² + α² Σ_(i,j) |G(X_i − X_j)|² + Σ_l β_l² |[v_l,1]X_l − y_l|²,
-//! G = diag(1, 1, 1, γ), plus point-to-plane terms Σ_i p_i (n_i·([v_i,1]X_i − u_i))².
+//! G = diag(1, 1, 1, γ), plus point-to-plane terms Σ_i p_i (n_i·([v_i,1]X_i − u_i))²
+//! and a shape prior Σ_i s_i |A_i − I|² on the linear parts A_i (X_i's first 3 rows).
 //! Point-to-point terms keep the three columns apart, so one factorisation serves x, y
 //! and z; plane terms couple them, and conjugate gradients preconditioned by that
 //! factorisation solve the coupled system.
@@ -80,6 +81,7 @@ struct Factor {
     alpha: f64,
     gamma: f64,
     weights: Vec<f64>,
+    shape: Vec<f64>,
 }
 
 /// The Cholesky factor's values: in f64 where it solves the system itself (point pulls
@@ -255,7 +257,31 @@ impl StiffnessSystem {
         landmarks: &[(usize, DVec3, f64)],
         state: &mut SolveState,
     ) -> Result<Vec<DVec3>, SystemError> {
+        self.solve_with_prior(pulls, alpha, gamma, &[], landmarks, state)
+    }
+
+    /// [`StiffnessSystem::solve_from`] with a shape prior: vertex i (the caller's
+    /// numbering) pays `shape[i]` |A_i − I|², A_i the linear part of its transform, so
+    /// that it keeps the template's local shape where nothing else decides it; `shape`
+    /// empty: none.
+    ///
+    /// # Errors
+    /// As [`StiffnessSystem::solve`].
+    pub fn solve_with_prior(
+        &self,
+        pulls: &[Pull],
+        alpha: f64,
+        gamma: f64,
+        shape: &[f64],
+        landmarks: &[(usize, DVec3, f64)],
+        state: &mut SolveState,
+    ) -> Result<Vec<DVec3>, SystemError> {
         let n = self.rest.len();
+        let shape: Vec<f64> = if shape.is_empty() {
+            vec![0.0; n]
+        } else {
+            self.order.iter().map(|&v| shape[v as usize]).collect()
+        };
         let (a2, g2, ridge) = stiffness_terms(alpha, gamma);
         // Landmarks and the data's point pull add up into one weighted point; the
         // plane keeps its own point.
@@ -277,7 +303,8 @@ impl StiffnessSystem {
         let changed = match &state.factor {
             Some(f) if f.alpha == alpha && f.gamma == gamma => Some(
                 (f.weights.iter().zip(&weights))
-                    .filter(|(a, b)| a != b)
+                    .zip(f.shape.iter().zip(&shape))
+                    .filter(|((a, b), (c, d))| a != b || c != d)
                     .count(),
             ),
             _ => None,
@@ -286,7 +313,7 @@ impl StiffnessSystem {
         let exact = match changed {
             Some(c) if c as f64 <= REFACTOR_SHARE * n as f64 => c == 0,
             _ => {
-                state.factor = Some(self.factorise(&weights, alpha, gamma, planes_pull)?);
+                state.factor = Some(self.factorise(&weights, &shape, alpha, gamma, planes_pull)?);
                 true
             }
         };
@@ -294,13 +321,17 @@ impl StiffnessSystem {
         // Column-major 4n×3: column k holds every transform's column k.
         let m = 4 * n;
         let mut b = vec![0.0; 3 * m];
-        for (i, ((rest, pull), plane)) in self.rest.iter().zip(&pulls).zip(&planes).enumerate() {
+        for (i, (((rest, pull), plane), shape)) in
+            (self.rest.iter().zip(&pulls).zip(&planes).zip(&shape)).enumerate()
+        {
             let d = rest.extend(1.0).to_array();
             let u = (pull.point_weight * pull.target + pull.plane_weight * plane * pull.normal)
                 .to_array();
             for r in 0..4 {
                 for k in 0..3 {
-                    b[k * m + 4 * i + r] = d[r] * u[k];
+                    // The prior's reference, the identity: row r of column r.
+                    let reference = if r == k { *shape } else { 0.0 };
+                    b[k * m + 4 * i + r] = d[r] * u[k] + reference;
                 }
             }
         }
@@ -344,7 +375,8 @@ impl StiffnessSystem {
             x
         };
         if iterate {
-            let apply = |x: &[f64], out: &mut [f64]| self.apply(x, out, &pulls, a2, g2, ridge);
+            let apply =
+                |x: &[f64], out: &mut [f64]| self.apply(x, out, &pulls, &shape, a2, g2, ridge);
             conjugate_gradients(apply, precondition, &b, &mut x, self.cg_tolerance);
         }
 
@@ -369,18 +401,21 @@ impl StiffnessSystem {
     fn factorise(
         &self,
         weights: &[f64],
+        shape: &[f64],
         alpha: f64,
         gamma: f64,
         single: bool,
     ) -> Result<Factor, SystemError> {
         let (a2, g2, ridge) = stiffness_terms(alpha, gamma);
         let mut values = Vec::with_capacity(10 * weights.len() + 4 * self.inner_edges.len());
-        for ((rest, w), degree) in self.rest.iter().zip(weights).zip(&self.degree) {
+        for (((rest, w), degree), shape) in
+            (self.rest.iter().zip(weights).zip(&self.degree)).zip(shape)
+        {
             let d = rest.extend(1.0).to_array();
             for (r, c) in BLOCK {
                 let mut v = w * d[r] * d[c];
                 if r == c {
-                    v += a2 * degree * g2[r] + ridge;
+                    v += a2 * degree * g2[r] + ridge + if r < 3 { *shape } else { 0.0 };
                 }
                 values.push(v);
             }
@@ -400,6 +435,7 @@ impl StiffnessSystem {
             alpha,
             gamma,
             weights: weights.to_vec(),
+            shape: shape.to_vec(),
         })
     }
 
@@ -431,7 +467,17 @@ impl StiffnessSystem {
     }
 
     /// `out` = the system's matrix (plane pulls included) times `x`, both 4n×3 column-major.
-    fn apply(&self, x: &[f64], out: &mut [f64], pulls: &[Pull], a2: f64, g2: [f64; 4], ridge: f64) {
+    #[allow(clippy::too_many_arguments)]
+    fn apply(
+        &self,
+        x: &[f64],
+        out: &mut [f64],
+        pulls: &[Pull],
+        shape: &[f64],
+        a2: f64,
+        g2: [f64; 4],
+        ridge: f64,
+    ) {
         let m = 4 * self.rest.len();
         for (i, (rest, pull)) in self.rest.iter().zip(pulls).enumerate() {
             let d = rest.extend(1.0).to_array();
@@ -446,7 +492,8 @@ impl StiffnessSystem {
             for (k, data) in data.iter().enumerate() {
                 for r in 0..4 {
                     let j = k * m + 4 * i + r;
-                    out[j] = d[r] * data + (stiff * g2[r] + ridge) * x[j];
+                    let prior = if r < 3 { shape[i] } else { 0.0 };
+                    out[j] = d[r] * data + (stiff * g2[r] + ridge + prior) * x[j];
                 }
             }
         }
@@ -885,5 +932,106 @@ mod tests {
         // And the change mattered: the old system's answer is elsewhere.
         let old = sys.solve(&pulls(usize::MAX), alpha, 1.0, &[]).unwrap();
         assert!(old[37].distance(changed[37]) > 1e-3);
+    }
+
+    #[test]
+    fn the_shape_prior_matches_the_dense_solution_and_resists_a_stretch() {
+        // Targets stretched 1.5× along x: without the prior one affine map meets them
+        // exactly; with it each vertex also pays s_i |A_i − I|², which the dense normal
+        // equations (built here apart from the system) solve too. Then one vertex's
+        // prior changes: the kept factorisation only preconditions and CG, through the
+        // system's product, must reach the changed system's answer.
+        // 64 vertices, so that one changed prior (under 2%) keeps the factorisation.
+        let (v, t) = bent_grid(8, |x, y| 0.06 * (x - 3.5).powi(2) + 0.04 * y * y);
+        let n = v.len();
+        let sys = StiffnessSystem::new(v.clone(), &edges(&v, &t))
+            .unwrap()
+            .with_cg_tolerance(1e-12);
+        let targets: Vec<DVec3> = v.iter().map(|p| DVec3::new(1.5 * p.x, p.y, p.z)).collect();
+        let pulls: Vec<Pull> = (targets.iter().enumerate())
+            .map(|(i, t)| Pull::point(*t, if i == 0 { 0.0 } else { 1.0 }))
+            .collect();
+        let shape_of = |changed: usize| -> Vec<f64> {
+            (0..n)
+                .map(|i| {
+                    if i == changed {
+                        2.0
+                    } else {
+                        0.2 + 0.1 * (i % 3) as f64
+                    }
+                })
+                .collect()
+        };
+        let alpha = 0.7;
+        let dense = |shape: &[f64]| -> Vec<DVec3> {
+            let mut a = nalgebra::DMatrix::<f64>::zeros(4 * n, 4 * n);
+            let mut b = nalgebra::DMatrix::<f64>::zeros(4 * n, 3);
+            for i in 0..n {
+                let d = v[i].extend(1.0).to_array();
+                let w = pulls[i].point_weight;
+                for r in 0..4 {
+                    for c in 0..4 {
+                        a[(4 * i + r, 4 * i + c)] += w * d[r] * d[c];
+                    }
+                    for k in 0..3 {
+                        b[(4 * i + r, k)] += w * d[r] * targets[i].to_array()[k];
+                    }
+                }
+                for r in 0..3 {
+                    a[(4 * i + r, 4 * i + r)] += shape[i];
+                    b[(4 * i + r, r)] += shape[i];
+                }
+            }
+            for [p, q] in sys.edges() {
+                for r in 0..4 {
+                    let (p, q) = (4 * p as usize + r, 4 * q as usize + r);
+                    let s = alpha * alpha;
+                    a[(p, p)] += s;
+                    a[(q, q)] += s;
+                    a[(p, q)] -= s;
+                    a[(q, p)] -= s;
+                }
+            }
+            for d in 0..4 * n {
+                a[(d, d)] += 1e-9 * (alpha * alpha + 1.0);
+            }
+            let x = a.lu().solve(&b).unwrap();
+            (0..n)
+                .map(|i| {
+                    let d = v[i].extend(1.0).to_array();
+                    DVec3::from_array(std::array::from_fn(|k| {
+                        (0..4).map(|r| d[r] * x[(4 * i + r, k)]).sum()
+                    }))
+                })
+                .collect()
+        };
+        let apart = |a: &[DVec3], b: &[DVec3]| {
+            (a.iter().zip(b))
+                .map(|(a, b)| a.distance(*b))
+                .fold(0.0, f64::max)
+        };
+        let mut state = SolveState::default();
+        let first = sys
+            .solve_with_prior(&pulls, alpha, 1.0, &shape_of(usize::MAX), &[], &mut state)
+            .unwrap();
+        let gap = apart(&first, &dense(&shape_of(usize::MAX)));
+        assert!(gap < 1e-7, "sparse and dense solutions differ by {gap}");
+        // The prior resists the stretch: the fit is narrower than the targets.
+        let width = |p: &[DVec3]| p[7].x - p[0].x;
+        assert!(width(&first) < width(&targets) - 0.05);
+        let kept = state.factor.as_ref().map(|f| f.shape.clone());
+        let changed = sys
+            .solve_with_prior(&pulls, alpha, 1.0, &shape_of(20), &[], &mut state)
+            .unwrap();
+        assert_eq!(state.factor.as_ref().map(|f| f.shape.clone()), kept);
+        let gap = apart(&changed, &dense(&shape_of(20)));
+        assert!(
+            gap < 1e-7,
+            "the kept factorisation's answer is off by {gap}"
+        );
+        assert!(
+            apart(&changed, &first) > 1e-4,
+            "the changed prior moved nothing"
+        );
     }
 }
