@@ -410,22 +410,38 @@ impl Samples {
             .sqrt()
     }
 
-    /// How far the vertices `sub` (bucketed in `grid`) are from their mirror image
-    /// across the plane perpendicular to `normal` through the middle of their range:
-    /// the median distance from a reflected vertex to the nearest one, each distance
-    /// capped at `cap` (a far point only says "far", and a search that far is slow).
-    fn asymmetry(sub: &[DVec3], grid: &PointGrid, normal: DVec3, cap: f64) -> f64 {
-        let mut h: Vec<f64> = sub.iter().map(|p| p.dot(normal)).collect();
-        h.sort_by(f64::total_cmp);
-        let at = |q: f64| h[((h.len() - 1) as f64 * q).round() as usize];
-        let mid = 0.5 * (at(0.005) + at(0.995));
+    /// How far the vertices `sub` are from the mesh's mirror image across the plane
+    /// perpendicular to `normal` through `centre` (the surface's area-weighted centroid,
+    /// which a symmetric head's midplane passes through whatever its tessellation; the
+    /// middle of the vertices' range was 3.4 mm off it on a decimated ICT head, whose
+    /// every 13th vertex was taken, and made the midplane look asymmetric): the median, over
+    /// the reflected vertices, of the distance to the surface near the nearest vertex in
+    /// `grid` (along that vertex's normal in `normals`, so that how the surface is
+    /// tessellated does not count), each capped at `cap` (a far point only says "far",
+    /// and a search that far is slow).
+    fn asymmetry(
+        sub: &[DVec3],
+        grid: &PointGrid,
+        normals: &[DVec3],
+        centre: DVec3,
+        normal: DVec3,
+        cap: f64,
+    ) -> f64 {
+        let mid = centre.dot(normal);
         let mut d: Vec<f64> = sub
             .iter()
             .map(|p| {
                 let r = *p - 2.0 * (p.dot(normal) - mid) * normal;
-                let mut best = cap * cap;
-                grid.for_each_within(r, cap, |_, d2| best = best.min(d2));
-                best.sqrt()
+                let mut nearest = (cap * cap, None);
+                grid.for_each_within(r, cap, |i, d2| {
+                    if d2 < nearest.0 {
+                        nearest = (d2, Some(i));
+                    }
+                });
+                match nearest.1 {
+                    Some(i) => (r - grid.point(i)).dot(normals[i]).abs().min(cap),
+                    None => cap,
+                }
             })
             .collect();
         let k = d.len() / 2;
@@ -437,10 +453,32 @@ impl Samples {
     /// still found symmetric about its own midplane (at most 2000 vertices, evenly
     /// taken).
     fn least_asymmetry(&self, mesh: &TriMesh, axis: DVec3, scale: f64) -> f64 {
-        let step = (mesh.positions.len() / 2000).max(1);
-        let sub: Vec<DVec3> = mesh.positions.iter().step_by(step).copied().collect();
+        let every = |k: usize| (mesh.positions.len() / k).max(1);
+        let sub: Vec<DVec3> = mesh
+            .positions
+            .iter()
+            .step_by(every(2000))
+            .copied()
+            .collect();
         let cap = scale / 20.0;
-        let grid = PointGrid::new(sub.clone(), cap);
+        // The mirrored samples are measured against a denser set than their own: against
+        // themselves, a mirrored point finds its nearest sample about a sample's spacing
+        // away even across the true midplane, and on a decimated 55k-triangle ICT head
+        // (27k vertices, every 13th taken) that left the midplane 0.64 units from
+        // symmetric against the depth's 0.71, too close to tell apart.
+        let all_normals = mesh.vertex_normals();
+        let dense: Vec<DVec3> = mesh
+            .positions
+            .iter()
+            .step_by(every(20000))
+            .copied()
+            .collect();
+        let normals: Vec<DVec3> = all_normals.iter().step_by(every(20000)).copied().collect();
+        let grid = PointGrid::new(dense, cap);
+        let centre = (self.points.iter().zip(&self.weights))
+            .map(|(p, w)| *p * *w)
+            .sum::<DVec3>()
+            / self.area.max(f64::MIN_POSITIVE);
         let (u, v) = axis.any_orthonormal_pair();
         let n = (TILT_DEG / 5.0).round() as i32;
         let mut best = f64::INFINITY;
@@ -452,7 +490,7 @@ impl Samples {
                 }
                 let normal =
                     (axis + a.to_radians().tan() * u + b.to_radians().tan() * v).normalize();
-                best = best.min(Self::asymmetry(&sub, &grid, normal, cap));
+                best = best.min(Self::asymmetry(&sub, &grid, &normals, centre, normal, cap));
             }
         }
         best
@@ -493,6 +531,38 @@ mod tests {
             }
         }
         assert_eq!(tried, 48);
+    }
+
+    #[test]
+    fn a_head_tessellated_finer_on_one_side_is_still_found_symmetric() {
+        // Each triangle on the head's left split in three at its centroid, three times
+        // over (the surface and its symmetry unchanged, 27 times the triangles there):
+        // the left-right axis is found by the surface's symmetry, not the vertices'.
+        let mut mesh = head_in(AxisConvention::new(Axis::PosY, Axis::PosZ).unwrap(), 10.0);
+        for _ in 0..3 {
+            let mut triangles = Vec::new();
+            for t in &mesh.triangles {
+                let [a, b, c] = t.map(|v| mesh.positions[v as usize]);
+                if (a + b + c).x > 0.0 {
+                    let m = mesh.positions.len() as u32;
+                    mesh.positions.push((a + b + c) / 3.0);
+                    triangles.extend([[t[0], t[1], m], [t[1], t[2], m], [t[2], t[0], m]]);
+                } else {
+                    triangles.push(*t);
+                }
+            }
+            mesh = TriMesh::new(mesh.positions.clone(), triangles);
+        }
+        let (found, ev) = detect_axes(&mesh, None, None, Path::new("h")).unwrap();
+        assert_eq!(found, AxisConvention::new(Axis::PosY, Axis::PosZ).unwrap());
+        // Well clear of the margin (1.3): 20 here. Measured, as until session 11, from
+        // every k-th vertex to the others taken and through the middle of their range,
+        // the left-right axis came out as the depth and the mesh was refused.
+        assert!(
+            ev.symmetry_ratio > 5.0,
+            "symmetry ratio {}",
+            ev.symmetry_ratio
+        );
     }
 
     #[test]

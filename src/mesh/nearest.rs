@@ -73,6 +73,11 @@ impl PointGrid {
         best.map(|b| b.1)
     }
 
+    /// The point at `index`, as given to [`PointGrid::new`].
+    pub fn point(&self, index: usize) -> DVec3 {
+        self.points[index]
+    }
+
     /// Calls `f(index, squared distance)` for every point within `radius` of `q`, in
     /// no particular order. It looks in (2⌈radius / cell⌉ + 1)³ cells: keep the radius
     /// within a cell or two.
