@@ -640,6 +640,26 @@ mod tests {
         (v, t)
     }
 
+    /// Adds the stiffness (γ = 1) of `sys`'s edges and the sparse system's ridge to the
+    /// dense 4n×4n matrix `a` of one column's normal equations. The ridge matters: with
+    /// every vertex in z = 0 the rows of X that multiply z are held by the stiffness
+    /// alone, up to a constant.
+    fn add_dense_stiffness(a: &mut nalgebra::DMatrix<f64>, sys: &StiffnessSystem, alpha: f64) {
+        let s = alpha * alpha;
+        for [p, q] in sys.edges() {
+            for r in 0..4 {
+                let (p, q) = (4 * p as usize + r, 4 * q as usize + r);
+                a[(p, p)] += s;
+                a[(q, q)] += s;
+                a[(p, q)] -= s;
+                a[(q, p)] -= s;
+            }
+        }
+        for d in 0..a.nrows() {
+            a[(d, d)] += 1e-9 * (s + 1.0);
+        }
+    }
+
     #[test]
     fn the_answer_does_not_depend_on_how_the_vertices_are_numbered() {
         // The system renumbers the vertices in its own fill-reducing order; a template
@@ -758,21 +778,7 @@ mod tests {
                 add_point(i, targets[i], weights[i]);
             }
             add_point(8, landmark[0].1, 4.0);
-            for [p, q] in sys.edges() {
-                for r in 0..4 {
-                    let (p, q) = (4 * p as usize + r, 4 * q as usize + r);
-                    let s = alpha * alpha;
-                    a[(p, p)] += s;
-                    a[(q, q)] += s;
-                    a[(p, q)] -= s;
-                    a[(q, p)] -= s;
-                }
-            }
-            // The same ridge as the sparse system: with every vertex in z = 0 the rows
-            // of X that multiply z are held by the stiffness alone, up to a constant.
-            for d in 0..4 * n {
-                a[(d, d)] += 1e-9 * (alpha * alpha + 1.0);
-            }
+            add_dense_stiffness(&mut a, &sys, alpha);
             let x = a.lu().solve(&b).unwrap();
             for i in 0..n {
                 let d = v[i].extend(1.0).to_array();
@@ -982,19 +988,7 @@ mod tests {
                     b[(4 * i + r, r)] += shape[i];
                 }
             }
-            for [p, q] in sys.edges() {
-                for r in 0..4 {
-                    let (p, q) = (4 * p as usize + r, 4 * q as usize + r);
-                    let s = alpha * alpha;
-                    a[(p, p)] += s;
-                    a[(q, q)] += s;
-                    a[(p, q)] -= s;
-                    a[(q, p)] -= s;
-                }
-            }
-            for d in 0..4 * n {
-                a[(d, d)] += 1e-9 * (alpha * alpha + 1.0);
-            }
+            add_dense_stiffness(&mut a, &sys, alpha);
             let x = a.lu().solve(&b).unwrap();
             (0..n)
                 .map(|i| {

@@ -450,31 +450,22 @@ impl Samples {
 
     /// The least [`Samples::asymmetry`] over planes whose normal is within
     /// [`TILT_DEG`] of `axis` (5° apart), so a head turned or tilted in its file is
-    /// still found symmetric about its own midplane (at most 2000 vertices, evenly
-    /// taken).
+    /// still found symmetric about its own midplane (at most 2000 vertices mirrored,
+    /// against at most 20000, each evenly taken).
     fn least_asymmetry(&self, mesh: &TriMesh, axis: DVec3, scale: f64) -> f64 {
         let every = |k: usize| (mesh.positions.len() / k).max(1);
-        let sub: Vec<DVec3> = mesh
-            .positions
-            .iter()
-            .step_by(every(2000))
-            .copied()
-            .collect();
+        let taken = |of: &[DVec3], k: usize| -> Vec<DVec3> {
+            of.iter().step_by(every(k)).copied().collect()
+        };
+        let sub = taken(&mesh.positions, 2000);
         let cap = scale / 20.0;
         // The mirrored samples are measured against a denser set than their own: against
         // themselves, a mirrored point finds its nearest sample about a sample's spacing
         // away even across the true midplane, and on a decimated 55k-triangle ICT head
         // (27k vertices, every 13th taken) that left the midplane 0.64 units from
         // symmetric against the depth's 0.71, too close to tell apart.
-        let all_normals = mesh.vertex_normals();
-        let dense: Vec<DVec3> = mesh
-            .positions
-            .iter()
-            .step_by(every(20000))
-            .copied()
-            .collect();
-        let normals: Vec<DVec3> = all_normals.iter().step_by(every(20000)).copied().collect();
-        let grid = PointGrid::new(dense, cap);
+        let normals = taken(&mesh.vertex_normals(), 20000);
+        let grid = PointGrid::new(taken(&mesh.positions, 20000), cap);
         let centre = (self.points.iter().zip(&self.weights))
             .map(|(p, w)| *p * *w)
             .sum::<DVec3>()
