@@ -850,6 +850,21 @@ fn an_option_out_of_its_range_is_refused_by_name() {
         ("--population", "1", "--population = 1: must be at least 2"),
         ("--cube", "NaN", "--cube = NaN: must be a positive number"),
         (
+            "--shape-fade",
+            "NaN",
+            "--shape-weight / --shape-fade = 0.0001 / NaN: must be 0 or more",
+        ),
+        (
+            "--translation-weight",
+            "NaN",
+            "--translation-weight = NaN: must be a positive number",
+        ),
+        (
+            "--plane-share",
+            "1.5",
+            "--plane-share = 1.5: must be from 0 to 1",
+        ),
+        (
             "--projection",
             "replace,evaluate",
             "--projection takes one mode here; a list of modes is for `facemorph sweep`",

@@ -242,7 +242,10 @@ impl FitParams {
     pub fn check(&self) -> Result<(), FitError> {
         let g = &self.ga;
         let s = &self.sampling;
+        let d = &self.dense_params;
         let fine = |x: f64| x.is_finite();
+        let positive = |x: f64| fine(x) && x > 0.0;
+        let at_least_0 = |x: f64| fine(x) && x >= 0.0;
         let rules = [
             (
                 self.start != Start::Dense || self.dense_needs_no_ga(),
@@ -334,6 +337,54 @@ impl FitParams {
                 "--alpha-max",
                 s.alpha_max_deg.to_string(),
                 "in (0, 180] degrees",
+            ),
+            (
+                positive(d.stiffness_start) && positive(d.stiffness_end),
+                "--stiffness-start / --stiffness-end",
+                format!("{} / {}", d.stiffness_start, d.stiffness_end),
+                "positive numbers",
+            ),
+            (
+                d.steps >= 1 && d.iterations >= 1,
+                "--dense-steps / --dense-iterations",
+                format!("{} / {}", d.steps, d.iterations),
+                "at least 1",
+            ),
+            (
+                positive(d.max_distance) && positive(d.max_distance_end),
+                "--match-distance / --match-distance-end",
+                format!("{} / {}", d.max_distance, d.max_distance_end),
+                "positive numbers (skull breadths)",
+            ),
+            (
+                fine(d.max_angle_deg) && d.max_angle_deg > 0.0 && d.max_angle_deg <= 180.0,
+                "--match-angle",
+                d.max_angle_deg.to_string(),
+                "in (0, 180] degrees",
+            ),
+            (
+                (0.0..=1.0).contains(&d.plane_share),
+                "--plane-share",
+                d.plane_share.to_string(),
+                "from 0 to 1",
+            ),
+            (
+                positive(d.gamma),
+                "--translation-weight",
+                d.gamma.to_string(),
+                "a positive number",
+            ),
+            (
+                at_least_0(d.shape_weight) && at_least_0(d.shape_fade),
+                "--shape-weight / --shape-fade",
+                format!("{} / {}", d.shape_weight, d.shape_fade),
+                "0 or more",
+            ),
+            (
+                at_least_0(d.landmark_weight) && at_least_0(d.backward_weight),
+                "--landmark-weight / --backward-weight",
+                format!("{} / {}", d.landmark_weight, d.backward_weight),
+                "0 or more",
             ),
         ];
         match rules.into_iter().find(|r| !r.0) {
