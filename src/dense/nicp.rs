@@ -100,8 +100,8 @@ impl Default for DenseParams {
         // cost of differing by shape. γ = 1, 2, 3, 5: face median 1.647, 1.639, 1.645,
         // 1.651, mean 1.824, 1.806, 1.799, 1.811, worst 4.233, 4.017, 4.075, 4.196.
         // Then the shape prior (session 11, the same heads): weight 1e-4 fading over
-        // 0.6 breadths took the median 1.639 -> 1.61 and the mean 1.806 -> 1.78,
-        // better on 26 heads and worse on 3 by more than 0.02 mm (docs/dense-stage.md).
+        // 0.6 breadths took the median 1.639 -> 1.619 and the mean 1.806 -> 1.777,
+        // better on 25 heads and worse on 3 by more than 0.02 mm (docs/dense-stage.md).
         DenseParams {
             stiffness_start: 6.3,
             stiffness_end: 0.1,
@@ -346,31 +346,17 @@ fn shape_weights(pulls: &[Pull], neighbours: &[Vec<(u32, f64)>], params: &DenseP
 fn distances_within(neighbours: &[Vec<(u32, f64)>], sources: &[bool], limit: f64) -> Vec<f64> {
     use std::cmp::Reverse;
     use std::collections::BinaryHeap;
-    /// A distance ordered for the heap.
-    struct Key(f64);
-    impl PartialEq for Key {
-        fn eq(&self, other: &Self) -> bool {
-            self.cmp(other).is_eq()
-        }
-    }
-    impl Eq for Key {}
-    impl PartialOrd for Key {
-        fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
-            Some(self.cmp(other))
-        }
-    }
-    impl Ord for Key {
-        fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-            self.0.total_cmp(&other.0)
-        }
-    }
+    // The heap orders distances by their bits: for finite numbers of one sign those
+    // order as the numbers do.
+    let key = |d: f64| d.to_bits();
     let mut distance = vec![f64::INFINITY; sources.len()];
     let mut heap = BinaryHeap::new();
     for (i, _) in sources.iter().enumerate().filter(|(_, s)| **s) {
         distance[i] = 0.0;
-        heap.push(Reverse((Key(0.0), i as u32)));
+        heap.push(Reverse((key(0.0), i as u32)));
     }
-    while let Some(Reverse((Key(d), v))) = heap.pop() {
+    while let Some(Reverse((bits, v))) = heap.pop() {
+        let d = f64::from_bits(bits);
         if d > distance[v as usize] {
             continue;
         }
@@ -378,7 +364,7 @@ fn distances_within(neighbours: &[Vec<(u32, f64)>], sources: &[bool], limit: f64
             let e = d + length;
             if e < distance[u as usize] && e < limit {
                 distance[u as usize] = e;
-                heap.push(Reverse((Key(e), u)));
+                heap.push(Reverse((key(e), u)));
             }
         }
     }

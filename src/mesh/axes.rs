@@ -205,8 +205,9 @@ pub fn detect_axes(
     let (depth_index, symmetry_ratio) = match front {
         Some(f) => (index_of(f), f64::NAN),
         None => {
-            let a = samples.least_asymmetry(mesh, unit(others[0]), longest);
-            let b = samples.least_asymmetry(mesh, unit(others[1]), longest);
+            let mirror = Mirror::new(&samples, mesh, longest);
+            let a = mirror.least_asymmetry(unit(others[0]));
+            let b = mirror.least_asymmetry(unit(others[1]));
             let ratio = a.max(b) / a.min(b).max(1e-12 * longest);
             if ratio < SYMMETRY_MARGIN {
                 return Err(unclear(format!(
@@ -409,37 +410,66 @@ impl Samples {
             / total)
             .sqrt()
     }
+}
 
-    /// How far the vertices `sub` are from the mesh's mirror image across the plane
-    /// perpendicular to `normal` through `centre` (the surface's area-weighted centroid,
-    /// which a symmetric head's midplane passes through whatever its tessellation; the
-    /// middle of the vertices' range was 3.4 mm off it on a decimated ICT head, whose
-    /// every 13th vertex was taken, and made the midplane look asymmetric): the median, over
-    /// the reflected vertices, of the distance to the surface near the nearest vertex in
-    /// `grid` (along that vertex's normal in `normals`, so that how the surface is
-    /// tessellated does not count), each capped at `cap` (a far point only says "far",
-    /// and a search that far is slow).
-    fn asymmetry(
-        sub: &[DVec3],
-        grid: &PointGrid,
-        normals: &[DVec3],
-        centre: DVec3,
-        normal: DVec3,
-        cap: f64,
-    ) -> f64 {
-        let mid = centre.dot(normal);
-        let mut d: Vec<f64> = sub
-            .iter()
+/// What the mirror-symmetry test compares: at most 2000 of the mesh's vertices, to be
+/// reflected, against the surface near at most 20000 (each set evenly taken), made once
+/// for both candidate axes.
+struct Mirror {
+    sub: Vec<DVec3>,
+    grid: PointGrid,
+    normals: Vec<DVec3>,
+    /// The surface's area-weighted centroid, which a symmetric head's midplane passes
+    /// through whatever its tessellation (the middle of the vertices' range was 3.4 mm
+    /// off it on a decimated ICT head, whose every 13th vertex was taken, and made the
+    /// midplane look asymmetric).
+    centre: DVec3,
+    /// A distance that only says "far" (a search farther is slow).
+    cap: f64,
+}
+
+impl Mirror {
+    fn new(samples: &Samples, mesh: &TriMesh, scale: f64) -> Mirror {
+        let every = |k: usize| (mesh.positions.len() / k).max(1);
+        let taken = |of: &[DVec3], k: usize| -> Vec<DVec3> {
+            of.iter().step_by(every(k)).copied().collect()
+        };
+        let cap = scale / 20.0;
+        // The reflected samples are measured against a denser set than their own:
+        // against themselves, a reflected point finds its nearest sample about a
+        // sample's spacing away even across the true midplane, and on a decimated
+        // 55k-triangle ICT head (27k vertices, every 13th taken) that left the midplane
+        // 0.64 units from symmetric against the depth's 0.71, too close to tell apart.
+        Mirror {
+            sub: taken(&mesh.positions, 2000),
+            grid: PointGrid::new(taken(&mesh.positions, 20000), cap),
+            normals: taken(&mesh.vertex_normals(), 20000),
+            centre: (samples.points.iter().zip(&samples.weights))
+                .map(|(p, w)| *p * *w)
+                .sum::<DVec3>()
+                / samples.area.max(f64::MIN_POSITIVE),
+            cap,
+        }
+    }
+
+    /// How far the mesh is from its mirror image across the plane perpendicular to
+    /// `normal` through the centroid: the median, over the reflected samples, of the
+    /// distance to the surface near the nearest vertex of the denser set (along that
+    /// vertex's normal, so that how the surface is tessellated does not count), each
+    /// capped.
+    fn asymmetry(&self, normal: DVec3) -> f64 {
+        let (cap, mid) = (self.cap, self.centre.dot(normal));
+        let mut d: Vec<f64> = (self.sub.iter())
             .map(|p| {
                 let r = *p - 2.0 * (p.dot(normal) - mid) * normal;
                 let mut nearest = (cap * cap, None);
-                grid.for_each_within(r, cap, |i, d2| {
+                self.grid.for_each_within(r, cap, |i, d2| {
                     if d2 < nearest.0 {
                         nearest = (d2, Some(i));
                     }
                 });
                 match nearest.1 {
-                    Some(i) => (r - grid.point(i)).dot(normals[i]).abs().min(cap),
+                    Some(i) => (r - self.grid.point(i)).dot(self.normals[i]).abs().min(cap),
                     None => cap,
                 }
             })
@@ -448,28 +478,10 @@ impl Samples {
         *d.select_nth_unstable_by(k, f64::total_cmp).1
     }
 
-    /// The least [`Samples::asymmetry`] over planes whose normal is within
-    /// [`TILT_DEG`] of `axis` (5° apart), so a head turned or tilted in its file is
-    /// still found symmetric about its own midplane (at most 2000 vertices mirrored,
-    /// against at most 20000, each evenly taken).
-    fn least_asymmetry(&self, mesh: &TriMesh, axis: DVec3, scale: f64) -> f64 {
-        let every = |k: usize| (mesh.positions.len() / k).max(1);
-        let taken = |of: &[DVec3], k: usize| -> Vec<DVec3> {
-            of.iter().step_by(every(k)).copied().collect()
-        };
-        let sub = taken(&mesh.positions, 2000);
-        let cap = scale / 20.0;
-        // The mirrored samples are measured against a denser set than their own: against
-        // themselves, a mirrored point finds its nearest sample about a sample's spacing
-        // away even across the true midplane, and on a decimated 55k-triangle ICT head
-        // (27k vertices, every 13th taken) that left the midplane 0.64 units from
-        // symmetric against the depth's 0.71, too close to tell apart.
-        let normals = taken(&mesh.vertex_normals(), 20000);
-        let grid = PointGrid::new(taken(&mesh.positions, 20000), cap);
-        let centre = (self.points.iter().zip(&self.weights))
-            .map(|(p, w)| *p * *w)
-            .sum::<DVec3>()
-            / self.area.max(f64::MIN_POSITIVE);
+    /// The least [`Mirror::asymmetry`] over planes whose normal is within [`TILT_DEG`]
+    /// of `axis` (5° apart), so a head turned or tilted in its file is still found
+    /// symmetric about its own midplane.
+    fn least_asymmetry(&self, axis: DVec3) -> f64 {
         let (u, v) = axis.any_orthonormal_pair();
         let n = (TILT_DEG / 5.0).round() as i32;
         let mut best = f64::INFINITY;
@@ -481,7 +493,7 @@ impl Samples {
                 }
                 let normal =
                     (axis + a.to_radians().tan() * u + b.to_radians().tan() * v).normalize();
-                best = best.min(Self::asymmetry(&sub, &grid, &normals, centre, normal, cap));
+                best = best.min(self.asymmetry(normal));
             }
         }
         best
