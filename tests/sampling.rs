@@ -8,7 +8,8 @@ use facemorph::detect::detect_head_points;
 use facemorph::mesh::{LoadOptions, TriMesh, load_obj};
 use facemorph::rig::prototype::builtin_head;
 use facemorph::sampling::{
-    MISSING, PlaneWalker, RangeImage, SampleGrid, SamplingParams, SamplingSetup, sample_error,
+    LANES, LaneScratch, MISSING, PlaneWalker, RangeImage, SampleGrid, SamplingParams,
+    SamplingSetup, VertexLanes, sample_error, sample_error_lanes,
 };
 use glam::DVec3;
 
@@ -94,6 +95,75 @@ fn culling_planes_by_angle_changes_no_sample() {
             for j in 0..n {
                 assert_eq!(a[i * n + j], b[(m - 1 - i) * n + j], "plane {i} height {j}");
             }
+        }
+    }
+}
+
+#[test]
+fn the_lock_step_scatter_gives_each_lane_the_scalar_scatters_samples_to_the_bit() {
+    // Eight different surfaces on the built-in head's triangles: jittered per vertex
+    // (so lanes cut different planes, edges and heights), one scaled and moved, one
+    // lifted out of the band of heights (no samples at all). Each lane must be the
+    // scalar scatter of its surface exactly, on a culled grid of the front, a full turn
+    // (triangles wrapping at the back), unevenly spaced planes (counted by search, not
+    // arithmetic) and a grid with no cull (angles not ascending);
+    // and E per lane must be `sample_error`'s, bit for bit.
+    let head = builtin_head();
+    let top = detect_head_points(&head.mesh).unwrap().top_of_head;
+    let heights: Vec<f64> = (0..80).map(|j| -12.0 + 0.33 * j as f64).collect();
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut noise = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    let surfaces: Vec<Vec<DVec3>> = (0..LANES)
+        .map(|l| {
+            head.mesh
+                .positions
+                .iter()
+                .map(|&p| match l {
+                    0 => p,
+                    1 => p * 1.07 + DVec3::new(0.3, -0.5, 0.2),
+                    2 => p + DVec3::new(0.0, 500.0, 0.0),
+                    _ => p + 0.05 * l as f64 * DVec3::new(noise(), noise(), noise()),
+                })
+                .collect()
+        })
+        .collect();
+    let vertices: Vec<VertexLanes> = (0..head.mesh.vertex_count())
+        .map(|v| {
+            let mut lanes = [[0.0; LANES]; 3];
+            for (l, s) in surfaces.iter().enumerate() {
+                lanes[0][l] = s[v].x;
+                lanes[1][l] = s[v].y;
+                lanes[2][l] = s[v].z;
+            }
+            lanes
+        })
+        .collect();
+    let front: Vec<f64> = (0..36).map(|i| -1.5 + 3.0 * i as f64 / 35.0).collect();
+    let turn: Vec<f64> = (0..72)
+        .map(|i| -std::f64::consts::PI + std::f64::consts::TAU * i as f64 / 72.0)
+        .collect();
+    let unordered: Vec<f64> = front.iter().rev().copied().collect();
+    let uneven: Vec<f64> = (0..24).map(|i| -1.4 + 0.005 * (i * i) as f64).collect();
+    let mut scratch = LaneScratch::default();
+    for angles in [front, turn, unordered, uneven] {
+        let grid = SampleGrid::new(top.x, top.z, angles, heights.clone());
+        let mut out = vec![[0.0; LANES]; grid.len()];
+        grid.scatter_lanes(&vertices, &head.mesh.triangles, &mut out, &mut scratch);
+        let target = grid.scatter(&surfaces[0], &head.mesh.triangles);
+        let e = sample_error_lanes(&target, &out, 0.7);
+        for (l, s) in surfaces.iter().enumerate() {
+            let alone = grid.scatter(s, &head.mesh.triangles);
+            let present = alone.iter().filter(|&&r| r > MISSING).count();
+            assert_eq!(present == 0, l == 2, "lane {l}: {present} samples");
+            for (k, (&a, b)) in alone.iter().zip(&out).enumerate() {
+                assert_eq!(a.to_bits(), b[l].to_bits(), "lane {l}, sample {k}");
+            }
+            assert_eq!(e[l].to_bits(), sample_error(&target, &alone, 0.7).to_bits());
         }
     }
 }

@@ -1,7 +1,7 @@
 //! The CPU evaluator: morph a chunk of candidates at once, as one matrix product of the
-//! reduced operator with their stacked free points (faer's GEMM), then per candidate
-//! scatter the morphed triangles onto the sampling grid and compare with the target's
-//! samples; chunks in parallel on all cores (rayon), with per-thread buffers.
+//! reduced operator with their stacked free points (faer's GEMM), then scatter the
+//! chunk's morphed triangles onto the sampling grid in lock-step and compare with the
+//! target's samples; chunks in parallel on all cores (rayon), with per-thread buffers.
 
 use std::sync::Arc;
 
@@ -12,7 +12,9 @@ use rayon::prelude::*;
 
 use super::{EvalError, Evaluator, check_population};
 use crate::rbf::ReducedMorph;
-use crate::sampling::{SamplingSetup, ScatterScratch};
+use crate::sampling::{
+    LANES, LaneScratch, Lanes, SamplingSetup, ScatterScratch, VertexLanes, sample_error_lanes,
+};
 
 /// Everything fixed for one (prototype, target): the reduced morph, the prototype's
 /// triangles and the sampling set-up with the target's samples.
@@ -25,19 +27,20 @@ pub struct CpuEvaluator {
     setup: Arc<SamplingSetup>,
 }
 
-/// Candidates morphed by one product: 8 candidates make a #free × 24 right-hand side,
-/// wide enough for the GEMM's kernels, and their #V × 24 positions (500 KB on an ICT
-/// prototype) stay in a core's cache for the scatters that follow.
-pub(crate) const CHUNK: usize = 8;
+/// Candidates morphed by one product and scattered together: 8 candidates make a
+/// #free × 24 right-hand side, wide enough for the GEMM's kernels, their #V × 24
+/// positions (500 KB on an ICT prototype) stay in a core's cache, and the scatter runs
+/// them in lock-step ([`crate::sampling::SampleGrid::scatter_lanes`]).
+pub(crate) const CHUNK: usize = LANES;
 
 /// One thread's buffers: the stacked free points, the morphed positions of a chunk,
-/// one candidate's positions and samples, and the scatter's scratch.
+/// the same as vertex lanes, their samples and the scatter's scratch.
 struct ChunkBuffers {
     free: Mat<f64>,
     morphed: Mat<f64>,
-    positions: Vec<DVec3>,
-    samples: Vec<f64>,
-    scratch: ScatterScratch,
+    vertices: Vec<VertexLanes>,
+    samples: Vec<Lanes>,
+    scratch: LaneScratch,
 }
 
 impl CpuEvaluator {
@@ -62,10 +65,11 @@ impl CpuEvaluator {
     }
 
     /// E of each candidate of `chunk` (at most [`CHUNK`]): their morphs as one product,
-    /// M·Y, then per candidate base + its columns, scattered.
+    /// M·Y, then base + their columns as vertex lanes, scattered together. A short
+    /// chunk fills its spare lanes with its first candidate.
     fn errors_of_chunk(&self, chunk: &[Vec<DVec3>], b: &mut ChunkBuffers) -> Vec<f64> {
-        let cols = 3 * chunk.len();
-        for (c, cand) in chunk.iter().enumerate() {
+        for c in 0..CHUNK {
+            let cand = chunk.get(c).unwrap_or(&chunk[0]);
             for (j, p) in cand.iter().enumerate() {
                 b.free[(j, 3 * c)] = p.x;
                 b.free[(j, 3 * c + 1)] = p.y;
@@ -73,26 +77,26 @@ impl CpuEvaluator {
             }
         }
         matmul(
-            b.morphed.as_mut().subcols_mut(0, cols),
+            b.morphed.as_mut(),
             Accum::Replace,
             self.operator.as_ref(),
-            b.free.as_ref().subcols(0, cols),
+            b.free.as_ref(),
             1.0,
             Par::Seq,
         );
-        (0..chunk.len())
-            .map(|c| {
-                let (x, y, z) = (
-                    b.morphed.col(3 * c),
-                    b.morphed.col(3 * c + 1),
-                    b.morphed.col(3 * c + 2),
-                );
-                for (v, (p, q)) in b.positions.iter_mut().zip(&self.morph.base).enumerate() {
-                    *p = *q + DVec3::new(x[v], y[v], z[v]);
-                }
-                self.error_of_morphed(&b.positions, &mut b.samples, &mut b.scratch)
-            })
-            .collect()
+        let columns: [_; 3 * CHUNK] = std::array::from_fn(|c| b.morphed.col(c));
+        for (v, (lanes, q)) in b.vertices.iter_mut().zip(&self.morph.base).enumerate() {
+            for l in 0..CHUNK {
+                // The scalar path's `base + DVec3(x, y, z)`, coordinate by coordinate.
+                lanes[0][l] = q.x + columns[3 * l][v];
+                lanes[1][l] = q.y + columns[3 * l + 1][v];
+                lanes[2][l] = q.z + columns[3 * l + 2][v];
+            }
+        }
+        let grid = &self.setup.grid;
+        grid.scatter_lanes(&b.vertices, &self.triangles, &mut b.samples, &mut b.scratch);
+        let e = sample_error_lanes(&self.setup.target, &b.samples, self.setup.penalty);
+        e[..chunk.len()].to_vec()
     }
 
     /// E of one candidate, with caller buffers (#V positions, grid samples, the
@@ -135,9 +139,9 @@ impl Evaluator for CpuEvaluator {
                 || ChunkBuffers {
                     free: Mat::zeros(k, 3 * CHUNK),
                     morphed: Mat::zeros(nv, 3 * CHUNK),
-                    positions: vec![DVec3::ZERO; nv],
-                    samples: vec![0.0; ns],
-                    scratch: ScatterScratch::default(),
+                    vertices: vec![[[0.0; LANES]; 3]; nv],
+                    samples: vec![[0.0; LANES]; ns],
+                    scratch: LaneScratch::default(),
                 },
                 |b, chunk| self.errors_of_chunk(chunk, b),
             )

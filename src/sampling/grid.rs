@@ -25,11 +25,14 @@ pub struct SampleGrid {
     /// Sample heights, ascending and evenly spaced.
     pub heights: Vec<f64>,
     /// (sin, cos) of each angle.
-    sin_cos: Vec<(f64, f64)>,
+    pub(super) sin_cos: Vec<(f64, f64)>,
     /// Whether `angles` ascend, so the planes a triangle can meet form one index range.
-    ascending: bool,
+    pub(super) ascending: bool,
     /// (#planes − 1) / (last angle − first): one over the mean spacing.
-    per_spacing: f64,
+    pub(super) per_spacing: f64,
+    /// Whether the angles ascend evenly (each within 1e-9 spacings of its place), so
+    /// the planes below an angle can be counted by arithmetic.
+    pub(super) even: bool,
 }
 
 impl SampleGrid {
@@ -44,9 +47,15 @@ impl SampleGrid {
             }
             _ => 0.0,
         };
+        let even = per_spacing > 0.0
+            && angles
+                .iter()
+                .enumerate()
+                .all(|(i, a)| ((a - angles[0]) * per_spacing - i as f64).abs() < 1e-9);
         SampleGrid {
             axis_x,
             axis_z,
+            even,
             angles,
             heights,
             sin_cos,
@@ -135,7 +144,7 @@ impl SampleGrid {
     /// the arithmetic says: the callers' test on the height itself decides, so two
     /// segments sharing an end cannot both miss a height at it by rounding.
     #[inline(always)]
-    fn heights_within(&self, lo: f64, hi: f64) -> std::ops::Range<usize> {
+    pub(super) fn heights_within(&self, lo: f64, hi: f64) -> std::ops::Range<usize> {
         let n = self.heights.len();
         let y0 = self.heights[0];
         let dy = if n > 1 { self.heights[1] - y0 } else { 1.0 };
@@ -215,30 +224,28 @@ impl SampleGrid {
     }
 
     /// The planes whose front half can meet triangle `tri`: those with an angle inside
-    /// the wedge from the axis that holds the triangle. When the corners' angles span at
-    /// most π that wedge is convex and holds the whole triangle, so a plane outside it
-    /// can only cut the triangle behind the axis (r < 0, never kept); otherwise (the
-    /// triangle straddles the back, θ = ±π, or surrounds the axis) every plane is tried.
-    /// Only a cull: [`SampleGrid::cut`] still decides.
+    /// the wedge from the axis that holds the triangle ([`triangle_planes`]). Only a
+    /// cull: [`SampleGrid::cut`] still decides.
     pub fn planes_meeting(&self, tri: [DVec3; 3]) -> std::ops::Range<usize> {
-        let all = 0..self.angles.len();
         if !self.ascending {
-            return all;
+            return 0..self.angles.len();
         }
         let theta = tri.map(|p| fast_atan2(p.x - self.axis_x, p.z - self.axis_z));
-        let lo = theta[0].min(theta[1]).min(theta[2]);
-        let hi = theta[0].max(theta[1]).max(theta[2]);
-        if hi - lo > std::f64::consts::PI {
-            return all;
-        }
-        self.wedge(lo, hi)
+        let wedges = theta.map(|t| self.wedge(t, t));
+        let (start, end) = triangle_planes(
+            theta,
+            wedges.clone().map(|w| w.start as u32),
+            wedges.map(|w| w.end as u32),
+            self.angles.len() as u32,
+        );
+        start as usize..end as usize
     }
 
     /// The planes (ascending angles) with an angle in [lo, hi] widened by the wedge
     /// margin: the first is counted by [`SampleGrid::planes_below`], the last found by
     /// a short scan from it (a wedge holds a plane or two, not a second search's worth).
     #[inline(always)]
-    fn wedge(&self, lo: f64, hi: f64) -> std::ops::Range<usize> {
+    pub(super) fn wedge(&self, lo: f64, hi: f64) -> std::ops::Range<usize> {
         let start = self.planes_below(lo - WEDGE_MARGIN);
         let end = start
             + self.angles[start..]
@@ -294,14 +301,14 @@ impl SampleGrid {
             // The planes first: most triangles lie between two planes and are done
             // without reading their corners.
             let range = if self.ascending {
-                let (wa, wb, wc) = (wedges[a], wedges[b], wedges[c]);
-                let lo = wa.0.min(wb.0).min(wc.0);
-                let hi = wa.0.max(wb.0).max(wc.0);
-                if hi - lo > std::f64::consts::PI {
-                    0..planes
-                } else {
-                    wa.1.min(wb.1).min(wc.1) as usize..wa.2.max(wb.2).max(wc.2) as usize
-                }
+                let w = [wedges[a], wedges[b], wedges[c]];
+                let (start, end) = triangle_planes(
+                    w.map(|w| w.0),
+                    w.map(|w| w.1),
+                    w.map(|w| w.2),
+                    planes as u32,
+                );
+                start as usize..end as usize
             } else {
                 0..planes
             };
@@ -323,6 +330,68 @@ impl SampleGrid {
     }
 }
 
+/// The planes (a range of indices into ascending angles) whose front halves can meet a
+/// triangle whose corners have angles `theta` about the axis, each corner's wedge
+/// being planes `start..end` ([`SampleGrid::wedge`] of its angle).
+///
+/// When the corners' angles span at most π the wedge between them is convex and
+/// holds the whole triangle, so a plane outside it can only cut the triangle behind
+/// the axis (r < 0, never kept): the planes from the lowest start to the highest end.
+/// A wider span either wraps round the back (θ = ±π: one gap between the sorted
+/// angles is over π, and the corners lie in the convex wedge through the back
+/// across the other two gaps) or surrounds the axis (every gap under π: every plane).
+/// Through the back, the wedge holds the planes at or below its low end and those at
+/// or above its high end; on a head's front-facing planes both sets are empty, so the
+/// triangles along the back seam, which used to try every plane, try none.
+#[inline(always)]
+pub(super) fn triangle_planes(
+    theta: [f64; 3],
+    start: [u32; 3],
+    end: [u32; 3],
+    planes: u32,
+) -> (u32, u32) {
+    let lo = theta[0].min(theta[1]).min(theta[2]);
+    let hi = theta[0].max(theta[1]).max(theta[2]);
+    if hi - lo <= std::f64::consts::PI {
+        return (
+            start[0].min(start[1]).min(start[2]),
+            end[0].max(end[1]).max(end[2]),
+        );
+    }
+    // Wedge bounds are monotone in the angle, so the corner with the middle angle
+    // has the middle start and end.
+    let mid = median3(theta);
+    let (low_end, high_start) = if mid - lo > std::f64::consts::PI {
+        // The lowest corner alone below the gap: the wedge runs from the middle
+        // corner up through the back to the lowest.
+        (end.into_iter().min().unwrap_or(0), median3(start))
+    } else if hi - mid > std::f64::consts::PI {
+        (median3(end), start.into_iter().max().unwrap_or(planes))
+    } else {
+        return (0, planes);
+    };
+    match (low_end == 0, high_start >= planes) {
+        (true, true) => (0, 0),
+        (true, false) => (high_start, planes),
+        (false, true) => (0, low_end),
+        (false, false) => (0, planes),
+    }
+}
+
+/// The middle of three values.
+#[inline(always)]
+fn median3<T: PartialOrd + Copy>(v: [T; 3]) -> T {
+    let [a, b, c] = v;
+    let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+    if c < lo {
+        lo
+    } else if c > hi {
+        hi
+    } else {
+        c
+    }
+}
+
 /// A vertex's angle about the axis and the planes its wedge test starts and ends at.
 /// Kept by the caller of [`SampleGrid::scatter_into`] between calls.
 #[derive(Debug, Clone, Default)]
@@ -332,7 +401,7 @@ pub struct ScatterScratch {
 
 /// The margin of the wedge test: far above the error of [`fast_atan2`], far below any
 /// plane spacing.
-const WEDGE_MARGIN: f64 = 1e-4;
+pub(super) const WEDGE_MARGIN: f64 = 1e-4;
 
 /// Counts of the scatter's steps on one surface.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]

@@ -6,10 +6,12 @@
 
 mod error;
 mod grid;
+mod lanes;
 mod projection;
 mod walk;
 
 pub use error::{SamplingParams, SamplingSetup, sample_error};
 pub use grid::{MISSING, SampleGrid, ScatterScratch, ScatterWork};
+pub use lanes::{LANES, LaneScratch, Lanes, VertexLanes, sample_error_lanes};
 pub use projection::RangeImage;
 pub use walk::PlaneWalker;
