@@ -234,7 +234,7 @@ pub struct BenchReport {
     pub device: Option<String>,
     /// The device's f32 flop rate from `fma_probe.wgsl` (FMA = 2 flops).
     pub fma_flops_per_s: Option<f64>,
-    /// faer's f64 GEMM rate on the morph's shape as the CPU evaluator runs it
+    /// faer's f32 GEMM rate on the morph's shape as the CPU evaluator runs it
     /// ([`cpu_gemm_rate`]): the CPU's floor (when the CPU ran).
     pub cpu_gemm_flops_per_s: Option<f64>,
     pub floor: Floor,
@@ -384,7 +384,7 @@ pub fn run_bench(
     let mut cpu = case.cpu_evaluator();
     let gemm = if opts.cpu {
         let rate = cpu_gemm_rate(&cpu, 1024, opts.repeats.max(3));
-        log(&format!("cpu gemm: {:.1} GFLOP/s (faer, f64)", rate * 1e-9));
+        log(&format!("cpu gemm: {:.1} GFLOP/s (faer, f32)", rate * 1e-9));
         Some(rate)
     } else {
         None
@@ -503,7 +503,7 @@ pub fn run_bench(
     })
 }
 
-/// faer's GEMM rate (flops/s, f64, all cores) on the morph's shape as `cpu` runs it: its
+/// faer's GEMM rate (flops/s, f32, all cores) on the morph's shape as `cpu` runs it: its
 /// operator (#V × #free) times chunks of [`CHUNK`] candidates' stacked free points, each
 /// product sequential, the chunks on all cores; the median over `repeats` passes over
 /// `candidates` candidates.
@@ -514,10 +514,10 @@ pub fn cpu_gemm_rate(cpu: &CpuEvaluator, candidates: usize, repeats: usize) -> f
     let a = cpu.operator();
     let (v, k, columns) = (a.nrows(), a.ncols(), 3 * CHUNK);
     let chunks = candidates.div_ceil(CHUNK).max(1);
-    let b = Mat::from_fn(k, columns, |i, j| ((i * 31 + j * 17) % 97) as f64 / 97.0);
+    let b = Mat::from_fn(k, columns, |i, j| ((i * 31 + j * 17) % 97) as f32 / 97.0);
     let pass = || {
         (0..chunks).into_par_iter().for_each_init(
-            || Mat::<f64>::zeros(v, columns),
+            || Mat::<f32>::zeros(v, columns),
             |c, _| {
                 matmul(
                     c.as_mut(),

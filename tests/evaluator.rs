@@ -104,26 +104,25 @@ fn seeded() -> (u64, rand::rngs::StdRng) {
 }
 
 #[test]
-fn the_cpu_evaluators_batched_morph_equals_morphing_each_candidate_alone() {
-    // 21 candidates: two chunks of the GEMM and a part chunk. The reference morphs each
-    // alone with the operator's scalar loop (`error_of`), not the GEMM.
+fn the_cpu_evaluators_batched_f32_errors_equal_the_f64_reference() {
+    // 37 candidates: two chunks of the GEMM and a part chunk. The reference morphs each
+    // alone in f64 with the operator's scalar loop and scatters it with the scalar
+    // scatter (`error_of`); the evaluator does both in f32 for 16 at a time. E within
+    // 1e-4 relative, as the GPU's (the same allowance for one grazing candidate).
     let (_, mut rng) = seeded();
-    let pop = population(&mut rng, 21);
+    let pop = population(&mut rng, 37);
     let mut ev = cpu();
     let batched = ev.evaluate(&pop).unwrap();
     let c = case();
     let nv = c.space.reduced.vertices;
     let (mut pos, mut samples) = (vec![DVec3::ZERO; nv], vec![0.0; c.target.setup.grid.len()]);
     let mut scratch = facemorph::sampling::ScatterScratch::default();
-    for (i, cand) in pop.iter().enumerate() {
-        let alone = ev.error_of(cand, &mut pos, &mut samples, &mut scratch);
-        let rel = (batched[i] - alone).abs() / alone.abs().max(1e-300);
-        assert!(
-            rel < 1e-9,
-            "candidate {i}: batched {} alone {alone}",
-            batched[i]
-        );
-    }
+    let alone: Vec<f64> = pop
+        .iter()
+        .map(|cand| ev.error_of(cand, &mut pos, &mut samples, &mut scratch))
+        .collect();
+    let worst = assert_agree(&batched, &alone, 1e-4, "cpu f32 against f64");
+    eprintln!("worst relative gap {worst:.2e}");
 }
 
 #[test]

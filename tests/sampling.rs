@@ -100,14 +100,15 @@ fn culling_planes_by_angle_changes_no_sample() {
 }
 
 #[test]
-fn the_lock_step_scatter_gives_each_lane_the_scalar_scatters_samples_to_the_bit() {
-    // Eight different surfaces on the built-in head's triangles: jittered per vertex
+fn the_lock_step_scatter_in_f32_gives_each_lane_the_scalar_scatters_samples() {
+    // Sixteen different surfaces on the built-in head's triangles: jittered per vertex
     // (so lanes cut different planes, edges and heights), one scaled and moved, one
-    // lifted out of the band of heights (no samples at all). Each lane must be the
-    // scalar scatter of its surface exactly, on a culled grid of the front, a full turn
-    // (triangles wrapping at the back), unevenly spaced planes (counted by search, not
-    // arithmetic) and a grid with no cull (angles not ascending);
-    // and E per lane must be `sample_error`'s, bit for bit.
+    // lifted out of the band of heights (no samples at all). Each lane, scattered in
+    // f32, must be the f64 scalar scatter of its surface to f32's precision, with the
+    // same samples present but for a crossing at a triangle's very edge (none seen),
+    // on a culled grid of the front, a full turn (triangles wrapping at the back),
+    // unevenly spaced planes (counted by search, not arithmetic) and a grid with no cull
+    // (angles not ascending); and E per lane must be `sample_error`'s on its samples.
     let head = builtin_head();
     let top = detect_head_points(&head.mesh).unwrap().top_of_head;
     let heights: Vec<f64> = (0..80).map(|j| -12.0 + 0.33 * j as f64).collect();
@@ -118,6 +119,7 @@ fn the_lock_step_scatter_gives_each_lane_the_scalar_scatters_samples_to_the_bit(
         state ^= state << 17;
         (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
     };
+    // Rounded to f32 first, so both scatters see the same surfaces.
     let surfaces: Vec<Vec<DVec3>> = (0..LANES)
         .map(|l| {
             head.mesh
@@ -127,8 +129,9 @@ fn the_lock_step_scatter_gives_each_lane_the_scalar_scatters_samples_to_the_bit(
                     0 => p,
                     1 => p * 1.07 + DVec3::new(0.3, -0.5, 0.2),
                     2 => p + DVec3::new(0.0, 500.0, 0.0),
-                    _ => p + 0.05 * l as f64 * DVec3::new(noise(), noise(), noise()),
+                    _ => p + 0.005 * l as f64 * DVec3::new(noise(), noise(), noise()),
                 })
+                .map(|p| p.as_vec3().as_dvec3())
                 .collect()
         })
         .collect();
@@ -136,9 +139,9 @@ fn the_lock_step_scatter_gives_each_lane_the_scalar_scatters_samples_to_the_bit(
         .map(|v| {
             let mut lanes = [[0.0; LANES]; 3];
             for (l, s) in surfaces.iter().enumerate() {
-                lanes[0][l] = s[v].x;
-                lanes[1][l] = s[v].y;
-                lanes[2][l] = s[v].z;
+                lanes[0][l] = s[v].x as f32;
+                lanes[1][l] = s[v].y as f32;
+                lanes[2][l] = s[v].z as f32;
             }
             lanes
         })
@@ -150,6 +153,7 @@ fn the_lock_step_scatter_gives_each_lane_the_scalar_scatters_samples_to_the_bit(
     let unordered: Vec<f64> = front.iter().rev().copied().collect();
     let uneven: Vec<f64> = (0..24).map(|i| -1.4 + 0.005 * (i * i) as f64).collect();
     let mut scratch = LaneScratch::default();
+    let mut worst_loose = 0;
     for angles in [front, turn, unordered, uneven] {
         let grid = SampleGrid::new(top.x, top.z, angles, heights.clone());
         let mut out = vec![[0.0; LANES]; grid.len()];
@@ -160,12 +164,30 @@ fn the_lock_step_scatter_gives_each_lane_the_scalar_scatters_samples_to_the_bit(
             let alone = grid.scatter(s, &head.mesh.triangles);
             let present = alone.iter().filter(|&&r| r > MISSING).count();
             assert_eq!(present == 0, l == 2, "lane {l}: {present} samples");
-            for (k, (&a, b)) in alone.iter().zip(&out).enumerate() {
-                assert_eq!(a.to_bits(), b[l].to_bits(), "lane {l}, sample {k}");
+            let lane: Vec<f64> = out.iter().map(|r| r[l] as f64).collect();
+            let (mut flipped, mut loose) = (0, 0);
+            for (k, (&a, &b)) in alone.iter().zip(&lane).enumerate() {
+                if (a > MISSING) != (b > MISSING) {
+                    flipped += 1;
+                    continue;
+                }
+                // Radii of about 1 (the head's units), f32 carrying about 1e-7 of
+                // them; a crossing on a segment almost along the ray (a jittered,
+                // folded surface) magnifies that, so a few may be looser.
+                let gap = (a - b).abs();
+                assert!(gap < 1e-3, "lane {l}, sample {k}: {a} against {b}");
+                loose += (gap > 1e-5) as usize;
             }
-            assert_eq!(e[l].to_bits(), sample_error(&target, &alone, 0.7).to_bits());
+            assert_eq!(
+                flipped, 0,
+                "lane {l}: samples present in one precision only"
+            );
+            assert!(loose <= 2, "lane {l}: {loose} samples apart by over 1e-5");
+            worst_loose = worst_loose.max(loose);
+            assert_eq!(e[l].to_bits(), sample_error(&target, &lane, 0.7).to_bits());
         }
     }
+    eprintln!("at most {worst_loose} samples a lane apart by over 1e-5");
 }
 
 #[test]

@@ -74,7 +74,7 @@ fn print_report(r: &BenchReport) {
     }
     if let Some(rate) = r.cpu_gemm_flops_per_s {
         println!(
-            "cpu gemm {:.1} GFLOP/s measured (faer's f64 matmul on the morph's shape, all cores): the CPU's floor",
+            "cpu gemm {:.1} GFLOP/s measured (faer's f32 matmul on the morph's shape, all cores): the CPU's floor",
             rate * 1e-9
         );
     }

@@ -21,8 +21,11 @@ use crate::sampling::{
 #[derive(Debug, Clone)]
 pub struct CpuEvaluator {
     morph: Arc<ReducedMorph>,
-    /// The reduced operator as a #V × #free column-major matrix, for the GEMM.
-    operator: Arc<Mat<f64>>,
+    /// The reduced operator as a #V × #free column-major matrix, for the GEMM, in
+    /// f32 like everything the lock-step scatter reads.
+    operator: Arc<Mat<f32>>,
+    /// The morph's base positions in f32.
+    base: Arc<Vec<[f32; 3]>>,
     triangles: Arc<Vec<[u32; 3]>>,
     setup: Arc<SamplingSetup>,
 }
@@ -36,8 +39,8 @@ pub(crate) const CHUNK: usize = LANES;
 /// One thread's buffers: the stacked free points, the morphed positions of a chunk,
 /// the same as vertex lanes, their samples and the scatter's scratch.
 struct ChunkBuffers {
-    free: Mat<f64>,
-    morphed: Mat<f64>,
+    free: Mat<f32>,
+    morphed: Mat<f32>,
     vertices: Vec<VertexLanes>,
     samples: Vec<Lanes>,
     scratch: LaneScratch,
@@ -50,17 +53,21 @@ impl CpuEvaluator {
         setup: Arc<SamplingSetup>,
     ) -> CpuEvaluator {
         let k = morph.free.len();
-        let operator = Arc::new(Mat::from_fn(morph.vertices, k, |v, c| morph.m[v * k + c]));
+        let operator = Arc::new(Mat::from_fn(morph.vertices, k, |v, c| {
+            morph.m[v * k + c] as f32
+        }));
+        let base = Arc::new(morph.base.iter().map(|p| p.as_vec3().to_array()).collect());
         CpuEvaluator {
             morph,
             operator,
+            base,
             triangles,
             setup,
         }
     }
 
     /// The reduced operator as the GEMM multiplies it (#V × #free).
-    pub(crate) fn operator(&self) -> &Mat<f64> {
+    pub(crate) fn operator(&self) -> &Mat<f32> {
         &self.operator
     }
 
@@ -71,9 +78,9 @@ impl CpuEvaluator {
         for c in 0..CHUNK {
             let cand = chunk.get(c).unwrap_or(&chunk[0]);
             for (j, p) in cand.iter().enumerate() {
-                b.free[(j, 3 * c)] = p.x;
-                b.free[(j, 3 * c + 1)] = p.y;
-                b.free[(j, 3 * c + 2)] = p.z;
+                b.free[(j, 3 * c)] = p.x as f32;
+                b.free[(j, 3 * c + 1)] = p.y as f32;
+                b.free[(j, 3 * c + 2)] = p.z as f32;
             }
         }
         matmul(
@@ -85,12 +92,11 @@ impl CpuEvaluator {
             Par::Seq,
         );
         let columns: [_; 3 * CHUNK] = std::array::from_fn(|c| b.morphed.col(c));
-        for (v, (lanes, q)) in b.vertices.iter_mut().zip(&self.morph.base).enumerate() {
+        for (v, (lanes, q)) in b.vertices.iter_mut().zip(self.base.iter()).enumerate() {
             for l in 0..CHUNK {
-                // The scalar path's `base + DVec3(x, y, z)`, coordinate by coordinate.
-                lanes[0][l] = q.x + columns[3 * l][v];
-                lanes[1][l] = q.y + columns[3 * l + 1][v];
-                lanes[2][l] = q.z + columns[3 * l + 2][v];
+                lanes[0][l] = q[0] + columns[3 * l][v];
+                lanes[1][l] = q[1] + columns[3 * l + 1][v];
+                lanes[2][l] = q[2] + columns[3 * l + 2][v];
             }
         }
         let grid = &self.setup.grid;

@@ -12,16 +12,16 @@
 //! into vector code; [`SampleGrid::scatter_lanes`] picks AVX-512 or AVX2 at run time
 //! where the processor has it.
 
-use std::f64::consts::{FRAC_PI_2, PI};
+use std::f32::consts::{FRAC_PI_2, PI};
 
 use super::MISSING;
 use super::grid::{SampleGrid, WEDGE_MARGIN, triangle_planes};
 
 /// Surfaces scattered together.
-pub const LANES: usize = 8;
+pub const LANES: usize = 16;
 
 /// One value per lane.
-pub type Lanes = [f64; LANES];
+pub type Lanes = [f32; LANES];
 
 /// A vertex of [`LANES`] surfaces: its positions (x, y, z lanes).
 pub type VertexLanes = [Lanes; 3];
@@ -32,11 +32,21 @@ pub type VertexLanes = [Lanes; 3];
 /// flat (vertex × lane) so that each step is one long loop the compiler vectorises.
 #[derive(Debug, Clone, Default)]
 pub struct LaneScratch {
-    dx: Vec<f64>,
-    dz: Vec<f64>,
-    theta: Vec<f64>,
+    dx: Vec<f32>,
+    dz: Vec<f32>,
+    theta: Vec<f32>,
     start: Vec<u32>,
     end: Vec<u32>,
+    grid: GridF32,
+}
+
+/// The grid's constants in f32, made at each call (a few dozen values).
+#[derive(Debug, Clone, Default)]
+struct GridF32 {
+    axis: (f32, f32),
+    /// (sin, cos) of each plane's angle.
+    sin_cos: Vec<(f32, f32)>,
+    heights: Vec<f32>,
 }
 
 impl SampleGrid {
@@ -98,14 +108,22 @@ impl SampleGrid {
         scratch: &mut LaneScratch,
     ) {
         assert_eq!(out.len(), self.len(), "one output slot per sample");
-        out.fill([MISSING; LANES]);
+        out.fill([MISSING as f32; LANES]);
         let (y_lo, y_hi) = match (self.heights.first(), self.heights.last()) {
-            (Some(a), Some(b)) => (*a, *b),
+            (Some(a), Some(b)) => (*a as f32, *b as f32),
             _ => return,
         };
         let planes = self.angles.len() as u32;
         let n = self.heights.len();
+        let g = &mut scratch.grid;
+        g.axis = (self.axis_x as f32, self.axis_z as f32);
+        g.sin_cos.clear();
+        g.sin_cos
+            .extend(self.sin_cos.iter().map(|&(s, c)| (s as f32, c as f32)));
+        g.heights.clear();
+        g.heights.extend(self.heights.iter().map(|&y| y as f32));
         self.wedges_lanes(vertices, scratch);
+        let g = &scratch.grid;
         let (theta, _) = scratch.theta.as_chunks::<LANES>();
         let (starts, _) = scratch.start.as_chunks::<LANES>();
         let (ends, _) = scratch.end.as_chunks::<LANES>();
@@ -115,40 +133,41 @@ impl SampleGrid {
             let tri = [&vertices[a], &vertices[b], &vertices[c]];
             // Each lane's plane range, as the scalar scatter finds it (empty where the
             // triangle is outside the band of heights); then the range of all lanes.
-            let mut start = [u32::MAX; LANES];
-            let mut end = [0u32; LANES];
-            for l in 0..LANES {
-                let (s, e) = if self.ascending {
+            let mut start = [0u32; LANES];
+            let mut end = [planes; LANES];
+            let mut wraps = [false; LANES];
+            if self.ascending {
+                for l in 0..LANES {
                     let lo = min2(min2(ta[l], tb[l]), tc[l]);
                     let hi = max2(max2(ta[l], tb[l]), tc[l]);
-                    if hi - lo > PI {
-                        // Round the back or about the axis: rare, done apart.
-                        triangle_planes(
-                            [ta[l], tb[l], tc[l]],
+                    wraps[l] = hi - lo > PI;
+                    start[l] = starts[a][l].min(starts[b][l]).min(starts[c][l]);
+                    end[l] = ends[a][l].max(ends[b][l]).max(ends[c][l]);
+                }
+                // Round the back or about the axis: rare, done apart.
+                if wraps.iter().any(|&w| w) {
+                    for l in (0..LANES).filter(|&l| wraps[l]) {
+                        (start[l], end[l]) = triangle_planes(
+                            [ta[l] as f64, tb[l] as f64, tc[l] as f64],
                             [starts[a][l], starts[b][l], starts[c][l]],
                             [ends[a][l], ends[b][l], ends[c][l]],
                             planes,
-                        )
-                    } else {
-                        (
-                            starts[a][l].min(starts[b][l]).min(starts[c][l]),
-                            ends[a][l].max(ends[b][l]).max(ends[c][l]),
-                        )
+                        );
                     }
-                } else {
-                    (0, planes)
-                };
+                }
+            }
+            for l in 0..LANES {
                 let ys = [tri[0][1][l], tri[1][1][l], tri[2][1][l]];
                 let ymin = min2(min2(ys[0], ys[1]), ys[2]);
                 let ymax = max2(max2(ys[0], ys[1]), ys[2]);
-                let inside = !(ymax < y_lo || ymin > y_hi) && s < e;
-                start[l] = if inside { s } else { u32::MAX };
-                end[l] = if inside { e } else { 0 };
+                let inside = !(ymax < y_lo || ymin > y_hi) && start[l] < end[l];
+                start[l] = if inside { start[l] } else { u32::MAX };
+                end[l] = if inside { end[l] } else { 0 };
             }
             let first = start.iter().copied().min().unwrap_or(u32::MAX);
             let last = end.iter().copied().max().unwrap_or(0);
             for i in first..last {
-                self.cut_and_add_lanes(i as usize, tri, *t, &start, &end, n, out);
+                self.cut_and_add_lanes(g, i as usize, tri, *t, &start, &end, n, out);
             }
         }
     }
@@ -165,18 +184,20 @@ impl SampleGrid {
         scratch.end.resize(len, self.angles.len() as u32);
         let (dx, _) = scratch.dx.as_chunks_mut::<LANES>();
         let (dz, _) = scratch.dz.as_chunks_mut::<LANES>();
+        let (ax, az) = scratch.grid.axis;
         for ((v, dx), dz) in vertices.iter().zip(dx).zip(dz) {
             for l in 0..LANES {
-                dx[l] = v[0][l] - self.axis_x;
-                dz[l] = v[2][l] - self.axis_z;
+                dx[l] = v[0][l] - ax;
+                dz[l] = v[2][l] - az;
             }
         }
         for ((t, &x), &z) in scratch.theta.iter_mut().zip(&scratch.dx).zip(&scratch.dz) {
             *t = fast_atan2_branchless(x, z);
         }
         if self.ascending {
-            self.count_below::<false>(&scratch.theta, -WEDGE_MARGIN, &mut scratch.start);
-            self.count_below::<true>(&scratch.theta, WEDGE_MARGIN, &mut scratch.end);
+            let margin = WEDGE_MARGIN as f32;
+            self.count_below::<false>(&scratch.theta, -margin, &mut scratch.start);
+            self.count_below::<true>(&scratch.theta, margin, &mut scratch.end);
         }
     }
 
@@ -188,11 +209,11 @@ impl SampleGrid {
     /// vertex's angle widened by [`WEDGE_MARGIN`], five times the angle's own error, so
     /// such a plane meets nothing in front of the axis and the samples are the same.
     #[inline(always)]
-    fn count_below<const INCLUSIVE: bool>(&self, xs: &[f64], offset: f64, out: &mut [u32]) {
+    fn count_below<const INCLUSIVE: bool>(&self, xs: &[f32], offset: f32, out: &mut [u32]) {
         let n = self.angles.len();
         if !self.even {
             for (k, &x) in out.iter_mut().zip(xs) {
-                let x = x + offset;
+                let x = (x + offset) as f64;
                 let count = if INCLUSIVE {
                     self.angles.partition_point(|&a| a <= x)
                 } else {
@@ -202,7 +223,7 @@ impl SampleGrid {
             }
             return;
         }
-        let (a0, per, top) = (self.angles[0], self.per_spacing, n as f64);
+        let (a0, per, top) = (self.angles[0] as f32, self.per_spacing as f32, n as f32);
         for (k, &x) in out.iter_mut().zip(xs) {
             // Planes i with a0 + i·s < x: i < g; with a0 + i·s ≤ x: i ≤ g.
             let g = (x + offset - a0) * per;
@@ -218,6 +239,7 @@ impl SampleGrid {
     #[allow(clippy::too_many_arguments)]
     fn cut_and_add_lanes(
         &self,
+        g: &GridF32,
         i: usize,
         tri: [&VertexLanes; 3],
         ids: [u32; 3],
@@ -226,11 +248,12 @@ impl SampleGrid {
         n: usize,
         out: &mut [Lanes],
     ) {
-        let (s, c) = self.sin_cos[i];
+        let (s, c) = g.sin_cos[i];
+        let (ax, az) = g.axis;
         let mut f = [[0.0; LANES]; 3];
         for (k, p) in tri.iter().enumerate() {
             for l in 0..LANES {
-                f[k][l] = (p[0][l] - self.axis_x) * c - (p[2][l] - self.axis_z) * s;
+                f[k][l] = (p[0][l] - ax) * c - (p[2][l] - az) * s;
             }
         }
         // Which edges cross, and each edge's crossing from its lower-indexed vertex.
@@ -256,40 +279,41 @@ impl SampleGrid {
         if !cuts.iter().any(|&x| x) {
             return;
         }
-        // The segment's ends: the first and second crossing edge, in edge order.
+        // The segment's ends: the first and the second crossing edge in edge order,
+        // so end 0 is edge 0 if it crosses, else edge 1, and end 1 is edge 1 if edges
+        // 0 and 1 both cross, else edge 2 (as blends: an edge index per lane, or a
+        // select the compiler turns into a choice of address, takes the lanes out of
+        // the vector registers).
         let mut q0 = [[0.0; LANES]; 3];
         let mut q1 = [[0.0; LANES]; 3];
         for l in 0..LANES {
-            let (e0, e1) = if crosses[0][l] {
-                (0, if crosses[1][l] { 1 } else { 2 })
-            } else {
-                (1, 2)
-            };
+            let first = crosses[0][l];
+            let second = crosses[0][l] && crosses[1][l];
             for k in 0..3 {
-                q0[k][l] = select3(e0, point[0][k][l], point[1][k][l], point[2][k][l]);
-                q1[k][l] = select3(e1, point[0][k][l], point[1][k][l], point[2][k][l]);
+                q0[k][l] = blend(first, point[0][k][l], point[1][k][l]);
+                q1[k][l] = blend(second, point[1][k][l], point[2][k][l]);
             }
         }
         // The crossings with the heights, over the union of the lanes' height ranges.
-        let d = self.direction(i);
-        let radius = |x: f64, z: f64| (x - self.axis_x) * d.x + (z - self.axis_z) * d.z;
+        // The plane's direction is (sin, 0, cos).
+        let radius = |x: f32, z: f32| (x - ax) * s + (z - az) * c;
         // One range for all lanes, from the lowest low end to the highest high end of
         // the cutting lanes: only a cull, the test on each height decides.
         let mut lo = [0.0; LANES];
         let mut hi = [0.0; LANES];
-        let mut lowest = [f64::INFINITY; LANES];
-        let mut highest = [f64::NEG_INFINITY; LANES];
+        let mut lowest = [f32::INFINITY; LANES];
+        let mut highest = [f32::NEG_INFINITY; LANES];
         for l in 0..LANES {
             lo[l] = min2(q0[1][l], q1[1][l]);
             hi[l] = max2(q0[1][l], q1[1][l]);
-            lowest[l] = if cuts[l] { lo[l] } else { f64::INFINITY };
-            highest[l] = if cuts[l] { hi[l] } else { f64::NEG_INFINITY };
+            lowest[l] = if cuts[l] { lo[l] } else { f32::INFINITY };
+            highest[l] = if cuts[l] { hi[l] } else { f32::NEG_INFINITY };
         }
-        let lowest = lowest.into_iter().fold(f64::INFINITY, min2);
-        let highest = highest.into_iter().fold(f64::NEG_INFINITY, max2);
-        let heights = self.heights_within(lowest, highest);
+        let lowest = lowest.into_iter().fold(f32::INFINITY, min2);
+        let highest = highest.into_iter().fold(f32::NEG_INFINITY, max2);
+        let heights = self.heights_within(lowest as f64, highest as f64);
         for j in heights {
-            let y = self.heights[j];
+            let y = g.heights[j];
             let slot = &mut out[i * n + j];
             for l in 0..LANES {
                 let flat = max2(radius(q0[0][l], q0[2][l]), radius(q1[0][l], q1[2][l]));
@@ -308,12 +332,13 @@ impl SampleGrid {
 
 /// E of each lane's samples (`morphed`, each sample's lanes together) against the
 /// target's: [`super::sample_error`] term by term, summed in the same order.
-pub fn sample_error_lanes(target: &[f64], morphed: &[Lanes], penalty: f64) -> Lanes {
+pub fn sample_error_lanes(target: &[f64], morphed: &[Lanes], penalty: f64) -> [f64; LANES] {
     let mut e = [0.0; LANES];
     for (&t, m) in target.iter().zip(morphed) {
         for l in 0..LANES {
-            let term = match (t > MISSING, m[l] > MISSING) {
-                (true, true) => (m[l] - t) * (m[l] - t),
+            let m = m[l] as f64;
+            let term = match (t > MISSING, m > MISSING) {
+                (true, true) => (m - t) * (m - t),
                 (false, false) => 0.0,
                 _ => penalty,
             };
@@ -323,42 +348,46 @@ pub fn sample_error_lanes(target: &[f64], morphed: &[Lanes], penalty: f64) -> La
     e
 }
 
+/// `if take_a { a } else { b }` as bit operations, which the compiler keeps in vector
+/// registers (a plain select of two array elements becomes a choice of address and a
+/// scalar load per lane).
+#[inline(always)]
+fn blend(take_a: bool, a: f32, b: f32) -> f32 {
+    let mask = (take_a as u32).wrapping_neg();
+    f32::from_bits((a.to_bits() & mask) | (b.to_bits() & !mask))
+}
+
 /// `a.min(b)` for numbers (the same value but for the sign of a zero, which no test
 /// here tells apart), as a compare and a select that vectorise.
 #[inline(always)]
-fn min2(a: f64, b: f64) -> f64 {
+fn min2(a: f32, b: f32) -> f32 {
     if a < b { a } else { b }
 }
 
 /// `a.max(b)` for numbers, as [`min2`].
 #[inline(always)]
-fn max2(a: f64, b: f64) -> f64 {
+fn max2(a: f32, b: f32) -> f32 {
     if a > b { a } else { b }
-}
-
-#[inline(always)]
-fn select3(k: usize, a: f64, b: f64, c: f64) -> f64 {
-    if k == 0 {
-        a
-    } else if k == 1 {
-        b
-    } else {
-        c
-    }
 }
 
 /// [`super::fast_atan2`] with its branches as selects, so a loop over lanes vectorises;
 /// the same operations, so the same bits.
 #[inline(always)]
-fn fast_atan2_branchless(y: f64, x: f64) -> f64 {
+fn fast_atan2_branchless(y: f32, x: f32) -> f32 {
     let (ax, ay) = (x.abs(), y.abs());
     let swap = ay > ax;
     let (num, den) = if swap { (ax, ay) } else { (ay, ax) };
     let t = num / den;
     let t2 = t * t;
-    let mut a = t
-        * (0.999_866_0
-            + t2 * (-0.330_299_5 + t2 * (0.180_141_0 + t2 * (-0.085_133_0 + t2 * 0.020_835_1))));
+    // The f64 version's coefficients, rounded to f32.
+    const C: [f32; 5] = [
+        0.999_866_0_f64 as f32,
+        -0.330_299_5_f64 as f32,
+        0.180_141_0_f64 as f32,
+        -0.085_133_0_f64 as f32,
+        0.020_835_1_f64 as f32,
+    ];
+    let mut a = t * (C[0] + t2 * (C[1] + t2 * (C[2] + t2 * (C[3] + t2 * C[4]))));
     a = if swap { FRAC_PI_2 - a } else { a };
     a = if x < 0.0 { PI - a } else { a };
     a = if y < 0.0 { -a } else { a };
@@ -371,30 +400,25 @@ mod tests {
     use crate::sampling::grid::fast_atan2;
 
     #[test]
-    fn the_branchless_atan2_is_the_branchy_one_to_the_bit() {
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64 * 4.0 - 2.0
-        };
-        let specials = [0.0, -0.0, 1.0, -1.0, 1e-300];
-        for _ in 0..100_000 {
-            let (y, x) = (next(), next());
-            assert_eq!(
-                fast_atan2(y, x).to_bits(),
-                fast_atan2_branchless(y, x).to_bits()
-            );
-        }
-        for y in specials {
-            for x in specials {
-                assert_eq!(
-                    fast_atan2(y, x).to_bits(),
-                    fast_atan2_branchless(y, x).to_bits(),
-                    "({y}, {x})"
-                );
+    fn the_f32_atan2_is_within_the_wedge_margins_allowance_all_round() {
+        // The wedge cull widens each angle by WEDGE_MARGIN (1e-4 rad), allowing for an
+        // angle error under 2e-5 rad: the f32 version must keep inside it, at every
+        // angle and over the radii of a head in mm, metres or the built-in units.
+        let mut worst: f64 = 0.0;
+        for i in 0..100_000 {
+            let a = -std::f64::consts::PI + std::f64::consts::TAU * i as f64 / 100_000.0;
+            for r in [1e-3, 1.0, 37.0, 250.0] {
+                let (y, x) = ((r * a.sin()) as f32, (r * a.cos()) as f32);
+                let exact = (y as f64).atan2(x as f64);
+                let mut err = (fast_atan2_branchless(y, x) as f64 - exact).abs();
+                // ±π are one angle.
+                err = err.min((err - std::f64::consts::TAU).abs());
+                worst = worst.max(err);
             }
         }
+        assert!(worst < 2e-5, "worst error {worst}");
+        assert_eq!(fast_atan2_branchless(0.0, 0.0), 0.0);
+        // The scalar f64 version is the reference the samples are tested against.
+        assert!((fast_atan2(0.3, -0.4) - fast_atan2_branchless(0.3, -0.4) as f64).abs() < 1e-6);
     }
 }
