@@ -108,7 +108,8 @@ fn the_lock_step_scatter_in_f32_gives_each_lane_the_scalar_scatters_samples() {
     // same samples present but for a crossing at a triangle's very edge (none seen),
     // on a culled grid of the front, a full turn (triangles wrapping at the back),
     // unevenly spaced planes (counted by search, not arithmetic) and a grid with no cull
-    // (angles not ascending); and E per lane must be `sample_error`'s on its samples.
+    // (angles not ascending); E per lane must be `sample_error`'s on its samples; and
+    // the kernel picked for this processor must give the portable one's samples.
     let head = builtin_head();
     let top = detect_head_points(&head.mesh).unwrap().top_of_head;
     let heights: Vec<f64> = (0..80).map(|j| -12.0 + 0.33 * j as f64).collect();
@@ -158,6 +159,13 @@ fn the_lock_step_scatter_in_f32_gives_each_lane_the_scalar_scatters_samples() {
         let grid = SampleGrid::new(top.x, top.z, angles, heights.clone());
         let mut out = vec![[0.0; LANES]; grid.len()];
         grid.scatter_lanes(&vertices, &head.mesh.triangles, &mut out, &mut scratch);
+        // The processor's kernel (AVX-512 where it has it) is the portable one's to
+        // the bit.
+        let mut portable = vec![[0.0; LANES]; grid.len()];
+        grid.scatter_lanes_portable(&vertices, &head.mesh.triangles, &mut portable, &mut scratch);
+        for (k, (a, b)) in out.iter().zip(&portable).enumerate() {
+            assert_eq!(a.map(f32::to_bits), b.map(f32::to_bits), "sample {k}");
+        }
         let target = grid.scatter(&surfaces[0], &head.mesh.triangles);
         let e = sample_error_lanes(&target, &out, 0.7);
         for (l, s) in surfaces.iter().enumerate() {

@@ -71,7 +71,20 @@ impl SampleGrid {
                 return unsafe { self.scatter_lanes_avx2(vertices, triangles, out, scratch) };
             }
         }
-        self.scatter_lanes_body(vertices, triangles, out, scratch)
+        self.scatter_lanes_body::<false>(vertices, triangles, out, scratch)
+    }
+
+    /// [`SampleGrid::scatter_lanes`] without the processor-specific versions: what
+    /// the tests hold the AVX-512 kernel to, bit for bit.
+    #[doc(hidden)]
+    pub fn scatter_lanes_portable(
+        &self,
+        vertices: &[VertexLanes],
+        triangles: &[[u32; 3]],
+        out: &mut [Lanes],
+        scratch: &mut LaneScratch,
+    ) {
+        self.scatter_lanes_body::<false>(vertices, triangles, out, scratch)
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -83,7 +96,7 @@ impl SampleGrid {
         out: &mut [Lanes],
         scratch: &mut LaneScratch,
     ) {
-        self.scatter_lanes_body(vertices, triangles, out, scratch)
+        self.scatter_lanes_body::<true>(vertices, triangles, out, scratch)
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -95,12 +108,14 @@ impl SampleGrid {
         out: &mut [Lanes],
         scratch: &mut LaneScratch,
     ) {
-        self.scatter_lanes_body(vertices, triangles, out, scratch)
+        self.scatter_lanes_body::<false>(vertices, triangles, out, scratch)
     }
 
     /// The lock-step scatter; inlined into each of the target-feature versions above.
+    /// `AVX512`: the plane work by the AVX-512 kernel (only where the caller has
+    /// checked the processor has it).
     #[inline(always)]
-    fn scatter_lanes_body(
+    fn scatter_lanes_body<const AVX512: bool>(
         &self,
         vertices: &[VertexLanes],
         triangles: &[[u32; 3]],
@@ -167,6 +182,15 @@ impl SampleGrid {
             let first = start.iter().copied().min().unwrap_or(u32::MAX);
             let last = end.iter().copied().max().unwrap_or(0);
             for i in first..last {
+                #[cfg(target_arch = "x86_64")]
+                if AVX512 {
+                    // SAFETY: only `scatter_lanes_avx512` asks for this kernel, and
+                    // only after checking the processor has AVX-512F.
+                    unsafe {
+                        avx512::cut_and_add(self, g, i as usize, tri, *t, &start, &end, n, out)
+                    };
+                    continue;
+                }
                 self.cut_and_add_lanes(g, i as usize, tri, *t, &start, &end, n, out);
             }
         }
@@ -228,7 +252,13 @@ impl SampleGrid {
             // Planes i with a0 + i·s < x: i < g; with a0 + i·s ≤ x: i ≤ g.
             let g = (x + offset - a0) * per;
             let count = if INCLUSIVE { g.floor() + 1.0 } else { g.ceil() };
-            *k = count.clamp(0.0, top) as u32;
+            // In [0, #planes], NaN (an angle of no number) to 0.
+            let count = if count > 0.0 { count.min(top) } else { 0.0 };
+            // SAFETY: `count` is a whole number in [0, #planes], so it fits an i32; a
+            // checked (saturating) conversion does not vectorise, and this loop's
+            // scalar conversions had cost more than the rest of the scatter's
+            // per-vertex work.
+            *k = unsafe { count.to_int_unchecked::<i32>() } as u32;
         }
     }
 
@@ -326,6 +356,114 @@ impl SampleGrid {
                 let keep = cuts[l] && y >= lo[l] && y <= hi[l] && r > 0.0 && r > slot[l];
                 slot[l] = if keep { r } else { slot[l] };
             }
+        }
+    }
+}
+
+/// The plane work of the lock-step scatter ([`SampleGrid::cut_and_add_lanes`]) in
+/// AVX-512 intrinsics, one register holding the 16 lanes: the compiler's own
+/// vectorisation of the portable version kept falling back to scalar loops for its
+/// selects. The same operations in the same order, so the samples are the portable
+/// version's to the bit (tested).
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use std::arch::x86_64::*;
+
+    use super::{GridF32, LANES, Lanes, VertexLanes};
+    use crate::sampling::SampleGrid;
+
+    #[target_feature(enable = "avx512f")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn cut_and_add(
+        grid: &SampleGrid,
+        g: &GridF32,
+        i: usize,
+        tri: [&VertexLanes; 3],
+        ids: [u32; 3],
+        start: &[u32; LANES],
+        end: &[u32; LANES],
+        n: usize,
+        out: &mut [Lanes],
+    ) {
+        // SAFETY (every load and store here): each pointer is to a whole [f32; 16] or
+        // [u32; 16], and the unaligned forms are used.
+        let load = |v: &Lanes| unsafe { _mm512_loadu_ps(v.as_ptr()) };
+        let (s, c) = g.sin_cos[i];
+        let (vs, vc) = (_mm512_set1_ps(s), _mm512_set1_ps(c));
+        let (ax, az) = (_mm512_set1_ps(g.axis.0), _mm512_set1_ps(g.axis.1));
+        let corner = tri.map(|p| [load(&p[0]), load(&p[1]), load(&p[2])]);
+        let f = corner.map(|p| {
+            _mm512_sub_ps(
+                _mm512_mul_ps(_mm512_sub_ps(p[0], ax), vc),
+                _mm512_mul_ps(_mm512_sub_ps(p[2], az), vs),
+            )
+        });
+        let zero = _mm512_setzero_ps();
+        let side = f.map(|f| _mm512_cmp_ps_mask::<_CMP_GE_OQ>(f, zero));
+        let (c0, c1) = (side[0] ^ side[1], side[1] ^ side[2]);
+        let iu = _mm512_set1_epi32(i as i32);
+        // SAFETY: as above.
+        let (vstart, vend) = unsafe {
+            (
+                _mm512_loadu_si512(start.as_ptr().cast()),
+                _mm512_loadu_si512(end.as_ptr().cast()),
+            )
+        };
+        let in_range = _mm512_cmp_epu32_mask::<_MM_CMPINT_LE>(vstart, iu)
+            & _mm512_cmp_epu32_mask::<_MM_CMPINT_LT>(iu, vend);
+        let cuts = (c0 | c1) & in_range;
+        if cuts == 0 {
+            return;
+        }
+        // Each edge's crossing from its lower-indexed vertex; the ends as in the
+        // portable version: end 0 is edge 0 where it crosses, else edge 1; end 1 is
+        // edge 1 where edges 0 and 1 both cross, else edge 2.
+        let point = [0usize, 1, 2].map(|e| {
+            let (a, b) = (e, (e + 1) % 3);
+            let (a, b) = if ids[a] < ids[b] { (a, b) } else { (b, a) };
+            let t = _mm512_div_ps(f[a], _mm512_sub_ps(f[a], f[b]));
+            [0, 1, 2].map(|k| {
+                let (pa, pb) = (corner[a][k], corner[b][k]);
+                _mm512_add_ps(pa, _mm512_mul_ps(t, _mm512_sub_ps(pb, pa)))
+            })
+        });
+        let q0 = [0, 1, 2].map(|k| _mm512_mask_blend_ps(c0, point[1][k], point[0][k]));
+        let q1 = [0, 1, 2].map(|k| _mm512_mask_blend_ps(c0 & c1, point[2][k], point[1][k]));
+        let lo = _mm512_min_ps(q0[1], q1[1]);
+        let hi = _mm512_max_ps(q0[1], q1[1]);
+        let lowest = _mm512_mask_reduce_min_ps(cuts, lo);
+        let highest = _mm512_mask_reduce_max_ps(cuts, hi);
+        let radius = |x: __m512, z: __m512| {
+            _mm512_add_ps(
+                _mm512_mul_ps(_mm512_sub_ps(x, ax), vs),
+                _mm512_mul_ps(_mm512_sub_ps(z, az), vc),
+            )
+        };
+        let flat = _mm512_max_ps(radius(q0[0], q0[2]), radius(q1[0], q1[2]));
+        let level = _mm512_cmp_ps_mask::<_CMP_EQ_OQ>(hi, lo);
+        let (dx, dy, dz) = (
+            _mm512_sub_ps(q1[0], q0[0]),
+            _mm512_sub_ps(q1[1], q0[1]),
+            _mm512_sub_ps(q1[2], q0[2]),
+        );
+        for j in grid.heights_within(lowest as f64, highest as f64) {
+            let y = _mm512_set1_ps(g.heights[j]);
+            let slot = &mut out[i * n + j];
+            // SAFETY: as above.
+            let old = unsafe { _mm512_loadu_ps(slot.as_ptr()) };
+            let t = _mm512_div_ps(_mm512_sub_ps(y, q0[1]), dy);
+            let along = radius(
+                _mm512_add_ps(q0[0], _mm512_mul_ps(t, dx)),
+                _mm512_add_ps(q0[2], _mm512_mul_ps(t, dz)),
+            );
+            let r = _mm512_mask_blend_ps(level, along, flat);
+            let keep = cuts
+                & _mm512_cmp_ps_mask::<_CMP_GE_OQ>(y, lo)
+                & _mm512_cmp_ps_mask::<_CMP_LE_OQ>(y, hi)
+                & _mm512_cmp_ps_mask::<_CMP_GT_OQ>(r, zero)
+                & _mm512_cmp_ps_mask::<_CMP_GT_OQ>(r, old);
+            // SAFETY: as above.
+            unsafe { _mm512_mask_storeu_ps(slot.as_mut_ptr(), keep, r) };
         }
     }
 }
