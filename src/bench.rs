@@ -503,27 +503,27 @@ pub fn run_bench(
     })
 }
 
-/// faer's GEMM rate (flops/s, f32, all cores) on the morph's shape as `cpu` runs it: its
-/// operator (#V × #free) times chunks of [`CHUNK`] candidates' stacked free points, each
-/// product sequential, the chunks on all cores; the median over `repeats` passes over
-/// `candidates` candidates.
+/// faer's GEMM rate (flops/s, f32, all cores) on the morph's shape as `cpu` runs it:
+/// chunks of [`CHUNK`] candidates' free points (3·CHUNK × #free) times the operator's
+/// transpose (#free × #V), added onto a #V-column output, each product sequential, the
+/// chunks on all cores; the median over `repeats` passes over `candidates` candidates.
 pub fn cpu_gemm_rate(cpu: &CpuEvaluator, candidates: usize, repeats: usize) -> f64 {
     use faer::linalg::matmul::matmul;
     use faer::{Accum, Mat, Par};
     use rayon::prelude::*;
     let a = cpu.operator();
-    let (v, k, columns) = (a.nrows(), a.ncols(), 3 * CHUNK);
+    let (v, k, rows) = (a.nrows(), a.ncols(), 3 * CHUNK);
     let chunks = candidates.div_ceil(CHUNK).max(1);
-    let b = Mat::from_fn(k, columns, |i, j| ((i * 31 + j * 17) % 97) as f32 / 97.0);
+    let b = Mat::from_fn(rows, k, |i, j| ((i * 31 + j * 17) % 97) as f32 / 97.0);
     let pass = || {
         (0..chunks).into_par_iter().for_each_init(
-            || Mat::<f32>::zeros(v, columns),
+            || Mat::<f32>::zeros(rows, v),
             |c, _| {
                 matmul(
                     c.as_mut(),
-                    Accum::Replace,
-                    a.as_ref(),
+                    Accum::Add,
                     b.as_ref(),
+                    a.transpose(),
                     1.0,
                     Par::Seq,
                 );
@@ -539,7 +539,7 @@ pub fn cpu_gemm_rate(cpu: &CpuEvaluator, candidates: usize, repeats: usize) -> f
             t.elapsed().as_secs_f64()
         })
         .collect();
-    2.0 * (v * k * columns * chunks) as f64 / median(secs)
+    2.0 * (v * k * rows * chunks) as f64 / median(secs)
 }
 
 #[cfg(test)]

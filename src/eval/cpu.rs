@@ -6,7 +6,7 @@
 use std::sync::Arc;
 
 use faer::linalg::matmul::matmul;
-use faer::{Accum, Mat, Par};
+use faer::{Accum, Mat, MatMut, Par};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -36,11 +36,11 @@ pub struct CpuEvaluator {
 /// them in lock-step ([`crate::sampling::SampleGrid::scatter_lanes`]).
 pub(crate) const CHUNK: usize = LANES;
 
-/// One thread's buffers: the stacked free points, the morphed positions of a chunk,
-/// the same as vertex lanes, their samples and the scatter's scratch.
+/// One thread's buffers: the chunk's free points (a row per coordinate and lane,
+/// 3·[`CHUNK`] × #free), its morphed vertices as lanes (what the product writes:
+/// each vertex's 48 values are one column), their samples and the scatter's scratch.
 struct ChunkBuffers {
     free: Mat<f32>,
-    morphed: Mat<f32>,
     vertices: Vec<VertexLanes>,
     samples: Vec<Lanes>,
     scratch: LaneScratch,
@@ -78,27 +78,26 @@ impl CpuEvaluator {
         for c in 0..CHUNK {
             let cand = chunk.get(c).unwrap_or(&chunk[0]);
             for (j, p) in cand.iter().enumerate() {
-                b.free[(j, 3 * c)] = p.x as f32;
-                b.free[(j, 3 * c + 1)] = p.y as f32;
-                b.free[(j, 3 * c + 2)] = p.z as f32;
+                b.free[(c, j)] = p.x as f32;
+                b.free[(CHUNK + c, j)] = p.y as f32;
+                b.free[(2 * CHUNK + c, j)] = p.z as f32;
             }
         }
+        // base + Y·Mᵀ, written straight into the vertex lanes: the base first, then
+        // the product added on.
+        for (lanes, q) in b.vertices.iter_mut().zip(self.base.iter()) {
+            *lanes = q.map(|x| [x; LANES]);
+        }
+        let nv = b.vertices.len();
+        let flat = b.vertices.as_flattened_mut().as_flattened_mut();
         matmul(
-            b.morphed.as_mut(),
-            Accum::Replace,
-            self.operator.as_ref(),
+            MatMut::from_column_major_slice_mut(flat, 3 * CHUNK, nv),
+            Accum::Add,
             b.free.as_ref(),
+            self.operator.transpose(),
             1.0,
             Par::Seq,
         );
-        let columns: [_; 3 * CHUNK] = std::array::from_fn(|c| b.morphed.col(c));
-        for (v, (lanes, q)) in b.vertices.iter_mut().zip(self.base.iter()).enumerate() {
-            for l in 0..CHUNK {
-                lanes[0][l] = q[0] + columns[3 * l][v];
-                lanes[1][l] = q[1] + columns[3 * l + 1][v];
-                lanes[2][l] = q[2] + columns[3 * l + 2][v];
-            }
-        }
         let grid = &self.setup.grid;
         grid.scatter_lanes(&b.vertices, &self.triangles, &mut b.samples, &mut b.scratch);
         let e = sample_error_lanes(&self.setup.target, &b.samples, self.setup.penalty);
@@ -143,8 +142,7 @@ impl Evaluator for CpuEvaluator {
             .par_chunks(CHUNK)
             .map_init(
                 || ChunkBuffers {
-                    free: Mat::zeros(k, 3 * CHUNK),
-                    morphed: Mat::zeros(nv, 3 * CHUNK),
+                    free: Mat::zeros(3 * CHUNK, k),
                     vertices: vec![[[0.0; LANES]; 3]; nv],
                     samples: vec![[0.0; LANES]; ns],
                     scratch: LaneScratch::default(),
