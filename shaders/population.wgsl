@@ -240,6 +240,37 @@ fn scatter_triangle(p: u32, c0: vec3<f32>, c1: vec3<f32>, c2: vec3<f32>, ids: ve
             let f_hi = floor((hi + 1e-3 - params.alpha0) / params.alpha_step) + 1.0;
             i_lo = u32(clamp(f_lo, 0.0, f32(params.planes)));
             i_hi = u32(clamp(f_hi, 0.0, f32(params.planes)));
+        } else {
+            // Round the back (`triangle_planes` in src/sampling/grid.rs): one gap
+            // between the sorted angles over π puts the corners in a wedge through
+            // the back, holding the planes at or below its low end and at or above its
+            // high end; on a head's front planes both are none, so the triangles along
+            // the back seam no longer keep their SIMD group looping over every plane.
+            let mid = max(min(t0, t1), min(max(t0, t1), t2));
+            var wedge_lo = 0.0;
+            var wedge_hi = 0.0;
+            var through_back = true;
+            if mid - lo > PI {
+                wedge_lo = lo;
+                wedge_hi = mid;
+            } else if hi - mid > PI {
+                wedge_lo = mid;
+                wedge_hi = hi;
+            } else {
+                through_back = false;
+            }
+            if through_back {
+                let n = f32(params.planes);
+                let below = clamp(floor((wedge_lo + 1e-3 - params.alpha0) / params.alpha_step) + 1.0, 0.0, n);
+                let above = clamp(ceil((wedge_hi - 1e-3 - params.alpha0) / params.alpha_step), 0.0, n);
+                if below == 0.0 && above >= n {
+                    i_hi = 0u;
+                } else if below == 0.0 {
+                    i_lo = u32(above);
+                } else if above >= n {
+                    i_hi = u32(below);
+                }
+            }
         }
     }
     let row = p * params.planes * params.heights;

@@ -170,6 +170,53 @@ fn gpu_errors_equal_cpu_errors_on_fresh_populations() {
 }
 
 #[test]
+fn planes_all_round_the_head_agree_on_both_evaluators_and_the_reference() {
+    // With planes at ±180° the triangles along the back seam meet planes on one side
+    // of the seam or both: the cull's cases that front planes never reach. The CPU's
+    // lock-step scatter and the WGSL scatter must both agree with the f64 reference
+    // (whose cull `culling_planes_by_angle_changes_no_sample` holds to no cull at all,
+    // on a full turn).
+    let p = builtin_prototype();
+    let t = synthetic_target(&p.mesh, &Warp::default(), &Similarity::IDENTITY);
+    let mut params = facemorph::fit::FitParams::default();
+    params.sampling.alpha_max_deg = 180.0;
+    params.sampling.planes = 48;
+    let case = BenchCase::new("all round", &p, &t.mesh, params).unwrap();
+    let (_, mut rng) = seeded();
+    let pop = case.population(40, &mut rng);
+    let mut cpu = CpuEvaluator::new(
+        case.space.reduced.clone(),
+        case.proto.triangles.clone(),
+        case.target.setup.clone(),
+    );
+    let nv = case.space.reduced.vertices;
+    let (mut pos, mut samples) = (
+        vec![DVec3::ZERO; nv],
+        vec![0.0; case.target.setup.grid.len()],
+    );
+    let mut scratch = facemorph::sampling::ScatterScratch::default();
+    let reference: Vec<f64> = pop
+        .iter()
+        .map(|c| cpu.error_of(c, &mut pos, &mut samples, &mut scratch))
+        .collect();
+    let lanes = cpu.evaluate(&pop).unwrap();
+    assert_agree(&lanes, &reference, 1e-4, "cpu lanes, planes all round");
+    let Some(ctx) = gpu_or_skip() else { return };
+    let ctx = Arc::new(ctx);
+    let mut gpu = GpuEvaluator::new(
+        ctx.clone(),
+        Arc::new(PopulationKernels::new(&ctx).unwrap()),
+        &case.space.reduced,
+        &case.proto.triangles,
+        &case.target.setup,
+        GpuEvaluatorOptions::default(),
+    )
+    .unwrap();
+    let g = gpu.evaluate(&pop).unwrap();
+    assert_agree(&g, &reference, 1e-4, "gpu, planes all round");
+}
+
+#[test]
 fn a_population_larger_than_one_binding_is_evaluated_in_chunks() {
     let Some(ctx) = gpu_or_skip() else { return };
     let ctx = Arc::new(ctx);
