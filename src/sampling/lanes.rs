@@ -40,6 +40,15 @@ pub struct LaneScratch {
     grid: GridF32,
 }
 
+/// One call of [`SampleGrid::scatter_lanes`], passed whole to its processor-specific
+/// versions.
+struct Job<'a> {
+    vertices: &'a [VertexLanes],
+    triangles: &'a [[u32; 3]],
+    out: &'a mut [Lanes],
+    scratch: &'a mut LaneScratch,
+}
+
 /// The grid's constants in f32, made at each call (a few dozen values).
 #[derive(Debug, Clone, Default)]
 struct GridF32 {
@@ -60,18 +69,24 @@ impl SampleGrid {
         out: &mut [Lanes],
         scratch: &mut LaneScratch,
     ) {
+        let job = Job {
+            vertices,
+            triangles,
+            out,
+            scratch,
+        };
         #[cfg(target_arch = "x86_64")]
         {
             if std::arch::is_x86_feature_detected!("avx512f") {
                 // SAFETY: the processor has AVX-512F (checked just above).
-                return unsafe { self.scatter_lanes_avx512(vertices, triangles, out, scratch) };
+                return unsafe { self.scatter_lanes_avx512(job) };
             }
             if std::arch::is_x86_feature_detected!("avx2") {
                 // SAFETY: the processor has AVX2 (checked just above).
-                return unsafe { self.scatter_lanes_avx2(vertices, triangles, out, scratch) };
+                return unsafe { self.scatter_lanes_avx2(job) };
             }
         }
-        self.scatter_lanes_body::<false>(vertices, triangles, out, scratch)
+        self.scatter_lanes_body::<false>(job)
     }
 
     /// [`SampleGrid::scatter_lanes`] without the processor-specific versions: what
@@ -84,44 +99,37 @@ impl SampleGrid {
         out: &mut [Lanes],
         scratch: &mut LaneScratch,
     ) {
-        self.scatter_lanes_body::<false>(vertices, triangles, out, scratch)
+        self.scatter_lanes_body::<false>(Job {
+            vertices,
+            triangles,
+            out,
+            scratch,
+        })
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
-    fn scatter_lanes_avx512(
-        &self,
-        vertices: &[VertexLanes],
-        triangles: &[[u32; 3]],
-        out: &mut [Lanes],
-        scratch: &mut LaneScratch,
-    ) {
-        self.scatter_lanes_body::<true>(vertices, triangles, out, scratch)
+    fn scatter_lanes_avx512(&self, job: Job) {
+        self.scatter_lanes_body::<true>(job)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn scatter_lanes_avx2(
-        &self,
-        vertices: &[VertexLanes],
-        triangles: &[[u32; 3]],
-        out: &mut [Lanes],
-        scratch: &mut LaneScratch,
-    ) {
-        self.scatter_lanes_body::<false>(vertices, triangles, out, scratch)
+    fn scatter_lanes_avx2(&self, job: Job) {
+        self.scatter_lanes_body::<false>(job)
     }
 
     /// The lock-step scatter; inlined into each of the target-feature versions above.
     /// `AVX512`: the plane work by the AVX-512 kernel (only where the caller has
     /// checked the processor has it).
     #[inline(always)]
-    fn scatter_lanes_body<const AVX512: bool>(
-        &self,
-        vertices: &[VertexLanes],
-        triangles: &[[u32; 3]],
-        out: &mut [Lanes],
-        scratch: &mut LaneScratch,
-    ) {
+    fn scatter_lanes_body<const AVX512: bool>(&self, job: Job) {
+        let Job {
+            vertices,
+            triangles,
+            out,
+            scratch,
+        } = job;
         assert_eq!(out.len(), self.len(), "one output slot per sample");
         out.fill([MISSING as f32; LANES]);
         let (y_lo, y_hi) = match (self.heights.first(), self.heights.last()) {
