@@ -49,6 +49,18 @@ struct Job<'a> {
     scratch: &'a mut LaneScratch,
 }
 
+/// One plane against one triangle on all lanes: the plane, the triangle's corners and
+/// vertex indices, and each lane's range of planes (empty where the lane skips it).
+#[derive(Clone, Copy)]
+struct PlaneCut<'a> {
+    g: &'a GridF32,
+    i: usize,
+    tri: [&'a VertexLanes; 3],
+    ids: [u32; 3],
+    start: &'a [u32; LANES],
+    end: &'a [u32; LANES],
+}
+
 /// The grid's constants in f32, made at each call (a few dozen values).
 #[derive(Debug, Clone, Default)]
 struct GridF32 {
@@ -137,7 +149,6 @@ impl SampleGrid {
             _ => return,
         };
         let planes = self.angles.len() as u32;
-        let n = self.heights.len();
         let g = &mut scratch.grid;
         g.axis = (self.axis_x as f32, self.axis_z as f32);
         g.sin_cos.clear();
@@ -190,16 +201,22 @@ impl SampleGrid {
             let first = start.iter().copied().min().unwrap_or(u32::MAX);
             let last = end.iter().copied().max().unwrap_or(0);
             for i in first..last {
+                let cut = PlaneCut {
+                    g,
+                    i: i as usize,
+                    tri,
+                    ids: *t,
+                    start: &start,
+                    end: &end,
+                };
                 #[cfg(target_arch = "x86_64")]
                 if AVX512 {
                     // SAFETY: only `scatter_lanes_avx512` asks for this kernel, and
                     // only after checking the processor has AVX-512F.
-                    unsafe {
-                        avx512::cut_and_add(self, g, i as usize, tri, *t, &start, &end, n, out)
-                    };
+                    unsafe { avx512::cut_and_add(self, &cut, out) };
                     continue;
                 }
-                self.cut_and_add_lanes(g, i as usize, tri, *t, &start, &end, n, out);
+                self.cut_and_add_lanes(&cut, out);
             }
         }
     }
@@ -274,18 +291,16 @@ impl SampleGrid {
     /// ([`SampleGrid::cut`]) and its crossings with the heights
     /// ([`SampleGrid::add_segment`]), lane by lane the same arithmetic.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    fn cut_and_add_lanes(
-        &self,
-        g: &GridF32,
-        i: usize,
-        tri: [&VertexLanes; 3],
-        ids: [u32; 3],
-        start: &[u32; LANES],
-        end: &[u32; LANES],
-        n: usize,
-        out: &mut [Lanes],
-    ) {
+    fn cut_and_add_lanes(&self, cut: &PlaneCut, out: &mut [Lanes]) {
+        let PlaneCut {
+            g,
+            i,
+            tri,
+            ids,
+            start,
+            end,
+        } = *cut;
+        let n = g.heights.len();
         let (s, c) = g.sin_cos[i];
         let (ax, az) = g.axis;
         let mut f = [[0.0; LANES]; 3];
@@ -377,22 +392,20 @@ impl SampleGrid {
 mod avx512 {
     use std::arch::x86_64::*;
 
-    use super::{GridF32, LANES, Lanes, VertexLanes};
+    use super::{Lanes, PlaneCut};
     use crate::sampling::SampleGrid;
 
     #[target_feature(enable = "avx512f")]
-    #[allow(clippy::too_many_arguments)]
-    pub(super) fn cut_and_add(
-        grid: &SampleGrid,
-        g: &GridF32,
-        i: usize,
-        tri: [&VertexLanes; 3],
-        ids: [u32; 3],
-        start: &[u32; LANES],
-        end: &[u32; LANES],
-        n: usize,
-        out: &mut [Lanes],
-    ) {
+    pub(super) fn cut_and_add(grid: &SampleGrid, cut: &PlaneCut, out: &mut [Lanes]) {
+        let PlaneCut {
+            g,
+            i,
+            tri,
+            ids,
+            start,
+            end,
+        } = *cut;
+        let n = g.heights.len();
         // SAFETY (every load and store here): each pointer is to a whole [f32; 16] or
         // [u32; 16], and the unaligned forms are used.
         let load = |v: &Lanes| unsafe { _mm512_loadu_ps(v.as_ptr()) };
