@@ -64,10 +64,13 @@ fn gpu_with(
 /// one per call, which may differ by one sample's worth: a ray passing within f32
 /// rounding of an open boundary edge (the lip slit, the neck) can find the surface in
 /// one precision and miss it in the other (exactly one penalty apart; seen about once
-/// in ten runs of this file), or differ by under 1% without being a penalty apart
-/// (seen once, seed 13072066278399004814: one candidate of 1000 at 0.6%; not traced,
-/// most likely one sample's crossing placed apart by the two precisions on a random
-/// candidate that folds the morph, which fits do not).
+/// in ten runs of this file), or differ by under 5% without being a penalty apart: a
+/// random candidate that folds the morph can give a plane's cut curve a low point
+/// within f32 rounding of a sample height, which the ray then touches in one precision
+/// and passes under in the other, so the sample's outermost crossing is another one
+/// (traced in session 12, seed 2292326108236124595 in the chunked test: candidate 72,
+/// plane 15, the lowest height, 5.7e-7 below the curve's low point, r 5.97 on the GPU
+/// and 5.46 in f64, E 1.4% apart; fits do not fold like that).
 fn assert_agree(gpu: &[f64], cpu: &[f64], tol: f64, what: &str) -> f64 {
     assert_eq!(gpu.len(), cpu.len(), "{what}");
     let penalty = case().target.setup.penalty;
@@ -76,7 +79,7 @@ fn assert_agree(gpu: &[f64], cpu: &[f64], tol: f64, what: &str) -> f64 {
     for (i, (g, c)) in gpu.iter().zip(cpu).enumerate() {
         let rel = (g - c).abs() / c.abs().max(1e-12);
         let flipped = ((g - c).abs() - penalty).abs() / c.abs().max(1e-12) <= tol;
-        if rel > tol && (flipped || rel < 0.01) {
+        if rel > tol && (flipped || rel < 0.05) {
             odd += 1;
             eprintln!(
                 "{what}: candidate {i}: one sample apart (GPU {g}, CPU {c}, relative {rel:.2e})"
