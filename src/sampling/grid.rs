@@ -10,6 +10,7 @@
 //! the largest radius per sample. Only the planes inside the triangle's angular wedge
 //! are tried ([`SampleGrid::planes_meeting`]), one or two of the 36 on a head.
 
+use super::lanes::GridF32;
 use glam::DVec3;
 
 /// Radius stored for a sample with no crossing: radii of real crossings are > 0.
@@ -33,13 +34,16 @@ pub struct SampleGrid {
     /// Whether the angles ascend evenly (each within 1e-9 spacings of its place), so
     /// the planes below an angle can be counted by arithmetic.
     pub(super) even: bool,
+    /// The axis, the planes' (sin, cos) and the heights in f32, for the lock-step
+    /// scatter.
+    pub(super) f32: GridF32,
 }
 
 impl SampleGrid {
     /// A grid of half-planes at `angles` (radians from +Z towards +X) through the
     /// vertical line at (`axis_x`, `axis_z`), sampled at evenly spaced `heights`.
     pub fn new(axis_x: f64, axis_z: f64, angles: Vec<f64>, heights: Vec<f64>) -> SampleGrid {
-        let sin_cos = angles.iter().map(|a| a.sin_cos()).collect();
+        let sin_cos: Vec<(f64, f64)> = angles.iter().map(|a| a.sin_cos()).collect();
         let ascending = angles.windows(2).all(|w| w[0] < w[1]);
         let per_spacing = match (angles.first(), angles.last()) {
             (Some(a), Some(b)) if ascending && angles.len() > 1 => {
@@ -52,9 +56,11 @@ impl SampleGrid {
                 .iter()
                 .enumerate()
                 .all(|(i, a)| ((a - angles[0]) * per_spacing - i as f64).abs() < 1e-9);
+        let f32 = GridF32::new((axis_x, axis_z), &sin_cos, &heights);
         SampleGrid {
             axis_x,
             axis_z,
+            f32,
             even,
             angles,
             heights,

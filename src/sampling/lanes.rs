@@ -37,7 +37,6 @@ pub struct LaneScratch {
     theta: Vec<f32>,
     start: Vec<u32>,
     end: Vec<u32>,
-    grid: GridF32,
 }
 
 /// One call of [`SampleGrid::scatter_lanes`], passed whole to its processor-specific
@@ -61,13 +60,24 @@ struct PlaneCut<'a> {
     end: &'a [u32; LANES],
 }
 
-/// The grid's constants in f32, made at each call (a few dozen values).
-#[derive(Debug, Clone, Default)]
-struct GridF32 {
+/// The grid's constants in f32, as the lock-step scatter reads them; made with the
+/// grid.
+#[derive(Debug, Clone, PartialEq)]
+pub(super) struct GridF32 {
     axis: (f32, f32),
     /// (sin, cos) of each plane's angle.
     sin_cos: Vec<(f32, f32)>,
     heights: Vec<f32>,
+}
+
+impl GridF32 {
+    pub(super) fn new(axis: (f64, f64), sin_cos: &[(f64, f64)], heights: &[f64]) -> GridF32 {
+        GridF32 {
+            axis: (axis.0 as f32, axis.1 as f32),
+            sin_cos: sin_cos.iter().map(|&(s, c)| (s as f32, c as f32)).collect(),
+            heights: heights.iter().map(|&y| y as f32).collect(),
+        }
+    }
 }
 
 impl SampleGrid {
@@ -149,15 +159,8 @@ impl SampleGrid {
             _ => return,
         };
         let planes = self.angles.len() as u32;
-        let g = &mut scratch.grid;
-        g.axis = (self.axis_x as f32, self.axis_z as f32);
-        g.sin_cos.clear();
-        g.sin_cos
-            .extend(self.sin_cos.iter().map(|&(s, c)| (s as f32, c as f32)));
-        g.heights.clear();
-        g.heights.extend(self.heights.iter().map(|&y| y as f32));
         self.wedges_lanes(vertices, scratch);
-        let g = &scratch.grid;
+        let g = &self.f32;
         let (theta, _) = scratch.theta.as_chunks::<LANES>();
         let (starts, _) = scratch.start.as_chunks::<LANES>();
         let (ends, _) = scratch.end.as_chunks::<LANES>();
@@ -233,7 +236,7 @@ impl SampleGrid {
         scratch.end.resize(len, self.angles.len() as u32);
         let (dx, _) = scratch.dx.as_chunks_mut::<LANES>();
         let (dz, _) = scratch.dz.as_chunks_mut::<LANES>();
-        let (ax, az) = scratch.grid.axis;
+        let (ax, az) = self.f32.axis;
         for ((v, dx), dz) in vertices.iter().zip(dx).zip(dz) {
             for l in 0..LANES {
                 dx[l] = v[0][l] - ax;
