@@ -30,10 +30,11 @@ pub struct CpuEvaluator {
     setup: Arc<SamplingSetup>,
 }
 
-/// Candidates morphed by one product and scattered together: 8 candidates make a
-/// #free × 24 right-hand side, wide enough for the GEMM's kernels, their #V × 24
-/// positions (500 KB on an ICT prototype) stay in a core's cache, and the scatter runs
-/// them in lock-step ([`crate::sampling::SampleGrid::scatter_lanes`]).
+/// Candidates morphed by one product and scattered together, one per lane of the
+/// lock-step scatter ([`crate::sampling::SampleGrid::scatter_lanes`]): 16 candidates'
+/// free points make a 48 × #free factor, wide enough for the GEMM's kernels, and their
+/// morphed vertices (48 f32 each, 510 KB on an ICT prototype) stay in a core's cache
+/// for the scatter.
 pub(crate) const CHUNK: usize = LANES;
 
 /// One thread's buffers: the chunk's free points (a row per coordinate and lane,

@@ -4,13 +4,14 @@
 //! the plane cut, the crossings with the sample heights) runs on the lanes side by side
 //! with selects instead of branches. The scalar scatter's cost was branches that no
 //! predictor can learn (which planes, which edges, how many heights) at about 20 ns a
-//! step; here a step costs about the same for eight surfaces.
+//! step; here a step costs about the same for sixteen surfaces.
 //!
-//! Every lane computes exactly what the scalar scatter computes for its surface, in the
-//! same order and with the same operations, so the samples are bit-identical (tested in
-//! `tests/sampling.rs`). The lock-step loops are plain arrays that the compiler turns
-//! into vector code; [`SampleGrid::scatter_lanes`] picks AVX-512 or AVX2 at run time
-//! where the processor has it.
+//! Every lane computes what the scalar scatter computes for its surface, in f32 (twice
+//! the lanes per register): the samples agree with the f64 scalar scatter's to f32's
+//! precision, and E with the f64 reference within 1e-4 relative (both tested). The
+//! portable loops are plain arrays the compiler turns into vector code (compiled for
+//! AVX2 where the processor has it); where it has AVX-512, the plane work runs as
+//! intrinsics that give the portable version's samples to the bit (tested).
 
 use std::f32::consts::{FRAC_PI_2, PI};
 
@@ -292,7 +293,7 @@ impl SampleGrid {
 
     /// Plane `i` against one triangle on every lane whose range holds it: the cut
     /// ([`SampleGrid::cut`]) and its crossings with the heights
-    /// ([`SampleGrid::add_segment`]), lane by lane the same arithmetic.
+    /// ([`SampleGrid::add_segment`]), lane by lane the same arithmetic in f32.
     #[inline(always)]
     fn cut_and_add_lanes(&self, cut: &PlaneCut, out: &mut [Lanes]) {
         let PlaneCut {
