@@ -34,7 +34,8 @@ SHARED = os.path.join(ROOT, "..", "shared", "data", "ict-facekit")
 VENV = os.path.join(ROOT, "target", "peer-venv")
 # tune2 and tune3 are more tune heads (the same kinds, other draws), for choices that one
 # head per kind cannot decide; never reported.
-SEEDS = {"tune": 71, "tune2": 72, "tune3": 73, "test": 1009}
+SEEDS = {"tune": 71, "tune2": 72, "tune3": 73, "tune4": 74, "tune5": 75, "tune6": 76, "tune7": 77, "tune8": 78,
+         "test": 1009}
 FACE_PART = 9409
 
 
