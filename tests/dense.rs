@@ -2,7 +2,8 @@
 //! targets with known ground truth: it beats the GA's RBF morph and the overlaid
 //! prototype on a warped, remeshed target and on the same target with holes, a
 //! front-half target leaves the uncovered back following the prototype's shape
-//! smoothly, and the rig follows the final mesh.
+//! smoothly, a widened mouth's rim is followed out to its corners, and the rig follows
+//! the final mesh.
 
 use facemorph::dense::{DenseParams, SurfaceMatcher, register_nicp};
 use facemorph::eval::Backend;
@@ -167,6 +168,7 @@ fn on_a_front_half_target_the_back_follows_the_prototype_smoothly() {
     let matcher = SurfaceMatcher::new(&front).unwrap();
     let r = register_nicp(
         &p.mesh,
+        &[],
         &matcher,
         &landmarks,
         breadth,
@@ -203,6 +205,94 @@ fn on_a_front_half_target_the_back_follows_the_prototype_smoothly() {
     assert!(worst < 1.5, "an edge stretched by {worst}");
     let far = d.iter().map(|v| v.length()).fold(0.0, f64::max);
     assert!(far < 0.2 * breadth, "a vertex moved {far} cm");
+}
+
+/// A head (`mesh`, rigged by `rig`) with its mouth widened as in a smile: within a
+/// mouth's width of the mouth, x is stretched away from the mouth's middle by up to
+/// 30%, fading as a Gaussian. Returns the target and each vertex's true place (the
+/// same vertices).
+fn smiling(mesh: &TriMesh, rig: &facemorph::rig::Rig) -> (TriMesh, Vec<DVec3>) {
+    let corner = |name: &str| mesh.positions[rig.feature_point(name).unwrap().vertex as usize];
+    let (l, r) = (corner("left_mouth_corner"), corner("right_mouth_corner"));
+    let (middle, half) = (0.5 * (l + r), 0.5 * l.distance(r));
+    let truth: Vec<DVec3> = (mesh.positions.iter())
+        .map(|&q| {
+            let w = (-(q - middle).length_squared() / (2.0 * half * half)).exp();
+            q + DVec3::X * (0.3 * w * (q.x - middle.x))
+        })
+        .collect();
+    (TriMesh::new(truth.clone(), mesh.triangles.clone()), truth)
+}
+
+#[test]
+fn a_widened_mouths_rim_is_followed_out_to_its_corners() {
+    let p = facemorph::rig::prototype::builtin_prototype();
+    let prepared =
+        facemorph::fit::PreparedPrototype::new(&p, facemorph::rbf::RbfOptions::default()).unwrap();
+    // In the head frame, where the dense stage works.
+    let template = &prepared.framed;
+    let slit: Vec<usize> = (0..template.positions.len())
+        .filter(|&v| prepared.lip_slit.get(v) == Some(&true))
+        .collect();
+    assert!(
+        slit.len() >= 8,
+        "the built-in head's lip slit has {} vertices",
+        slit.len()
+    );
+    let (target, truth) = smiling(template, &p.rig);
+    let matcher = SurfaceMatcher::new(&target).unwrap();
+    let breadth = template.bbox().size().x;
+    let fit = |rim_corners: bool| {
+        let params = DenseParams {
+            rim_corners,
+            ..DenseParams::default()
+        };
+        register_nicp(
+            template,
+            &prepared.lip_slit,
+            &matcher,
+            &[],
+            breadth,
+            &params,
+        )
+        .unwrap()
+    };
+    let error = |r: &facemorph::dense::DenseResult, vs: &[usize]| {
+        vs.iter()
+            .map(|&v| r.positions[v].distance(truth[v]))
+            .sum::<f64>()
+            / vs.len() as f64
+    };
+    let (laid, nearest) = (fit(true), fit(false));
+    // The slit's two ends: its vertices farthest left and right.
+    let by_x = |a: &&usize, b: &&usize| {
+        template.positions[**a]
+            .x
+            .total_cmp(&template.positions[**b].x)
+    };
+    let ends = [
+        *slit.iter().min_by(by_x).unwrap(),
+        *slit.iter().max_by(by_x).unwrap(),
+    ];
+    let start: f64 = ends
+        .iter()
+        .map(|&v| template.positions[v].distance(truth[v]))
+        .sum::<f64>()
+        / 2.0;
+    eprintln!(
+        "lip slit: {:.3} cm laid, {:.3} nearest; its ends {:.3} laid, {:.3} nearest, from {:.3}",
+        error(&laid, &slit),
+        error(&nearest, &slit),
+        error(&laid, &ends),
+        error(&nearest, &ends),
+        start
+    );
+    assert!(start > 0.2, "the warp moved the corners only {start} cm");
+    // Laid by its corners, the rim reaches them; matched to the nearest rim point it
+    // stays short of them (the fault this guards against).
+    assert!(error(&laid, &ends) < 0.25 * start);
+    assert!(error(&laid, &ends) < 0.5 * error(&nearest, &ends));
+    assert!(error(&laid, &slit) < error(&nearest, &slit));
 }
 
 #[test]

@@ -449,6 +449,12 @@ pub struct SearchArgs {
     /// like every other vertex).
     #[arg(long, default_value_t = DenseParams::default().rims, action = clap::ArgAction::Set)]
     pub rims: bool,
+    /// Dense stage: with --rims, pin the two corners of each of the prototype's rims
+    /// (mouth, eyes) to the corners of the target's rim, so that a stretched mouth (a
+    /// smile) is followed out to its corners (`false`: every rim vertex to the nearest
+    /// rim point).
+    #[arg(long, default_value_t = DenseParams::default().rim_corners, action = clap::ArgAction::Set)]
+    pub rim_corners: bool,
     /// Dense stage: most iterations (match, solve) per stiffness step.
     #[arg(long, default_value_t = DenseParams::default().iterations)]
     pub dense_iterations: usize,

@@ -99,6 +99,7 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
             max_distance_end: s.match_distance_end,
             backward_weight: s.backward_weight,
             rims: s.rims,
+            rim_corners: s.rim_corners,
             iterations: s.dense_iterations,
             plane_share: s.plane_share,
             max_angle_deg: s.match_angle,

@@ -10,6 +10,7 @@ use parry3d_f64::math::Vector as PVec;
 use parry3d_f64::query::PointQueryWithLocation;
 use parry3d_f64::shape::{TriMesh as PTriMesh, TrianglePointLocation};
 
+use super::rims::RimLoop;
 use crate::mesh::{MeshError, MeshTopology, NO_TRIANGLE, PointGrid, TriMesh};
 
 /// A trusted match of one prototype vertex.
@@ -49,6 +50,8 @@ pub struct SurfaceMatcher {
     rim_span: Vec<f64>,
     rim_grid: Option<PointGrid>,
     rim_owner: Vec<u32>,
+    /// The target's boundary loops, whose corners the prototype's rims' corners take.
+    rim_loops: Vec<RimLoop>,
 }
 
 impl std::fmt::Debug for SurfaceMatcher {
@@ -189,7 +192,11 @@ impl SurfaceMatcher {
             let cell = target.bbox().diagonal() / 16.0;
             PointGrid::new(rim_points, cell.max(1e-12))
         });
+        let rim_loops = (topology.boundary_loops.iter())
+            .filter_map(|l| RimLoop::new(l.iter().map(|&v| target.positions[v as usize]).collect()))
+            .collect();
         Ok(SurfaceMatcher {
+            rim_loops,
             rim,
             rim_span,
             rim_grid,
@@ -276,6 +283,11 @@ impl SurfaceMatcher {
             }
         });
         best
+    }
+
+    /// The target's boundary loops (holes, cuts, the mouth, the eyes, the neck).
+    pub(crate) fn rim_loops(&self) -> &[RimLoop] {
+        &self.rim_loops
     }
 
     /// The target's vertices off its boundary, with their unit normals.

@@ -8,6 +8,7 @@
 mod field;
 mod matching;
 mod nicp;
+mod rims;
 mod system;
 
 pub use field::DisplacementField;

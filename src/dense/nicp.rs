@@ -48,6 +48,12 @@ pub struct DenseParams {
     /// rejected, leaving the mouth corners to the stiffness).
     #[serde(default)]
     pub rims: bool,
+    /// With `rims`, pin the two corners of each of the prototype's rims (the ends of its
+    /// longest chord) to the corners of the target's rim nearest it, of its size: the
+    /// nearest-rim matches alone cannot stretch a rim, so a smile's mouth would stay
+    /// short of its corners.
+    #[serde(default)]
+    pub rim_corners: bool,
     /// Weight of the translation part in the stiffness (Amberg's γ): how much a
     /// difference between neighbouring vertices' translations costs against the same
     /// difference in their linear parts.
@@ -114,6 +120,7 @@ impl Default for DenseParams {
             max_angle_deg: 60.0,
             backward_weight: 0.0,
             rims: true,
+            rim_corners: true,
             gamma: 2.0,
             plane_share: 0.9,
             shape_weight: 1e-4,
@@ -176,14 +183,17 @@ pub enum DenseError {
 
 /// Registers `template` (its vertices where it starts, its triangles) onto the target
 /// behind `matcher`, pulled towards `landmarks` (template vertex, target position).
-/// `breadth` is the skull breadth in these units: every length in `params` is a
-/// multiple of it.
+/// `lip_slit` marks the vertices of the template's rim between its lips (per vertex;
+/// empty for none): with [`DenseParams::rim_corners`] that rim is laid along the
+/// target's whole, the others by their corners. `breadth` is the skull breadth in these units: every
+/// length in `params` is a multiple of it.
 ///
 /// # Errors
 /// [`DenseError::NoMatches`] when no vertex finds a trusted match, and
 /// [`DenseError::System`] when a solve fails.
 pub fn register_nicp(
     template: &TriMesh,
+    lip_slit: &[bool],
     matcher: &SurfaceMatcher,
     landmarks: &[(usize, DVec3)],
     breadth: f64,
@@ -221,6 +231,11 @@ pub fn register_nicp(
     let min_rim_span: Vec<f64> = (loop_spans(&topology, &template.positions).iter())
         .map(|s| RIM_SPAN_SHARE * s)
         .collect();
+    let template_rims = if params.rims && params.rim_corners {
+        rim_loops_but_the_neck(&topology, &template.positions, lip_slit)
+    } else {
+        Vec::new()
+    };
     // The template as it moves: its positions are replaced after each solve.
     let mut mesh = template.clone();
     let mut steps = Vec::with_capacity(schedule.len());
@@ -241,10 +256,25 @@ pub fn register_nicp(
             let current = &mesh.positions;
             let normals = mesh.vertex_normals();
             let rim_out = rim_directions(current, &rims);
+            let corners = rim_targets(
+                current,
+                &template_rims,
+                &min_rim_span,
+                matcher,
+                max_distance,
+            );
             let matches: Vec<Option<super::Match>> = (current.par_iter().zip(normals.par_iter()))
                 .zip(rim_out.par_iter().zip(min_rim_span.par_iter()))
-                .map(|((p, n), (out, span))| {
-                    if let Some(out) = out {
+                .enumerate()
+                .map(|(i, ((p, n), (out, span)))| {
+                    if let (Some(q), Some(out)) = (corners.get(i).copied().flatten(), out) {
+                        Some(super::Match {
+                            point: q,
+                            normal: *out,
+                            smooth_normal: *out,
+                            distance: p.distance(q),
+                        })
+                    } else if let Some(out) = out {
                         matcher.nearest_rim(*p, *out, max_distance, max_angle, *span)
                     } else {
                         matcher.trusted(*p, *n, max_distance, max_angle)
@@ -318,6 +348,12 @@ pub fn register_nicp(
 /// vertices within 5 mm of its rims (away from the holes) went from 0.78 mm on the
 /// clean surface to 1.82 with the holes.
 const RIM_SPAN_SHARE: f64 = 0.5;
+
+/// A target rim whose layout misfits the prototype's rim by more than this share of its
+/// length ([`super::rims::misfit`]) gets no pins: on 20 tune heads the clean rims
+/// misfit by 0.4–3.0% and the noisy ones by up to 3.9%, those a hole had joined by
+/// 2.2–7.1% (the eyes' 4.5–7.1%).
+const MAX_RIM_MISFIT: f64 = 0.03;
 
 /// The shape prior's weight at each vertex: [`DenseParams::shape_weight`] times the
 /// vertex's pull (none without a trusted match), faded in from the vertices without one.
@@ -408,6 +444,92 @@ fn backward_matches(
             ok.then_some((i, p))
         })
         .collect()
+}
+
+/// A prototype rim (not the neck): its vertices in loop order, and its corners (the
+/// ends of its longest chord as overlaid) as indices into them.
+struct TemplateRim {
+    vertices: Vec<u32>,
+    corners: [usize; 2],
+    /// Its vertices as overlaid, where each one's share of its side is measured.
+    rest: Vec<DVec3>,
+    /// Laid along the target's rim whole (the lips), or by its corners alone.
+    whole: bool,
+}
+
+/// The boundary loops but the lowest (the neck; see [`rims_but_the_neck`]); those
+/// mostly on the `lip_slit` are laid whole.
+fn rim_loops_but_the_neck(
+    topology: &MeshTopology,
+    positions: &[DVec3],
+    lip_slit: &[bool],
+) -> Vec<TemplateRim> {
+    let height =
+        |l: &Vec<u32>| l.iter().map(|&v| positions[v as usize].y).sum::<f64>() / l.len() as f64;
+    let neck = (topology.boundary_loops.iter().enumerate())
+        .min_by(|a, b| height(a.1).total_cmp(&height(b.1)))
+        .map(|(k, _)| k);
+    (topology.boundary_loops.iter().enumerate())
+        .filter(|&(k, l)| Some(k) != neck && l.len() >= 3)
+        .map(|(_, l)| {
+            let points: Vec<DVec3> = l.iter().map(|&v| positions[v as usize]).collect();
+            let on_lips = (l.iter())
+                .filter(|&&v| lip_slit.get(v as usize) == Some(&true))
+                .count();
+            TemplateRim {
+                vertices: l.clone(),
+                corners: super::rims::longest_chord(&points),
+                rest: points,
+                whole: 2 * on_lips > l.len(),
+            }
+        })
+        .collect()
+}
+
+/// Where the corners of each of `rims` belong, and every vertex of a rim laid whole: on
+/// the target's rim nearest it (the mean distance of its vertices from that rim within
+/// `max_distance`, the rim's span at least the rim's `min_span`; see [`super::rims`]);
+/// `None` at every other vertex. Empty when there are no rims.
+fn rim_targets(
+    current: &[DVec3],
+    rims: &[TemplateRim],
+    min_span: &[f64],
+    matcher: &SurfaceMatcher,
+    max_distance: f64,
+) -> Vec<Option<DVec3>> {
+    if rims.is_empty() {
+        return Vec::new();
+    }
+    let mut targets = vec![None; current.len()];
+    for rim in rims {
+        let points: Vec<DVec3> = rim.vertices.iter().map(|&v| current[v as usize]).collect();
+        let centre = points.iter().sum::<DVec3>() / points.len() as f64;
+        let span = min_span[rim.vertices[0] as usize];
+        let nearest = (matcher.rim_loops().iter())
+            .filter(|l| l.span >= span && l.box_distance(centre) <= max_distance)
+            .map(|l| (l, l.mean_distance(&points)))
+            .filter(|&(_, d)| d <= max_distance)
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        let Some((target, _)) = nearest else {
+            continue;
+        };
+        let on = super::rims::lay_along(&points, &rim.rest, rim.corners, target);
+        if super::rims::misfit(&rim.rest, &on) > MAX_RIM_MISFIT {
+            // Joined to a scan's hole (or no rim of this kind): its corners are not
+            // the rim's, so it takes the nearest rim points like any other.
+            continue;
+        }
+        if rim.whole {
+            for (&v, q) in rim.vertices.iter().zip(on) {
+                targets[v as usize] = Some(q);
+            }
+        } else {
+            for k in rim.corners {
+                targets[rim.vertices[k] as usize] = Some(on[k]);
+            }
+        }
+    }
+    targets
 }
 
 /// The open edges (as [`open_edges`] gives them) of every boundary loop but the lowest

@@ -660,6 +660,7 @@ pub fn fit_prepared(
         let t = Instant::now();
         let r = register_nicp(
             &proto.framed,
+            &proto.lip_slit,
             &tgt.matcher,
             landmarks,
             tgt.points.breadth,

@@ -9,7 +9,7 @@ use super::overlay::align_to_prototype;
 use super::{FitError, FitParams};
 use crate::dense::SurfaceMatcher;
 use crate::detect::{HeadPoints, detect_head_points, detect_head_points_partial};
-use crate::mesh::{HeadFrame, TriMesh};
+use crate::mesh::{HeadFrame, MeshTopology, TriMesh};
 use crate::rbf::{MorphOperator, RbfNetwork, RbfOptions};
 use crate::rig::Prototype;
 use crate::sampling::{RangeImage, SamplingSetup};
@@ -27,6 +27,9 @@ pub struct PreparedPrototype {
     pub triangles: Arc<Vec<[u32; 3]>>,
     /// The detector's points on the prototype (its frame): targets are turned to match.
     pub points: HeadPoints,
+    /// The vertices of the rim between the lips (per vertex; empty when the prototype
+    /// has no such rim): the dense stage lays it along the target's whole.
+    pub lip_slit: Vec<bool>,
 }
 
 impl PreparedPrototype {
@@ -50,7 +53,9 @@ impl PreparedPrototype {
             .collect();
         let network = RbfNetwork::new(&centers, rbf)?;
         let operator = MorphOperator::new(&network, &framed.positions);
+        let lip_slit = lip_slit(prototype, &framed)?;
         Ok(PreparedPrototype {
+            lip_slit,
             points: detected,
             prototype: prototype.clone(),
             frame,
@@ -61,6 +66,42 @@ impl PreparedPrototype {
             operator,
         })
     }
+}
+
+/// The prototype's lip slit: the boundary loop (not the lowest, the neck) whose centre
+/// lies nearest the middle of the rig's mouth corners, within half their distance
+/// apart; per vertex, empty where there is none (or the rig names no mouth corners).
+fn lip_slit(prototype: &Prototype, framed: &TriMesh) -> Result<Vec<bool>, FitError> {
+    let rig = &prototype.rig;
+    let corner = |name: &str| {
+        rig.feature_point(name)
+            .map(|f| framed.positions[f.vertex as usize])
+    };
+    let (Some(left), Some(right)) = (corner("left_mouth_corner"), corner("right_mouth_corner"))
+    else {
+        return Ok(Vec::new());
+    };
+    let middle = 0.5 * (left + right);
+    let topology = MeshTopology::build(framed, Path::new("prototype"))?;
+    let centre = |l: &Vec<u32>| {
+        l.iter()
+            .map(|&v| framed.positions[v as usize])
+            .sum::<DVec3>()
+            / l.len().max(1) as f64
+    };
+    let neck = (topology.boundary_loops.iter()).min_by(|a, b| centre(a).y.total_cmp(&centre(b).y));
+    let slit = (topology.boundary_loops.iter())
+        .filter(|l| Some(*l) != neck)
+        .map(|l| (l, centre(l).distance(middle)))
+        .filter(|&(_, d)| d < 0.5 * left.distance(right))
+        .min_by(|a, b| a.1.total_cmp(&b.1));
+    Ok(slit.map_or_else(Vec::new, |(l, _)| {
+        let mut mask = vec![false; framed.positions.len()];
+        for &v in l {
+            mask[v as usize] = true;
+        }
+        mask
+    }))
 }
 
 /// The target in its head frame, its detected points, its samples and its cylindrical
