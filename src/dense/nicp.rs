@@ -355,6 +355,11 @@ const RIM_SPAN_SHARE: f64 = 0.5;
 /// 2.2–7.1% (the eyes' 4.5–7.1%).
 const MAX_RIM_MISFIT: f64 = 0.03;
 
+/// A laid rim point farther than this share of the rim's length from the rim's affine
+/// image is not pinned: on the same tune heads no clean mouth's point was farther than
+/// 3.8%, and every mouth a hole had joined had points 5.6–11.4% off.
+const MAX_POINT_MISFIT: f64 = 0.05;
+
 /// The shape prior's weight at each vertex: [`DenseParams::shape_weight`] times the
 /// vertex's pull (none without a trusted match), faded in from the vertices without one.
 fn shape_weights(pulls: &[Pull], neighbours: &[Vec<(u32, f64)>], params: &DenseParams) -> Vec<f64> {
@@ -514,17 +519,23 @@ fn rim_targets(
             continue;
         };
         let on = super::rims::lay_along(&points, &rim.rest, rim.corners, target);
-        if super::rims::misfit(&rim.rest, &on) > MAX_RIM_MISFIT {
+        let residuals = super::rims::affine_residuals(&rim.rest, &on);
+        if super::rims::misfit(&residuals) > MAX_RIM_MISFIT {
             // Joined to a scan's hole (or no rim of this kind): its corners are not
             // the rim's, so it takes the nearest rim points like any other.
             continue;
         }
+        // A point laid along a hole's edge that joins the rim between its corners is
+        // far from the rim's affine image: it takes the nearest rim point.
+        let kept = |k: usize| residuals[k] <= MAX_POINT_MISFIT;
         if rim.whole {
-            for (&v, q) in rim.vertices.iter().zip(on) {
-                targets[v as usize] = Some(q);
+            for (k, (&v, q)) in rim.vertices.iter().zip(on).enumerate() {
+                if kept(k) {
+                    targets[v as usize] = Some(q);
+                }
             }
         } else {
-            for k in rim.corners {
+            for k in rim.corners.into_iter().filter(|&k| kept(k)) {
                 targets[rim.vertices[k] as usize] = Some(on[k]);
             }
         }

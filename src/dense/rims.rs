@@ -184,15 +184,16 @@ pub fn lay_along(
     if cost_a <= cost_b { a } else { b }
 }
 
-/// How far `laid` (a rim laid along a target's, by [`lay_along`]) is from an affine
-/// image of `rest` (the same rim as overlaid): the root mean square of the best affine
-/// fit's residuals, as a share of the laid rim's longest chord. A rim that stretches or
-/// shears (a smile, an eye of another shape) fits within 3% on the tune heads; one laid
-/// along a rim that a scan's hole has joined does not (docs/dense-stage.md, session 13).
-pub fn misfit(rest: &[DVec3], laid: &[DVec3]) -> f64 {
+/// How far each point of `laid` (a rim laid along a target's, by [`lay_along`]) is
+/// from the best affine image of its point in `rest` (the same rim as overlaid), as a
+/// share of the laid rim's longest chord. A rim that stretches or shears (a smile, an
+/// eye of another shape) is an affine image of the prototype's to within a few per
+/// cent; one laid along a rim that a scan's hole has joined is not, and the points laid
+/// along the hole's edge are the farthest (docs/dense-stage.md, session 13).
+pub fn affine_residuals(rest: &[DVec3], laid: &[DVec3]) -> Vec<f64> {
     let n = rest.len().min(laid.len());
     if n < 4 {
-        return f64::INFINITY;
+        return vec![f64::INFINITY; n];
     }
     let mean = |p: &[DVec3]| p[..n].iter().sum::<DVec3>() / n as f64;
     let (rc, lc) = (mean(rest), mean(laid));
@@ -206,12 +207,20 @@ pub fn misfit(rest: &[DVec3], laid: &[DVec3]) -> f64 {
     }
     let ridge = 1e-6 * (rr.x_axis.x + rr.y_axis.y + rr.z_axis.z);
     let a = lr * (rr + DMat3::from_diagonal(DVec3::splat(ridge.max(1e-300)))).inverse();
-    let residual = (rest[..n].iter().zip(&laid[..n]))
-        .map(|(r, l)| (a * (*r - rc) - (*l - lc)).length_squared())
-        .sum::<f64>()
-        / n as f64;
     let [i, j] = longest_chord(&laid[..n]);
-    residual.sqrt() / laid[i].distance(laid[j]).max(1e-300)
+    let chord = laid[i].distance(laid[j]).max(1e-300);
+    (rest[..n].iter().zip(&laid[..n]))
+        .map(|(r, l)| (a * (*r - rc) - (*l - lc)).length() / chord)
+        .collect()
+}
+
+/// The root mean square of [`affine_residuals`]: how far a laid rim is, as a whole, from
+/// an affine image of the prototype's.
+pub fn misfit(residuals: &[f64]) -> f64 {
+    if residuals.is_empty() {
+        return f64::INFINITY;
+    }
+    (residuals.iter().map(|r| r * r).sum::<f64>() / residuals.len() as f64).sqrt()
 }
 
 /// The 3 × 3 matrix a bᵀ.
@@ -297,8 +306,10 @@ mod tests {
             .collect();
         let target = RimLoop::new(smile).unwrap();
         let laid = lay_along(&mouth, &mouth, corners, &target);
-        let m = misfit(&mouth, &laid);
+        let residuals = affine_residuals(&mouth, &laid);
+        let m = misfit(&residuals);
         assert!(m < 0.01, "a stretched rim misfits by {m}");
+        assert!(residuals.iter().all(|&r| r < 0.02), "{residuals:?}");
         // The same rim with a round hole joined at one corner (its radius 0.3 of the
         // rim's half-width: a hole of radius 4 mm at the corner of an eye 26 mm wide):
         // the longest chord runs to the hole's far side, and the rim laid along it is
@@ -315,8 +326,12 @@ mod tests {
         joined.splice(start..start, lobe);
         let target = RimLoop::new(joined).unwrap();
         let laid = lay_along(&mouth, &mouth, corners, &target);
-        let m = misfit(&mouth, &laid);
+        let residuals = affine_residuals(&mouth, &laid);
+        let m = misfit(&residuals);
         assert!(m > 0.03, "a rim joined to a hole misfits by only {m}");
+        // Some of its points are farther than 5% from the best affine image (which
+        // spreads the corner's error over the rim).
+        assert!(residuals.iter().any(|&r| r > 0.05), "{residuals:?}");
     }
 
     #[test]
