@@ -153,3 +153,44 @@ fn a_removed_face_leaves_one_loop_and_a_split_mesh_two_components() {
     assert_eq!(topo(&two).components, 2);
     assert_eq!(topo(&two).boundary_loops.len(), 2);
 }
+
+#[test]
+fn the_lowest_loop_of_an_open_tube_is_its_bottom_rim() {
+    // A square tube from y = 0 to y = 2, open at both ends, with a hole-free wall: two
+    // loops, the one at y = 0 the lowest (a neck's, in a head frame).
+    let ring =
+        |y: f64| [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)].map(|(x, z)| DVec3::new(x, y, z));
+    let positions: Vec<DVec3> = ring(0.0).into_iter().chain(ring(2.0)).collect();
+    let mut triangles = Vec::new();
+    for i in 0..4u32 {
+        let (a, b) = (i, (i + 1) % 4);
+        triangles.push([a, b, b + 4]);
+        triangles.push([a, b + 4, a + 4]);
+    }
+    let mesh = TriMesh::new(positions, triangles);
+    let t = topo(&mesh);
+    assert_eq!(t.boundary_loops.len(), 2);
+    let k = t.lowest_loop(&mesh.positions).unwrap();
+    assert!(
+        t.boundary_loops[k].iter().all(|&v| v < 4),
+        "{:?}",
+        t.boundary_loops[k]
+    );
+    // Turned upside down, the other loop is the lowest.
+    let flipped: Vec<DVec3> = mesh
+        .positions
+        .iter()
+        .map(|p| DVec3::new(p.x, -p.y, p.z))
+        .collect();
+    let k = t.lowest_loop(&flipped).unwrap();
+    assert!(
+        t.boundary_loops[k].iter().all(|&v| v >= 4),
+        "{:?}",
+        t.boundary_loops[k]
+    );
+    assert_eq!(topo(&grid(1)).lowest_loop(&grid(1).positions), Some(0));
+    assert_eq!(
+        topo(&octahedron()).lowest_loop(&octahedron().positions),
+        None
+    );
+}

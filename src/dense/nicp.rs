@@ -49,9 +49,11 @@ pub struct DenseParams {
     #[serde(default)]
     pub rims: bool,
     /// With `rims`, pin the two corners of each of the prototype's rims (the ends of its
-    /// longest chord) to the corners of the target's rim nearest it, of its size: the
-    /// nearest-rim matches alone cannot stretch a rim, so a smile's mouth would stay
-    /// short of its corners.
+    /// longest chord) to the corners of the target's rim nearest it, of its size, and
+    /// lay the lips' slit along the target's whole: the nearest-rim matches alone
+    /// cannot stretch a rim, so a smile's mouth would stay short of its corners. A
+    /// target rim that is no affine image of the prototype's (a scan's hole joined to
+    /// it) is matched point by point as before (`src/dense/rims.rs`).
     #[serde(default)]
     pub rim_corners: bool,
     /// Weight of the translation part in the stiffness (Amberg's γ): how much a
@@ -185,8 +187,8 @@ pub enum DenseError {
 /// behind `matcher`, pulled towards `landmarks` (template vertex, target position).
 /// `lip_slit` marks the vertices of the template's rim between its lips (per vertex;
 /// empty for none): with [`DenseParams::rim_corners`] that rim is laid along the
-/// target's whole, the others by their corners. `breadth` is the skull breadth in these units: every
-/// length in `params` is a multiple of it.
+/// target's whole, the others by their corners. `breadth` is the skull breadth in these
+/// units: every length in `params` is a multiple of it.
 ///
 /// # Errors
 /// [`DenseError::NoMatches`] when no vertex finds a trusted match, and
@@ -256,7 +258,7 @@ pub fn register_nicp(
             let current = &mesh.positions;
             let normals = mesh.vertex_normals();
             let rim_out = rim_directions(current, &rims);
-            let corners = rim_targets(
+            let pinned = rim_targets(
                 current,
                 &template_rims,
                 &min_rim_span,
@@ -267,7 +269,7 @@ pub fn register_nicp(
                 .zip(rim_out.par_iter().zip(min_rim_span.par_iter()))
                 .enumerate()
                 .map(|(i, ((p, n), (out, span)))| {
-                    if let (Some(q), Some(out)) = (corners.get(i).copied().flatten(), out) {
+                    if let (Some(q), Some(out)) = (pinned.get(i).copied().flatten(), out) {
                         Some(super::Match {
                             point: q,
                             normal: *out,
@@ -469,11 +471,7 @@ fn rim_loops_but_the_neck(
     positions: &[DVec3],
     lip_slit: &[bool],
 ) -> Vec<TemplateRim> {
-    let height =
-        |l: &Vec<u32>| l.iter().map(|&v| positions[v as usize].y).sum::<f64>() / l.len() as f64;
-    let neck = (topology.boundary_loops.iter().enumerate())
-        .min_by(|a, b| height(a.1).total_cmp(&height(b.1)))
-        .map(|(k, _)| k);
+    let neck = topology.lowest_loop(positions);
     (topology.boundary_loops.iter().enumerate())
         .filter(|&(k, l)| Some(k) != neck && l.len() >= 3)
         .map(|(_, l)| {
@@ -551,13 +549,8 @@ fn rims_but_the_neck(
     open: &[(u32, u32, u32)],
     positions: &[DVec3],
 ) -> Vec<(u32, u32, u32)> {
-    let height =
-        |l: &Vec<u32>| l.iter().map(|&v| positions[v as usize].y).sum::<f64>() / l.len() as f64;
-    let neck: std::collections::HashSet<u32> = topology
-        .boundary_loops
-        .iter()
-        .min_by(|a, b| height(a).total_cmp(&height(b)))
-        .map(|l| l.iter().copied().collect())
+    let neck: std::collections::HashSet<u32> = (topology.lowest_loop(positions))
+        .map(|k| topology.boundary_loops[k].iter().copied().collect())
         .unwrap_or_default();
     open.iter()
         .filter(|(a, b, _)| !(neck.contains(a) && neck.contains(b)))

@@ -68,9 +68,9 @@ impl PreparedPrototype {
     }
 }
 
-/// The prototype's lip slit: the boundary loop (not the lowest, the neck) whose centre
-/// lies nearest the middle of the rig's mouth corners, within half their distance
-/// apart; per vertex, empty where there is none (or the rig names no mouth corners).
+/// The prototype's lip slit: the boundary loop whose centre lies nearest the middle of
+/// the rig's mouth corners, within half their distance apart; per vertex, empty where
+/// there is none (or the rig names no mouth corners).
 fn lip_slit(prototype: &Prototype, framed: &TriMesh) -> Result<Vec<bool>, FitError> {
     let rig = &prototype.rig;
     let corner = |name: &str| {
@@ -89,9 +89,7 @@ fn lip_slit(prototype: &Prototype, framed: &TriMesh) -> Result<Vec<bool>, FitErr
             .sum::<DVec3>()
             / l.len().max(1) as f64
     };
-    let neck = (topology.boundary_loops.iter()).min_by(|a, b| centre(a).y.total_cmp(&centre(b).y));
     let slit = (topology.boundary_loops.iter())
-        .filter(|l| Some(*l) != neck)
         .map(|l| (l, centre(l).distance(middle)))
         .filter(|&(_, d)| d < 0.5 * left.distance(right))
         .min_by(|a, b| a.1.total_cmp(&b.1));

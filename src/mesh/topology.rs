@@ -5,6 +5,8 @@
 
 use std::path::Path;
 
+use glam::DVec3;
+
 use super::{MeshError, TriMesh};
 
 /// Marker for "no triangle on the other side of this edge" (a boundary edge).
@@ -149,6 +151,17 @@ impl MeshTopology {
             self.vertex_triangle_offsets[v as usize + 1] as usize,
         );
         &self.vertex_triangle_list[a..b]
+    }
+
+    /// The index of the boundary loop lowest on average in y (`positions`, in a head
+    /// frame with +Y up: the neck's), if there is a loop.
+    pub fn lowest_loop(&self, positions: &[DVec3]) -> Option<usize> {
+        let height = |l: &Vec<u32>| {
+            l.iter().map(|&v| positions[v as usize].y).sum::<f64>() / l.len().max(1) as f64
+        };
+        (self.boundary_loops.iter().enumerate())
+            .min_by(|a, b| height(a.1).total_cmp(&height(b.1)))
+            .map(|(k, _)| k)
     }
 
     /// `true` when the surface has no boundary (every edge has two triangles).
