@@ -409,6 +409,11 @@ pub fn run_bench(
                 agreement: None,
             });
             log(&format!("cpu P={p}: {:.0} candidates/s", p as f64 / s));
+        } else if !gpus.is_empty() {
+            // Untimed, so every GPU figure is checked: a kernel that skips work looks
+            // fast (a morph that left three candidates in four unmorphed measured 3.6×
+            // faster on lavapipe in session 13).
+            reference = Some(cpu.evaluate(&pop)?);
         }
         for ev in &mut gpus {
             let variant = ev.variant();

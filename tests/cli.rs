@@ -275,6 +275,39 @@ fn bench_prints_every_backend_and_population_asked_for() {
         let f = row["of_floor"].as_f64().unwrap();
         assert!(f > 0.0 && f < 1.0, "{row}");
     }
+    // With the GPU alone, its errors are still checked against the CPU's (untimed).
+    let (code, out, err) = facemorph(
+        &[
+            "bench",
+            "--backend",
+            "gpu",
+            "--populations",
+            "8",
+            "--repeats",
+            "1",
+            "--ga-population",
+            "0",
+            "--json",
+            "g.json",
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, 0, "{err}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("g.json")).unwrap()).unwrap();
+    let rows = report["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 2, "{out}");
+    for row in rows {
+        assert_eq!(
+            row["agreement"]["beyond_tolerance"].as_u64(),
+            Some(0),
+            "{row}"
+        );
+        assert!(
+            row["agreement"]["max_relative"].as_f64().unwrap() < 1e-3,
+            "{row}"
+        );
+    }
 }
 
 #[test]
