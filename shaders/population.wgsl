@@ -77,7 +77,7 @@ fn texel(i: u32) -> vec2<u32> {
 
 const PI: f32 = 3.14159265358979;
 // Candidates per morph invocation.
-const MORPH_BLOCK: u32 = 4u;
+const MORPH_BLOCK: u32 = 8u;
 const REDUCE_SIZE: u32 = 64u;
 
 // Σ_k M[v][k] · y[row + k] over the free points, added to `acc`.
@@ -97,8 +97,9 @@ fn weighted(m: vec4<f32>, row: u32) -> vec3<f32> {
 
 // One invocation per (vertex, MORPH_BLOCK candidates of the block); the candidates
 // come from the workgroup id, so every lane reads the same y. Each operator texel
-// fetched serves the four; four named accumulators, since lavapipe keeps a local
-// array in per-lane scratch memory (eight in an array measured slower).
+// fetched serves the eight; eight named accumulators, since lavapipe keeps a local
+// array in per-lane scratch memory (eight in an array measured slower than four named
+// ones).
 @compute @workgroup_size(64)
 fn morph(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
     let v = gid.x;
@@ -113,10 +114,18 @@ fn morph(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) w
     let r1 = min(q0 + 1u, last) * stride;
     let r2 = min(q0 + 2u, last) * stride;
     let r3 = min(q0 + 3u, last) * stride;
+    let r4 = min(q0 + 4u, last) * stride;
+    let r5 = min(q0 + 5u, last) * stride;
+    let r6 = min(q0 + 6u, last) * stride;
+    let r7 = min(q0 + 7u, last) * stride;
     var a0 = b;
     var a1 = b;
     var a2 = b;
     var a3 = b;
+    var a4 = b;
+    var a5 = b;
+    var a6 = b;
+    var a7 = b;
     for (var k4 = 0u; k4 < params.free4; k4++) {
         let m = textureLoad(morph_operator, texel(k4 * params.vertices + v), 0);
         let k = 4u * k4;
@@ -124,18 +133,21 @@ fn morph(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) w
         a1 += weighted(m, r1 + k);
         a2 += weighted(m, r2 + k);
         a3 += weighted(m, r3 + k);
+        a4 += weighted(m, r4 + k);
+        a5 += weighted(m, r5 + k);
+        a6 += weighted(m, r6 + k);
+        a7 += weighted(m, r7 + k);
     }
     let out = (block.first + q0) * params.vertices + v;
+    let n = params.vertices;
     textureStore(morphed_out, texel(out), vec4<f32>(a0, 0.0));
-    if q0 + 1u <= last {
-        textureStore(morphed_out, texel(out + params.vertices), vec4<f32>(a1, 0.0));
-    }
-    if q0 + 2u <= last {
-        textureStore(morphed_out, texel(out + 2u * params.vertices), vec4<f32>(a2, 0.0));
-    }
-    if q0 + 3u <= last {
-        textureStore(morphed_out, texel(out + 3u * params.vertices), vec4<f32>(a3, 0.0));
-    }
+    if q0 + 1u <= last { textureStore(morphed_out, texel(out + n), vec4<f32>(a1, 0.0)); }
+    if q0 + 2u <= last { textureStore(morphed_out, texel(out + 2u * n), vec4<f32>(a2, 0.0)); }
+    if q0 + 3u <= last { textureStore(morphed_out, texel(out + 3u * n), vec4<f32>(a3, 0.0)); }
+    if q0 + 4u <= last { textureStore(morphed_out, texel(out + 4u * n), vec4<f32>(a4, 0.0)); }
+    if q0 + 5u <= last { textureStore(morphed_out, texel(out + 5u * n), vec4<f32>(a5, 0.0)); }
+    if q0 + 6u <= last { textureStore(morphed_out, texel(out + 6u * n), vec4<f32>(a6, 0.0)); }
+    if q0 + 7u <= last { textureStore(morphed_out, texel(out + 7u * n), vec4<f32>(a7, 0.0)); }
 }
 
 // Signed distance from the full plane with direction (sin, cos) = sc (normal d × Y).

@@ -92,7 +92,7 @@ pub use kernels::PopulationKernels;
 use resources::{ChunkBuffers, FixedResources};
 
 const WORKGROUP: u32 = 64;
-const MORPH_BLOCK: u32 = 4;
+const MORPH_BLOCK: u32 = 8;
 /// Lanes `morph_subgroups` needs in a subgroup.
 const MIN_SUBGROUP: u32 = 8;
 /// Texels per row of every texture (`TEXTURE_WIDTH` in the shader).
