@@ -450,9 +450,11 @@ pub struct SearchArgs {
     #[arg(long, default_value_t = DenseParams::default().rims, action = clap::ArgAction::Set)]
     pub rims: bool,
     /// Dense stage: with --rims, pin the two corners of each of the prototype's rims
-    /// (mouth, eyes) to the corners of the target's rim, so that a stretched mouth (a
-    /// smile) is followed out to its corners (`false`: every rim vertex to the nearest
-    /// rim point).
+    /// (mouth, eyes) to the corners of the target's rim and lay the lips' slit along the
+    /// target's, so that a stretched mouth (a smile) is followed out to its corners; a
+    /// target rim that a scan's hole has joined is left to the nearest-rim matches
+    /// (`false`: every rim vertex to the nearest rim point, as for scans with holes at
+    /// the mouth or the eyes).
     #[arg(long, default_value_t = DenseParams::default().rim_corners, action = clap::ArgAction::Set)]
     pub rim_corners: bool,
     /// Dense stage: most iterations (match, solve) per stiffness step.
