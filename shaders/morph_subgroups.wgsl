@@ -58,13 +58,13 @@ fn morph_subgroups(
         return;
     }
     let out = (block.first + q0) * params.vertices + v;
-    let n = params.vertices;
-    textureStore(morphed_out, texel(out), vec4<f32>(a0, 0.0));
-    if q0 + 1u <= last { textureStore(morphed_out, texel(out + n), vec4<f32>(a1, 0.0)); }
-    if q0 + 2u <= last { textureStore(morphed_out, texel(out + 2u * n), vec4<f32>(a2, 0.0)); }
-    if q0 + 3u <= last { textureStore(morphed_out, texel(out + 3u * n), vec4<f32>(a3, 0.0)); }
-    if q0 + 4u <= last { textureStore(morphed_out, texel(out + 4u * n), vec4<f32>(a4, 0.0)); }
-    if q0 + 5u <= last { textureStore(morphed_out, texel(out + 5u * n), vec4<f32>(a5, 0.0)); }
-    if q0 + 6u <= last { textureStore(morphed_out, texel(out + 6u * n), vec4<f32>(a6, 0.0)); }
-    if q0 + 7u <= last { textureStore(morphed_out, texel(out + 7u * n), vec4<f32>(a7, 0.0)); }
+    let left = last - q0;
+    store_morphed(out, 0u, left, a0);
+    store_morphed(out, 1u, left, a1);
+    store_morphed(out, 2u, left, a2);
+    store_morphed(out, 3u, left, a3);
+    store_morphed(out, 4u, left, a4);
+    store_morphed(out, 5u, left, a5);
+    store_morphed(out, 6u, left, a6);
+    store_morphed(out, 7u, left, a7);
 }

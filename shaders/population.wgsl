@@ -95,6 +95,14 @@ fn weighted(m: vec4<f32>, row: u32) -> vec3<f32> {
     return m.x * y[row].xyz + m.y * y[row + 1u].xyz + m.z * y[row + 2u].xyz + m.w * y[row + 3u].xyz;
 }
 
+// Candidate i of an invocation's MORPH_BLOCK (its vertex at texel `out` + i ·
+// vertices), where the block has it: `left` more candidates than the first.
+fn store_morphed(out: u32, i: u32, left: u32, a: vec3<f32>) {
+    if i <= left {
+        textureStore(morphed_out, texel(out + i * params.vertices), vec4<f32>(a, 0.0));
+    }
+}
+
 // One invocation per (vertex, MORPH_BLOCK candidates of the block); the candidates
 // come from the workgroup id, so every lane reads the same y. Each operator texel
 // fetched serves the eight; eight named accumulators, since lavapipe keeps a local
@@ -139,15 +147,15 @@ fn morph(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) w
         a7 += weighted(m, r7 + k);
     }
     let out = (block.first + q0) * params.vertices + v;
-    let n = params.vertices;
-    textureStore(morphed_out, texel(out), vec4<f32>(a0, 0.0));
-    if q0 + 1u <= last { textureStore(morphed_out, texel(out + n), vec4<f32>(a1, 0.0)); }
-    if q0 + 2u <= last { textureStore(morphed_out, texel(out + 2u * n), vec4<f32>(a2, 0.0)); }
-    if q0 + 3u <= last { textureStore(morphed_out, texel(out + 3u * n), vec4<f32>(a3, 0.0)); }
-    if q0 + 4u <= last { textureStore(morphed_out, texel(out + 4u * n), vec4<f32>(a4, 0.0)); }
-    if q0 + 5u <= last { textureStore(morphed_out, texel(out + 5u * n), vec4<f32>(a5, 0.0)); }
-    if q0 + 6u <= last { textureStore(morphed_out, texel(out + 6u * n), vec4<f32>(a6, 0.0)); }
-    if q0 + 7u <= last { textureStore(morphed_out, texel(out + 7u * n), vec4<f32>(a7, 0.0)); }
+    let left = last - q0;
+    store_morphed(out, 0u, left, a0);
+    store_morphed(out, 1u, left, a1);
+    store_morphed(out, 2u, left, a2);
+    store_morphed(out, 3u, left, a3);
+    store_morphed(out, 4u, left, a4);
+    store_morphed(out, 5u, left, a5);
+    store_morphed(out, 6u, left, a6);
+    store_morphed(out, 7u, left, a7);
 }
 
 // Signed distance from the full plane with direction (sin, cos) = sc (normal d × Y).
