@@ -58,13 +58,5 @@ fn morph_subgroups(
         return;
     }
     let out = (block.first + q0) * params.vertices + v;
-    let left = last - q0;
-    store_morphed(out, 0u, left, a0);
-    store_morphed(out, 1u, left, a1);
-    store_morphed(out, 2u, left, a2);
-    store_morphed(out, 3u, left, a3);
-    store_morphed(out, 4u, left, a4);
-    store_morphed(out, 5u, left, a5);
-    store_morphed(out, 6u, left, a6);
-    store_morphed(out, 7u, left, a7);
+    store_block(out, last - q0, a0, a1, a2, a3, a4, a5, a6, a7);
 }

@@ -103,6 +103,19 @@ fn store_morphed(out: u32, i: u32, left: u32, a: vec3<f32>) {
     }
 }
 
+// An invocation's MORPH_BLOCK morphed vertices, from candidate 0's at texel `out`.
+fn store_block(out: u32, left: u32, a0: vec3<f32>, a1: vec3<f32>, a2: vec3<f32>, a3: vec3<f32>,
+               a4: vec3<f32>, a5: vec3<f32>, a6: vec3<f32>, a7: vec3<f32>) {
+    store_morphed(out, 0u, left, a0);
+    store_morphed(out, 1u, left, a1);
+    store_morphed(out, 2u, left, a2);
+    store_morphed(out, 3u, left, a3);
+    store_morphed(out, 4u, left, a4);
+    store_morphed(out, 5u, left, a5);
+    store_morphed(out, 6u, left, a6);
+    store_morphed(out, 7u, left, a7);
+}
+
 // One invocation per (vertex, MORPH_BLOCK candidates of the block); the candidates
 // come from the workgroup id, so every lane reads the same y. Each operator texel
 // fetched serves the eight; eight named accumulators, since lavapipe keeps a local
@@ -147,15 +160,7 @@ fn morph(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) w
         a7 += weighted(m, r7 + k);
     }
     let out = (block.first + q0) * params.vertices + v;
-    let left = last - q0;
-    store_morphed(out, 0u, left, a0);
-    store_morphed(out, 1u, left, a1);
-    store_morphed(out, 2u, left, a2);
-    store_morphed(out, 3u, left, a3);
-    store_morphed(out, 4u, left, a4);
-    store_morphed(out, 5u, left, a5);
-    store_morphed(out, 6u, left, a6);
-    store_morphed(out, 7u, left, a7);
+    store_block(out, last - q0, a0, a1, a2, a3, a4, a5, a6, a7);
 }
 
 // Signed distance from the full plane with direction (sin, cos) = sc (normal d × Y).
