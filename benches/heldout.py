@@ -218,6 +218,8 @@ def run_ours(fm, rig, case_dir, fit_dir, flags):
         open(os.path.join(fit_dir, "error.txt"), "w").write(p.stderr)
         return None
     open(stamp, "w").write(flags)
+    if os.path.exists(os.path.join(fit_dir, "error.txt")):
+        os.remove(os.path.join(fit_dir, "error.txt"))
     return secs
 
 

@@ -38,8 +38,9 @@ impl FoundAxes {
 pub struct AxesEvidence {
     /// Height over the next longest extent.
     pub height_ratio: f64,
-    /// Which end is the bottom: `neck opening` (boundary length at each end) or `wider
-    /// end` (spread of the surface at each end), and the ratio.
+    /// Which end is the bottom: `neck opening` (the boundary's opening at each end, its
+    /// length times its narrower spread across the height) or `wider end` (spread of
+    /// the surface at each end), and the ratio.
     pub bottom_by: String,
     pub bottom_ratio: f64,
     /// Mirror asymmetry across the depth axis over that across the width axis.
@@ -51,9 +52,10 @@ pub struct AxesEvidence {
 }
 
 /// Margins each cue must win by. On the built-in head, the ICT prototype and head, the 8
-/// ICT targets, the 32 held-out heads (a front-half scan, noise with holes, remeshes,
-/// tilts among them) and the Demosthenes bust, the closest calls were: height 1.33,
-/// neck opening 1.89 (the front half; the others have no boundary at the top),
+/// ICT targets, the 144 held-out heads (nine front-half scans, noise with holes,
+/// remeshes, tilts among them) and the Demosthenes bust, the closest calls were: height
+/// 1.32, neck opening 8.8 (a front half; the others have no boundary at the top; by the
+/// boundary's length alone 1.42, under the margin),
 /// symmetry 1.52 (a remesh), broad dome 3.40 (Demosthenes), cut rim (the front
 /// halves) no boundary on the face side.
 const HEIGHT_MARGIN: f64 = 1.15;
@@ -161,17 +163,20 @@ pub fn detect_axes(
         None => {
             let (lo, hi) = samples.range(height_axis);
             let h = hi - lo;
-            let (mut at_lo, mut at_hi) = (0.0, 0.0);
+            let across = others_of(up_index).map(unit);
+            let (mut at_lo, mut at_hi) = (Opening::default(), Opening::default());
             for &(pa, pb) in &edges {
-                let t = (0.5 * (pa + pb).dot(height_axis) - lo) / h;
-                let len = pa.distance(pb);
-                if t < 0.15 {
-                    at_lo += len;
-                } else if t > 0.85 {
-                    at_hi += len;
-                }
+                let mid = 0.5 * (pa + pb);
+                let t = (mid.dot(height_axis) - lo) / h;
+                let end = match t {
+                    t if t < 0.15 => &mut at_lo,
+                    t if t > 0.85 => &mut at_hi,
+                    _ => continue,
+                };
+                end.add([mid.dot(across[0]), mid.dot(across[1])], pa.distance(pb));
             }
-            let (positive, by, ratio) = if (at_lo + at_hi) > 0.1 * longest
+            let (length, at_lo, at_hi) = (at_lo.length + at_hi.length, at_lo.size(), at_hi.size());
+            let (positive, by, ratio) = if length > 0.1 * longest
                 && at_lo.max(at_hi) >= BOUNDARY_MARGIN * at_lo.min(at_hi)
             {
                 (
@@ -201,7 +206,7 @@ pub fn detect_axes(
     let up_v = up_axis.vector();
     // Of the other two coordinates, the width is the one the head is mirror-symmetric
     // across; the other is depth.
-    let others: Vec<usize> = (0..3).filter(|&k| k != up_index).collect();
+    let others = others_of(up_index);
     let (depth_index, symmetry_ratio) = match front {
         Some(f) => (index_of(f), f64::NAN),
         None => {
@@ -290,6 +295,50 @@ fn loop_edges<'a>(mesh: &'a TriMesh, l: &'a [u32]) -> impl Iterator<Item = (DVec
         let (a, b) = (l[k] as usize, l[(k + 1) % l.len()] as usize);
         (mesh.positions[a], mesh.positions[b])
     })
+}
+
+/// The boundary edges at one end of the head, and how much of an opening they make
+/// there. A neck's opening is a ring (or, on a front-half scan, half a ring) round
+/// the neck; a cut's rim over the crown lies in one upright plane, so seen from above it
+/// is a line. So an end's opening is its boundary's length times its narrower spread
+/// across the height: on the eight held-out front halves the neck's end wins by 8.6–27
+/// times where the length alone won by 1.42–1.97 (and lost its margin on one).
+#[derive(Default)]
+struct Opening {
+    length: f64,
+    /// Length-weighted sums of the edges' midpoints across the height: 1, x, y, xx, xy, yy.
+    sums: [f64; 6],
+}
+
+impl Opening {
+    fn add(&mut self, [x, y]: [f64; 2], length: f64) {
+        self.length += length;
+        for (s, v) in self.sums.iter_mut().zip([1.0, x, y, x * x, x * y, y * y]) {
+            *s += length * v;
+        }
+    }
+
+    /// The length times the standard deviation along the midpoints' narrower principal
+    /// axis; 0 with no edges.
+    fn size(&self) -> f64 {
+        let [w, x, y, xx, xy, yy] = self.sums;
+        if w <= 0.0 {
+            return 0.0;
+        }
+        let (mx, my) = (x / w, y / w);
+        let (a, b, c) = (xx / w - mx * mx, xy / w - mx * my, yy / w - my * my);
+        let least = 0.5 * (a + c) - (0.25 * (a - c) * (a - c) + b * b).sqrt();
+        self.length * least.max(0.0).sqrt()
+    }
+}
+
+/// The two coordinates other than `k`, in order.
+fn others_of(k: usize) -> [usize; 2] {
+    match k {
+        0 => [1, 2],
+        1 => [0, 2],
+        _ => [0, 1],
+    }
 }
 
 fn unit(k: usize) -> DVec3 {
@@ -566,6 +615,41 @@ mod tests {
             "symmetry ratio {}",
             ev.symmetry_ratio
         );
+    }
+
+    #[test]
+    fn a_front_half_is_found_upright_in_every_convention() {
+        // The front half keeps half the neck's opening at the bottom, and the cut's rim
+        // runs over the crown at the top: by the boundary's length the two ends were
+        // 1.14 apart here (the margin is 1.5), by the opening's size 8.1.
+        use Axis::*;
+        let all = [PosX, NegX, PosY, NegY, PosZ, NegZ];
+        let head = builtin_prototype().mesh;
+        let kept: Vec<[u32; 3]> = (head.triangles.iter())
+            .filter(|t| t.iter().all(|&v| head.positions[v as usize].z > 0.0))
+            .copied()
+            .collect();
+        let mut least = f64::INFINITY;
+        for up in all {
+            for front in all {
+                let Ok(c) = AxisConvention::new(up, front) else {
+                    continue;
+                };
+                let to_mesh = c.rotation().transpose();
+                let mesh = TriMesh::new(
+                    head.positions.iter().map(|q| to_mesh * *q * 10.0).collect(),
+                    kept.clone(),
+                );
+                let (found, ev) = detect_axes(&mesh, None, None, Path::new("h")).unwrap();
+                assert_eq!(found, c, "{ev:?}");
+                assert_eq!(
+                    (ev.bottom_by.as_str(), ev.back_by.as_str()),
+                    ("neck opening", "cut rim")
+                );
+                least = least.min(ev.bottom_ratio);
+            }
+        }
+        assert!(least > 3.0, "the neck's end wins by only {least}");
     }
 
     #[test]
