@@ -3,7 +3,8 @@
 expression modes, in a *tune* set (seed 71, the only one defaults are chosen on) and a
 *test* set (seed 1009, reported), each with the same 15 kinds of case: identities at
 sigma 1 and 1.8, a smile, the jaw open 0.3 and 0.6, another expression, noise with holes,
-the front half only, mm and moved, m and tilted, tilted, remeshed coarser and finer.
+the front half only, mm and moved, m and tilted, tilted, remeshed coarser and finer, and
+the face only (the front quarter of its depth).
 
 Every case is fitted with `facemorph fit` (prototype_5k rigged from landmarks68.csv) and
 scored with `facemorph score` against the ground truth, on ICT's face part (prototype
@@ -86,7 +87,12 @@ def write_obj(path, verts, faces, comment):
 
 KINDS = ["identity_a", "identity_b", "identity_c", "wide_a", "wide_b", "smile", "jaw_0.3", "jaw_0.6",
          "expression", "noise_holes", "front_half", "mm_moved", "m_tilted", "tilted", "remesh_coarse",
-         "remesh_fine"]
+         "remesh_fine", "face_only"]
+
+
+# A face scan's up cannot be told from its shape (its rim marks no neck; `facemorph`
+# asks for it), so it is given, as a user would.
+CASE_FLAGS = {"face_only": "--up +y --front +z"}
 
 
 def make_cases(np, trimesh, out, seed):
@@ -137,6 +143,11 @@ def make_cases(np, trimesh, out, seed):
         elif kind == "front_half":
             zmid = 0.5 * (v[:, 2].min() + v[:, 2].max())
             tf = faces[(v[faces][:, :, 2] > zmid).all(axis=1)]
+            tv, tf = compact(np, tv, tf)
+        elif kind == "face_only":
+            # A face scan: the front quarter of the head's depth (no top, sides or back).
+            zcut = v[:, 2].max() - 0.25 * (v[:, 2].max() - v[:, 2].min())
+            tf = faces[(v[faces][:, :, 2] > zcut).all(axis=1)]
             tv, tf = compact(np, tv, tf)
         elif kind == "remesh_coarse":
             tv, tf = fast_simplification.simplify(truth, faces.astype(np.int32), target_reduction=1 - 6000 / len(faces))
@@ -324,7 +335,7 @@ def main():
         meta = json.load(open(os.path.join(cd, "case.json")))
         mm = meta["mm_per_unit"]
         fit_dir = os.path.join(base, "fits", a.label, kind)
-        secs = run_ours(fm, rig, cd, fit_dir, a.flags)
+        secs = run_ours(fm, rig, cd, fit_dir, (a.flags + " " + CASE_FLAGS.get(kind, "")).strip())
         row = {"case": kind, "triangles": meta["triangles"], "seconds": secs}
         if secs is not None:
             row["ours"] = score(fm, rig, os.path.join(fit_dir, "morphed.obj"), cd, mm)

@@ -2,7 +2,7 @@
 //! targets with known ground truth: it beats the GA's RBF morph and the overlaid
 //! prototype on a warped, remeshed target and on the same target with holes, a
 //! front-half target leaves the uncovered back following the prototype's shape
-//! smoothly, a widened mouth's rim is followed out to its corners, and the rig follows
+//! smoothly, a face-only target is laid at its size, a widened mouth's rim is followed out to its corners, and the rig follows
 //! the final mesh.
 
 use facemorph::dense::{DenseParams, SurfaceMatcher, register_nicp};
@@ -56,6 +56,18 @@ fn front_half(mesh: &TriMesh) -> (TriMesh, f64) {
         .copied()
         .collect();
     (compact(mesh, kept), mid)
+}
+
+/// The triangles of `mesh` wholly within the front `share` of its box's depth (a
+/// face-only scan: no top, sides or back of the head).
+fn face_only(mesh: &TriMesh, share: f64) -> TriMesh {
+    let b = mesh.bbox();
+    let cut = b.max.z - share * (b.max.z - b.min.z);
+    let kept: Vec<[u32; 3]> = (mesh.triangles.iter())
+        .filter(|tri| tri.iter().all(|&v| mesh.positions[v as usize].z > cut))
+        .copied()
+        .collect();
+    compact(mesh, kept)
 }
 
 /// A fit whose GA searches from the overlay, so that its morph is the paper's result
@@ -360,5 +372,37 @@ fn a_front_half_target_fits_and_the_report_names_what_it_lacks() {
     assert!(
         c < 0.35 * overlay && c < 2.0 * a,
         "front half {c} vs whole {a}, overlay {overlay}"
+    );
+}
+
+#[test]
+fn a_face_only_target_is_laid_at_its_size_and_fits() {
+    // The frame sizes a mesh by its height, so a face cut to a quarter of the head's
+    // depth (about 60% of its height) comes in too large; the overlay must find its size.
+    let (p, t) = case();
+    let face_scan = face_only(&t.mesh, 0.25);
+    let r = fit_case(&face_scan, 6);
+    let whole = fit_case(&t.mesh, 6);
+    let face = p.rig.region_mask("face").unwrap();
+    let s = |m: &[DVec3], on: &TriMesh| score(m, &t.ground_truth, &face, None, on).face_mean;
+    let (c, a) = (
+        s(&r.morphed.positions, &face_scan),
+        s(&whole.morphed.positions, &t.mesh),
+    );
+    let overlay = s(&r.placed_prototype, &face_scan);
+    let size = r.target_frame.to_frame.scale / whole.target_frame.to_frame.scale;
+    eprintln!(
+        "face: face-only {c:.3} cm, whole target {a:.3}, face-only overlay {overlay:.3}; frame scale against the whole's {size:.3}"
+    );
+    // Measured: 1.26 mm on the face, 0.58 on the whole target, 4.04 overlaid, sized 1.049
+    // times the whole; laid from the frame's size alone (before the enlarged starts),
+    // 60.7 mm, sized 6.7 times.
+    assert!(
+        (size - 1.0).abs() < 0.1,
+        "the face is sized {size} times the head"
+    );
+    assert!(
+        c < 3.0 * a && c < 0.5 * overlay,
+        "face-only {c} vs whole {a}, overlay {overlay}"
     );
 }

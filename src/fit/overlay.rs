@@ -40,6 +40,10 @@ const SETTLE_TOLERANCE: f64 = 1e-11;
 ///    takes the Gauss–Newton step of the similarity that shrinks the weighted distances
 ///    to the samples' tangent planes. Matches to the nearest sample are piecewise
 ///    constant, so this ends in a cycle of steps of about 1e-4 breadths, not at a point.
+///    Where that pose explains the target badly (a face-only scan, which the frame
+///    sizes by its height and so brings in too large), the stage is run again from the
+///    prototype enlarged as though the scan were part of a head, and the pose that
+///    explains it much better is kept ([`larger_head_if_better`]).
 /// 2. **Settling**: the same steps against a smooth surface, the implicit moving
 ///    least-squares surface of the target samples (Kolluri 2008) with a radius of two
 ///    median edges. Its residuals are smooth functions of the pose, so the steps
@@ -67,8 +71,101 @@ pub(super) fn align_to_prototype(
     let step = (band.len() / SAMPLES).max(1);
     let sample: Vec<DVec3> = band.into_iter().step_by(step).collect();
     let surface = SurfaceSamples::new(target, 0.05 * b);
-    let s = match_stage(&sample, &surface, b);
+    let s = match_stage(Similarity::IDENTITY, &sample, &surface, b, f64::INFINITY);
+    let s = larger_head_if_better(s, target, proto, points, &sample, &surface);
     settle_stage(s, &sample, &surface, b)
+}
+
+/// How much of a head a scan may cover, as the share of the head's height its own
+/// height is: the frame sizes every mesh by its height, so a face-only scan comes in too
+/// large by the inverse. The matching stage is tried again with the prototype enlarged
+/// by each inverse, its nose tip on the scan's front-most point.
+const PARTIAL_HEIGHTS: [f64; 3] = [0.8, 0.62, 0.5];
+
+/// How far (skull breadths) the extra starts look for a match, and the misfit counts a
+/// distance: a match farther than this weighs under 4% of a close one.
+const PARTIAL_REACH: f64 = 0.15;
+
+/// The first pose's misfit above which the other starts are tried. A whole head, a
+/// front half or a face cut to a third of its depth, laid by the first start, measured
+/// 0.22–0.57 (the tune draws: 16 heads of one, the front halves of eight); the face cut
+/// to a quarter 3.2, and 0.17 from the enlarged starts; the Demosthenes bust, whose
+/// shoulders no head has, 1.7 from every start.
+const PARTIAL_MISFIT: f64 = 1.0;
+
+/// How much better (lower) another start's misfit must be than the first's to replace
+/// it: a whole head keeps its first pose, so a moved or turned copy keeps landing where
+/// the original does.
+const START_MARGIN: f64 = 0.5;
+
+/// The pose `first` (the matching stage from the frame's guess) or, where the target is
+/// explained much better so, the matching stage from the prototype enlarged as though
+/// the target were part of a head ([`PARTIAL_HEIGHTS`]). A face-only scan framed by its
+/// height is 1.6 times too large for the prototype, and the matching stage from there
+/// ends in a wrong pose (the tune draw's face crop, to a quarter of the depth: 64 mm
+/// off where the same scan given the right size starts within reach).
+fn larger_head_if_better(
+    first: Similarity,
+    target: &TriMesh,
+    proto: &TriMesh,
+    points: &HeadPoints,
+    sample: &[DVec3],
+    surface: &SurfaceSamples,
+) -> Similarity {
+    let b = points.breadth;
+    let Some(front) = (target.positions.iter())
+        .copied()
+        .max_by(|a, c| a.z.total_cmp(&c.z))
+    else {
+        return first;
+    };
+    let prototype = SurfaceSamples::new(proto, 0.05 * b);
+    let step = (target.positions.len() / SAMPLES).max(1);
+    let scan: Vec<DVec3> = target.positions.iter().copied().step_by(step).collect();
+    let first_misfit = misfit(&first, &scan, &prototype, b);
+    if first_misfit <= PARTIAL_MISFIT {
+        return first;
+    }
+    let mut best = (first, first_misfit);
+    for share in PARTIAL_HEIGHTS {
+        let k = 1.0 / share;
+        let start = Similarity {
+            rotation: glam::DMat3::IDENTITY,
+            scale: k,
+            translation: front - k * points.nose_tip,
+        };
+        let s = match_stage(start, sample, surface, b, PARTIAL_REACH * b);
+        let m = misfit(&s, &scan, &prototype, b);
+        if m < best.1 {
+            best = (s, m);
+        }
+    }
+    if best.1 < START_MARGIN * first_misfit {
+        best.0
+    } else {
+        first
+    }
+}
+
+/// How badly the pose `s` (prototype onto target) explains the target: the mean Cauchy
+/// loss, ln(1 + (d/σ)²), of the distances from the target's points `scan`, taken into
+/// the prototype's frame, to the prototype's nearest sample. A scan covers part of a
+/// head at most, so at the right pose nearly all of it lies on the prototype.
+fn misfit(s: &Similarity, scan: &[DVec3], prototype: &SurfaceSamples, b: f64) -> f64 {
+    let back = s.inverse();
+    let sigma = SIGMA * b;
+    let total: f64 = (scan.par_iter())
+        .map(|t| {
+            let p = back.apply(*t);
+            // Beyond the reach every point costs the same.
+            let reach = PARTIAL_REACH * b;
+            let d = (prototype.grid.nearest_index_within(p, reach))
+                .map_or(reach, |i| p.distance(prototype.points[i]));
+            let r = d / sigma;
+            (1.0 + r * r).ln()
+        })
+        .sum();
+    total / scan.len().max(1) as f64
 }
 
 /// A target's vertices and triangle centroids with their unit normals, bucketed.
@@ -126,9 +223,17 @@ impl SurfaceSamples {
 /// plane's normal, the signed distance to the plane.
 type Row = (f64, DVec3, DVec3, f64);
 
-fn match_stage(sample: &[DVec3], surface: &SurfaceSamples, b: f64) -> Similarity {
+/// The matching stage from `start`, matching only within `reach` (a sample farther from
+/// the target weighs under 1e-3 anyway; the search for it is what costs).
+fn match_stage(
+    start: Similarity,
+    sample: &[DVec3],
+    surface: &SurfaceSamples,
+    b: f64,
+    reach: f64,
+) -> Similarity {
     let sigma = SIGMA * b;
-    let mut s = Similarity::IDENTITY;
+    let mut s = start;
     let (mut smallest, mut since_smallest) = (f64::INFINITY, 0);
     for _ in 0..MATCH_ROUNDS {
         // In parallel, collected in order: the step sums the rows in the same order
@@ -137,7 +242,7 @@ fn match_stage(sample: &[DVec3], surface: &SurfaceSamples, b: f64) -> Similarity
             .par_iter()
             .filter_map(|p| {
                 let m = s.apply(*p);
-                surface.grid.nearest_index(m).map(|i| {
+                surface.grid.nearest_index_within(m, reach).map(|i| {
                     let (q, n) = (surface.points[i], surface.normals[i]);
                     (cauchy(m.distance(q) / sigma), m, n, (m - q).dot(n))
                 })
@@ -146,6 +251,10 @@ fn match_stage(sample: &[DVec3], surface: &SurfaceSamples, b: f64) -> Similarity
         let Some(next) = gauss_newton_step(&rows).map(|inc| inc.after(&s)) else {
             break;
         };
+        // A start far from the target (a partial scan's guesses) may run away.
+        if !(next.scale > 0.2 * start.scale && next.scale < 5.0 * start.scale) {
+            break;
+        }
         let moved = largest_move(sample, &s, &next);
         s = next;
         if moved.is_nan() || moved < 1e-9 * b {

@@ -59,7 +59,10 @@ pub struct AxesEvidence {
 /// symmetry 1.52 (a remesh), broad dome 3.40 (Demosthenes), cut rim (the front
 /// halves) no boundary on the face side.
 const HEIGHT_MARGIN: f64 = 1.15;
-const BOUNDARY_MARGIN: f64 = 1.5;
+/// The neck's margin is wide because a face-only scan's rim can make an opening at
+/// either end: the built-in head's front quarter measured 1.66 the wrong way round, the
+/// tune draws' face scans 1.94 and 29.9 the right way.
+const BOUNDARY_MARGIN: f64 = 3.0;
 const SPREAD_MARGIN: f64 = 1.08;
 const SYMMETRY_MARGIN: f64 = 1.3;
 const CUT_MARGIN: f64 = 3.0;
@@ -184,6 +187,15 @@ pub fn detect_axes(
                     "neck opening",
                     at_lo.max(at_hi) / at_lo.min(at_hi).max(f64::MIN_POSITIVE),
                 )
+            } else if length > 0.1 * longest {
+                // An open mesh whose boundary marks neither end as the neck: a face-only
+                // scan, whose rim runs round the face. Its ends' widths say nothing (a
+                // forehead is wider than a chin, a neck than a crown): on the tune draws'
+                // face scans the wider end was the chin on two of eight.
+                return Err(unclear(format!(
+                    "its boundary (a face-only scan's rim?) marks neither end as the neck: its openings at the two ends are within a factor {:.2} of each other",
+                    at_lo.max(at_hi) / at_lo.min(at_hi).max(f64::MIN_POSITIVE)
+                )));
             } else {
                 let s_lo = samples.spread(height_axis, lo, lo + 0.08 * h);
                 let s_hi = samples.spread(height_axis, hi - 0.08 * h, hi);
@@ -621,7 +633,7 @@ mod tests {
     fn a_front_half_is_found_upright_in_every_convention() {
         // The front half keeps half the neck's opening at the bottom, and the cut's rim
         // runs over the crown at the top: by the boundary's length the two ends were
-        // 1.14 apart here (the margin is 1.5), by the opening's size 8.1.
+        // 1.14 apart here, by the opening's size 8.1 (the margin is 3).
         use Axis::*;
         let all = [PosX, NegX, PosY, NegY, PosZ, NegZ];
         let head = builtin_prototype().mesh;
@@ -650,6 +662,30 @@ mod tests {
             }
         }
         assert!(least > 3.0, "the neck's end wins by only {least}");
+    }
+
+    #[test]
+    fn a_face_only_scan_asks_for_its_up_axis_instead_of_guessing() {
+        // The front quarter of the built-in head: its rim runs round the face and marks
+        // no neck, and which end is wider says nothing about a mask.
+        let head = builtin_prototype().mesh;
+        let (lo, hi) = (head.bbox().min.z, head.bbox().max.z);
+        let cut = hi - 0.25 * (hi - lo);
+        let kept: Vec<[u32; 3]> = (head.triangles.iter())
+            .filter(|t| t.iter().all(|&v| head.positions[v as usize].z > cut))
+            .copied()
+            .collect();
+        let mesh = TriMesh::new(head.positions.clone(), kept);
+        let msg = detect_axes(&mesh, None, None, Path::new("face.obj"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("face.obj") && msg.contains("--up") && msg.contains("neck"),
+            "{msg}"
+        );
+        // Given its up axis, its front is found.
+        let f = resolve_axes(&mesh, Some(Axis::PosY), None, Path::new("face.obj")).unwrap();
+        assert_eq!(f.front, Axis::PosZ);
     }
 
     #[test]

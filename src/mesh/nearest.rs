@@ -36,9 +36,21 @@ impl PointGrid {
 
     /// The index (in the order given to [`PointGrid::new`]) of the nearest point to `q`.
     pub fn nearest_index(&self, q: DVec3) -> Option<usize> {
+        self.nearest_index_within(q, f64::INFINITY)
+    }
+
+    /// As [`PointGrid::nearest_index`], but `None` unless a point lies within `radius`
+    /// of `q`: the search stops there, where one far from every point would otherwise
+    /// search shells of cells out to the farthest.
+    pub fn nearest_index_within(&self, q: DVec3, radius: f64) -> Option<usize> {
         if self.points.is_empty() {
             return None;
         }
+        let shells = if radius.is_finite() {
+            (radius / self.cell).ceil() as i64 + 1
+        } else {
+            4096
+        };
         let (ci, cj, ck) = key(q, self.cell);
         let mut best: Option<(f64, usize)> = None;
         for r in 0i64.. {
@@ -48,7 +60,7 @@ impl PointGrid {
             {
                 break;
             }
-            if r > 4096 {
+            if r > shells {
                 break;
             }
             for i in -r..=r {
@@ -70,7 +82,7 @@ impl PointGrid {
                 }
             }
         }
-        best.map(|b| b.1)
+        best.filter(|b| b.0 <= radius * radius).map(|b| b.1)
     }
 
     /// The point at `index`, as given to [`PointGrid::new`].
