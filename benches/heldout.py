@@ -335,7 +335,8 @@ def main():
         meta = json.load(open(os.path.join(cd, "case.json")))
         mm = meta["mm_per_unit"]
         fit_dir = os.path.join(base, "fits", a.label, kind)
-        secs = run_ours(fm, rig, cd, fit_dir, (a.flags + " " + CASE_FLAGS.get(kind, "")).strip())
+        flags = a.flags + " " + CASE_FLAGS[kind] if kind in CASE_FLAGS else a.flags
+        secs = run_ours(fm, rig, cd, fit_dir, flags)
         row = {"case": kind, "triangles": meta["triangles"], "seconds": secs}
         if secs is not None:
             row["ours"] = score(fm, rig, os.path.join(fit_dir, "morphed.obj"), cd, mm)

@@ -406,3 +406,36 @@ fn a_face_only_target_is_laid_at_its_size_and_fits() {
         "face-only {c} vs whole {a}, overlay {overlay}"
     );
 }
+
+#[test]
+fn from_the_dense_start_the_detected_points_sit_where_the_registration_puts_them() {
+    // The detectors' rules pick a different spot of a smooth crown or cheek on each
+    // head; the registration places the prototype's own spot. Truth: the warp of the
+    // prototype's detected point.
+    use facemorph::detect::DETECTED;
+    let (p, t) = case();
+    let r = fit(
+        p,
+        &t.mesh,
+        &crate::support::quick(3),
+        &Backend::Cpu,
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!(r.start, facemorph::fit::Start::Dense);
+    let warp = facemorph::synthetic::Warp::default();
+    for (k, f) in p.rig.feature_points.iter().enumerate() {
+        let Some(d) = f.detect else { continue };
+        let i = DETECTED.iter().position(|&x| x == d).unwrap();
+        let e = r.feature_points[k].distance(warp.apply(r.prototype_detected[i]));
+        eprintln!("{d:?}: {e:.3} cm from where it belongs");
+        // Measured: the top of the head 1.76 mm (2.83 taken along the range image's
+        // level rays, as until session 14), the others 0.55–1.11.
+        let bar = if d == facemorph::rig::Detector::TopOfHead {
+            0.22
+        } else {
+            0.15
+        };
+        assert!(e < bar, "{d:?} is {e} cm from where it belongs");
+    }
+}

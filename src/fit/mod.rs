@@ -519,6 +519,10 @@ pub struct SearchSpace {
     pub free_initial: Vec<DVec3>,
 }
 
+/// How near the target (skull breadths) a detected point the dense registration
+/// placed must be for it to be taken onto the target (`SearchSpace::new`).
+const SNAP_DISTANCE: f64 = 0.02;
+
 impl SearchSpace {
     /// The search of `proto` onto `tgt` under `params`.
     ///
@@ -534,7 +538,13 @@ impl SearchSpace {
         let rig = &proto.prototype.rig;
         // Where the dense registration puts each feature point: its vertex, or for a
         // detected point (centred where the detector finds it, between vertices) the
-        // registration's displacement field there.
+        // registration's displacement field there, taken to the target's closest point
+        // where that is near (the field's nose tip is a little off a sharp surface).
+        // Projected along the range image's rays instead (level from the axis), the
+        // crown's point, where the surface is level too, slid 8.9 mm from where it
+        // belongs on the tune draws' heads (6.6 at the median), against 3.6 (3.1) as the
+        // field has it; to the closest point however far, the back's point of a
+        // face-only scan went to the scan's rim.
         let dense_points: Option<Vec<DVec3>> = match (params.start, registered) {
             (Start::Auto | Start::Dense, Some(moved)) => {
                 let field = DisplacementField::new(
@@ -546,7 +556,15 @@ impl SearchSpace {
                     (rig.feature_points.iter().zip(&proto.centers))
                         .map(|(f, c)| match f.detect {
                             None => moved[f.vertex as usize],
-                            Some(_) => tgt.range.project(field.apply(*c)),
+                            Some(_) => {
+                                let p = field.apply(*c);
+                                let q = tgt.matcher.closest(p).0.point;
+                                if p.distance(q) <= SNAP_DISTANCE * tgt.points.breadth {
+                                    q
+                                } else {
+                                    p
+                                }
+                            }
                         })
                         .collect(),
                 )
