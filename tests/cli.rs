@@ -36,6 +36,11 @@ fn prototype_then_inspect_reports_the_builtin_head() {
     );
     assert!(out.contains("boundaries   2 loops"), "{out}");
     assert!(out.contains("up +y, front +z"), "{out}");
+    // How each cue decided: the built-in head's neck is open at the bottom.
+    assert!(
+        out.contains("cues") && out.contains("bottom by neck opening"),
+        "{out}"
+    );
     // JSON output parses and agrees.
     let (_, json, _) = facemorph(&["inspect", "p/prototype.obj", "--json"], dir.path());
     let v: serde_json::Value = serde_json::from_str(&json).unwrap();

@@ -143,6 +143,23 @@ fn inspect(a: &InspectArgs) -> Result<()> {
         crate::mesh::REFERENCE_HEIGHT,
         fmt_v(t.translation)
     );
+    if let Some(e) = &axes.evidence {
+        // Each detected cue's winner against its runner-up (NaN where the axis was
+        // given), so a user can see how close a call was.
+        let cue = |by: &str, r: f64| match (by, r) {
+            (_, r) if r.is_nan() => "given".to_string(),
+            ("", r) => format!("x{r:.2}"),
+            (by, r) if r >= 1e9 => format!("by {by}, nothing at the other end"),
+            (by, r) => format!("by {by} x{r:.2}"),
+        };
+        println!(
+            "cues         height {}; bottom {}; left-right symmetry {}; back {}",
+            cue("", e.height_ratio),
+            cue(&e.bottom_by, e.bottom_ratio),
+            cue("", e.symmetry_ratio),
+            cue(&e.back_by, e.back_ratio)
+        );
+    }
     Ok(())
 }
 
