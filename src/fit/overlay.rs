@@ -154,18 +154,19 @@ fn larger_head_if_better(
 fn misfit(s: &Similarity, scan: &[DVec3], prototype: &SurfaceSamples, b: f64) -> f64 {
     let back = s.inverse();
     let sigma = SIGMA * b;
-    let total: f64 = (scan.par_iter())
+    let reach = PARTIAL_REACH * b;
+    // In parallel, summed in order, so the same scan gives the same misfit to the bit.
+    let losses: Vec<f64> = (scan.par_iter())
         .map(|t| {
             let p = back.apply(*t);
             // Beyond the reach every point costs the same.
-            let reach = PARTIAL_REACH * b;
             let d = (prototype.grid.nearest_index_within(p, reach))
                 .map_or(reach, |i| p.distance(prototype.points[i]));
             let r = d / sigma;
             (1.0 + r * r).ln()
         })
-        .sum();
-    total / scan.len().max(1) as f64
+        .collect();
+    losses.iter().sum::<f64>() / scan.len().max(1) as f64
 }
 
 /// A target's vertices and triangle centroids with their unit normals, bucketed.
@@ -223,8 +224,9 @@ impl SurfaceSamples {
 /// plane's normal, the signed distance to the plane.
 type Row = (f64, DVec3, DVec3, f64);
 
-/// The matching stage from `start`, matching only within `reach` (a sample farther from
-/// the target weighs under 1e-3 anyway; the search for it is what costs).
+/// The matching stage from `start`, matching only within `reach` (the extra starts'
+/// [`PARTIAL_REACH`]: a sample farther from the target weighs under 4% of a close one,
+/// and the search for it is what costs; the first start's is unbounded).
 fn match_stage(
     start: Similarity,
     sample: &[DVec3],

@@ -150,6 +150,29 @@ mod tests {
     }
 
     #[test]
+    fn nearest_within_a_radius_is_the_nearest_or_none() {
+        let pts: Vec<DVec3> = (0..300)
+            .map(|i| {
+                let t = i as f64 * 0.41;
+                DVec3::new(t.sin() * 2.0, (t * 1.1).cos() * 2.0, (t * 0.5).sin() * 2.0)
+            })
+            .collect();
+        let grid = PointGrid::new(pts.clone(), 0.3);
+        for q in [
+            DVec3::ZERO,
+            DVec3::new(2.5, 0.0, 0.0),
+            DVec3::new(40.0, 3.0, -9.0),
+        ] {
+            let nearest = grid.nearest_index(q).unwrap();
+            let d = pts[nearest].distance(q);
+            // Within a radius a little over the nearest distance: that point; a little
+            // under: none.
+            assert_eq!(grid.nearest_index_within(q, d * 1.01 + 1e-9), Some(nearest));
+            assert_eq!(grid.nearest_index_within(q, d * 0.99), None);
+        }
+    }
+
+    #[test]
     fn within_finds_exactly_the_points_inside_the_radius() {
         let pts: Vec<DVec3> = (0..800)
             .map(|i| {
