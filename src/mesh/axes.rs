@@ -179,23 +179,19 @@ pub fn detect_axes(
                 end.add([mid.dot(across[0]), mid.dot(across[1])], pa.distance(pb));
             }
             let (length, at_lo, at_hi) = (at_lo.length + at_hi.length, at_lo.size(), at_hi.size());
-            let (positive, by, ratio) = if length > 0.1 * longest
-                && at_lo.max(at_hi) >= BOUNDARY_MARGIN * at_lo.min(at_hi)
-            {
-                (
-                    at_lo > at_hi,
-                    "neck opening",
-                    at_lo.max(at_hi) / at_lo.min(at_hi).max(f64::MIN_POSITIVE),
-                )
-            } else if length > 0.1 * longest {
-                // An open mesh whose boundary marks neither end as the neck: a face-only
-                // scan, whose rim runs round the face. Its ends' widths say nothing (a
-                // forehead is wider than a chin, a neck than a crown): on the tune draws'
-                // face scans the wider end was the chin on two of eight.
-                return Err(unclear(format!(
-                    "its boundary (a face-only scan's rim?) marks neither end as the neck: its openings at the two ends are within a factor {:.2} of each other",
-                    at_lo.max(at_hi) / at_lo.min(at_hi).max(f64::MIN_POSITIVE)
-                )));
+            let (positive, by, ratio) = if length > 0.1 * longest {
+                let ratio = at_lo.max(at_hi) / at_lo.min(at_hi).max(f64::MIN_POSITIVE);
+                if ratio < BOUNDARY_MARGIN {
+                    // An open mesh whose boundary marks neither end as the neck: a
+                    // face-only scan, whose rim runs round the face. Its ends' widths say
+                    // nothing (a forehead is wider than a chin, a neck than a crown): on
+                    // the tune draws' face scans the wider end was the chin on two of
+                    // eight.
+                    return Err(unclear(format!(
+                        "its boundary (a face-only scan's rim?) marks neither end as the neck: its openings at the two ends are within a factor {ratio:.2} of each other"
+                    )));
+                }
+                (at_lo > at_hi, "neck opening", ratio)
             } else {
                 let s_lo = samples.spread(height_axis, lo, lo + 0.08 * h);
                 let s_hi = samples.spread(height_axis, hi - 0.08 * h, hi);
@@ -629,6 +625,17 @@ mod tests {
         );
     }
 
+    /// The built-in head (+Y up, +Z front) keeping only its triangles wholly in front
+    /// of depth `z`, its vertices all kept.
+    fn builtin_in_front_of(z: f64) -> TriMesh {
+        let head = builtin_prototype().mesh;
+        let kept: Vec<[u32; 3]> = (head.triangles.iter())
+            .filter(|t| t.iter().all(|&v| head.positions[v as usize].z > z))
+            .copied()
+            .collect();
+        TriMesh::new(head.positions, kept)
+    }
+
     #[test]
     fn a_front_half_is_found_upright_in_every_convention() {
         // The front half keeps half the neck's opening at the bottom, and the cut's rim
@@ -636,11 +643,7 @@ mod tests {
         // 1.14 apart here, by the opening's size 8.1 (the margin is 3).
         use Axis::*;
         let all = [PosX, NegX, PosY, NegY, PosZ, NegZ];
-        let head = builtin_prototype().mesh;
-        let kept: Vec<[u32; 3]> = (head.triangles.iter())
-            .filter(|t| t.iter().all(|&v| head.positions[v as usize].z > 0.0))
-            .copied()
-            .collect();
+        let front_half = builtin_in_front_of(0.0);
         let mut least = f64::INFINITY;
         for up in all {
             for front in all {
@@ -649,8 +652,10 @@ mod tests {
                 };
                 let to_mesh = c.rotation().transpose();
                 let mesh = TriMesh::new(
-                    head.positions.iter().map(|q| to_mesh * *q * 10.0).collect(),
-                    kept.clone(),
+                    (front_half.positions.iter())
+                        .map(|q| to_mesh * *q * 10.0)
+                        .collect(),
+                    front_half.triangles.clone(),
                 );
                 let (found, ev) = detect_axes(&mesh, None, None, Path::new("h")).unwrap();
                 assert_eq!(found, c, "{ev:?}");
@@ -668,14 +673,8 @@ mod tests {
     fn a_face_only_scan_asks_for_its_up_axis_instead_of_guessing() {
         // The front quarter of the built-in head: its rim runs round the face and marks
         // no neck, and which end is wider says nothing about a mask.
-        let head = builtin_prototype().mesh;
-        let (lo, hi) = (head.bbox().min.z, head.bbox().max.z);
-        let cut = hi - 0.25 * (hi - lo);
-        let kept: Vec<[u32; 3]> = (head.triangles.iter())
-            .filter(|t| t.iter().all(|&v| head.positions[v as usize].z > cut))
-            .copied()
-            .collect();
-        let mesh = TriMesh::new(head.positions.clone(), kept);
+        let b = builtin_prototype().mesh.bbox();
+        let mesh = builtin_in_front_of(b.max.z - 0.25 * (b.max.z - b.min.z));
         let msg = detect_axes(&mesh, None, None, Path::new("face.obj"))
             .unwrap_err()
             .to_string();
