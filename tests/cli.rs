@@ -17,6 +17,11 @@ fn facemorph(args: &[&str], dir: &std::path::Path) -> (i32, String, String) {
     )
 }
 
+/// The JSON file at `path`, parsed.
+fn read_json(path: &std::path::Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
 #[test]
 fn prototype_then_inspect_reports_the_builtin_head() {
     let dir = tempfile::tempdir().unwrap();
@@ -178,9 +183,7 @@ fn fit_writes_its_outputs_and_refuses_a_mesh_that_is_no_head() {
     ] {
         assert!(dir.path().join("o").join(f).exists(), "{f} missing");
     }
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("o/report.json")).unwrap())
-            .unwrap();
+    let report = read_json(&dir.path().join("o/report.json"));
     assert_eq!(report["seed"], 9);
     assert_eq!(report["params"]["ga"]["population"], 16);
     assert_eq!(report["history"].as_array().unwrap().len(), 4);
@@ -268,8 +271,7 @@ fn bench_prints_every_backend_and_population_asked_for() {
         out.contains("GFLOP/s") && out.contains("outside GPU work"),
         "{out}"
     );
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("b.json")).unwrap()).unwrap();
+    let report = read_json(&dir.path().join("b.json"));
     assert_eq!(report["rows"].as_array().unwrap().len(), 6);
     assert!(report["fma_flops_per_s"].as_f64().unwrap() > 1e8);
     // The CPU's floor is measured too, and every evaluator runs below its floor: the
@@ -298,8 +300,7 @@ fn bench_prints_every_backend_and_population_asked_for() {
         dir.path(),
     );
     assert_eq!(code, 0, "{err}");
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("g.json")).unwrap()).unwrap();
+    let report = read_json(&dir.path().join("g.json"));
     let rows = report["rows"].as_array().unwrap();
     assert_eq!(rows.len(), 2, "{out}");
     for row in rows {
@@ -566,9 +567,7 @@ fn batch_fits_a_manifest_resumes_and_shards() {
         s[1]
     );
     assert_eq!(s[2]["status"], "ok");
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("o/b/report.json")).unwrap())
-            .unwrap();
+    let report = read_json(&dir.path().join("o/b/report.json"));
     assert_eq!(report["seed"], 5);
 
     // A killed run: b's folder never completed (a partial one is left), a's is whole.
@@ -941,9 +940,7 @@ fn preset_paper_sets_the_papers_choices_and_the_report_records_them() {
         dir.path(),
     );
     assert_eq!(code, 0, "{err}");
-    let r: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("d/report.json")).unwrap())
-            .unwrap();
+    let r = read_json(&dir.path().join("d/report.json"));
     let p = &r["params"];
     assert_eq!(p["rbf"]["displacement"], false);
     assert_eq!(p["rbf"]["affine"], false);

@@ -46,28 +46,17 @@ fn compact(mesh: &TriMesh, triangles: Vec<[u32; 3]>) -> TriMesh {
     TriMesh::new(positions, triangles)
 }
 
-/// The triangles of `mesh` wholly in front of its box's middle (a front-half scan), and
-/// that middle's z.
-fn front_half(mesh: &TriMesh) -> (TriMesh, f64) {
-    let b = mesh.bbox();
-    let mid = 0.5 * (b.min.z + b.max.z);
-    let kept: Vec<[u32; 3]> = (mesh.triangles.iter())
-        .filter(|tri| tri.iter().all(|&v| mesh.positions[v as usize].z > mid))
-        .copied()
-        .collect();
-    (compact(mesh, kept), mid)
-}
-
-/// The triangles of `mesh` wholly within the front `share` of its box's depth (a
-/// face-only scan: no top, sides or back of the head).
-fn face_only(mesh: &TriMesh, share: f64) -> TriMesh {
+/// The triangles of `mesh` wholly within the front `share` of its box's depth, and the
+/// cut's z: a front-half scan at a half, a face-only one (no top, sides or back of the
+/// head) at a quarter.
+fn front_part(mesh: &TriMesh, share: f64) -> (TriMesh, f64) {
     let b = mesh.bbox();
     let cut = b.max.z - share * (b.max.z - b.min.z);
     let kept: Vec<[u32; 3]> = (mesh.triangles.iter())
         .filter(|tri| tri.iter().all(|&v| mesh.positions[v as usize].z > cut))
         .copied()
         .collect();
-    compact(mesh, kept)
+    (compact(mesh, kept), cut)
 }
 
 /// A fit whose GA searches from the overlay, so that its morph is the paper's result
@@ -169,7 +158,7 @@ fn holes_in_the_target_are_not_matched_and_the_fit_stays_close() {
 #[test]
 fn on_a_front_half_target_the_back_follows_the_prototype_smoothly() {
     let (p, t) = case();
-    let (front, mid) = front_half(&t.mesh);
+    let (front, mid) = front_part(&t.mesh, 0.5);
     let breadth = p.mesh.bbox().size().x;
     // True landmarks on the covered part, so the test is about the dense stage alone.
     let landmarks: Vec<(usize, DVec3)> = (p.rig.feature_points.iter())
@@ -345,7 +334,7 @@ fn the_rig_follows_the_final_mesh() {
 #[test]
 fn a_front_half_target_fits_and_the_report_names_what_it_lacks() {
     let (p, t) = case();
-    let (front, _) = front_half(&t.mesh);
+    let (front, _) = front_part(&t.mesh, 0.5);
     let r = fit_case(&front, 6);
     let whole = fit_case(&t.mesh, 6);
     assert!(
@@ -380,7 +369,7 @@ fn a_face_only_target_is_laid_at_its_size_and_fits() {
     // The frame sizes a mesh by its height, so a face cut to a quarter of the head's
     // depth (about 60% of its height) comes in too large; the overlay must find its size.
     let (p, t) = case();
-    let face_scan = face_only(&t.mesh, 0.25);
+    let (face_scan, _) = front_part(&t.mesh, 0.25);
     let r = fit_case(&face_scan, 6);
     let whole = fit_case(&t.mesh, 6);
     let face = p.rig.region_mask("face").unwrap();
