@@ -142,7 +142,7 @@ fn rig_makes_a_sidecar_for_the_ict_prototype() {
 
 #[test]
 fn fit_writes_its_outputs_and_refuses_a_mesh_that_is_no_head() {
-    use facemorph::mesh::{Similarity, write_obj};
+    use facemorph::mesh::{Similarity, TriMesh, write_obj};
     use facemorph::rig::prototype::builtin_prototype;
     use facemorph::synthetic::{Warp, synthetic_target};
     let dir = tempfile::tempdir().unwrap();
@@ -187,6 +187,44 @@ fn fit_writes_its_outputs_and_refuses_a_mesh_that_is_no_head() {
     assert_eq!(report["seed"], 9);
     assert_eq!(report["params"]["ga"]["population"], 16);
     assert_eq!(report["history"].as_array().unwrap().len(), 4);
+    // The dense stage reaches the whole warped head, and says so.
+    let within = report["reach"]["within"].as_f64().unwrap();
+    assert!(within > 0.97 && within <= 1.0, "{}", report["reach"]);
+    let reach_line = out.lines().find(|l| l.starts_with("reach: ")).unwrap();
+    assert!(!reach_line.contains("not fitted"), "{reach_line}");
+
+    // `score` against the truth: the fit's error, and the same reach measured in mm.
+    let truth = TriMesh::new(t.ground_truth.clone(), builtin_prototype().mesh.triangles);
+    write_obj(&dir.path().join("truth.obj"), &truth, &[]).unwrap();
+    let score = |morphed: &str| {
+        let (code, out, err) = facemorph(
+            &[
+                "score",
+                "--morphed",
+                morphed,
+                "--target",
+                "t.obj",
+                "--ground-truth",
+                "truth.obj",
+                "--json",
+            ],
+            dir.path(),
+        );
+        assert_eq!(code, 0, "{err}");
+        serde_json::from_str::<serde_json::Value>(&out).unwrap()
+    };
+    let fitted = score("o/morphed.obj");
+    let placed = score("o/placed_prototype.obj");
+    assert!(fitted["face_mean_mm"].as_f64().unwrap() < placed["face_mean_mm"].as_f64().unwrap());
+    // The prototype as laid over the warped target misses more of it than the fit.
+    let (fit_reach, placed_reach) = (
+        fitted["reach_within_3mm"].as_f64().unwrap(),
+        placed["reach_within_3mm"].as_f64().unwrap(),
+    );
+    assert!(
+        fit_reach > placed_reach && fit_reach > 0.97,
+        "{fit_reach} {placed_reach}"
+    );
 
     std::fs::write(
         dir.path().join("box.obj"),
@@ -569,6 +607,8 @@ fn batch_fits_a_manifest_resumes_and_shards() {
     assert_eq!(s[2]["status"], "ok");
     let report = read_json(&dir.path().join("o/b/report.json"));
     assert_eq!(report["seed"], 5);
+    // The summary's reach is the report's, so a batch's missed parts show in one file.
+    assert_eq!(s[2]["reach"], report["reach"]["within"]);
 
     // A killed run: b's folder never completed (a partial one is left), a's is whole.
     std::fs::remove_dir_all(dir.path().join("o/b")).unwrap();

@@ -280,6 +280,7 @@ fn fit_one(
         "final_e": result.error_e.1,
         "generations": rep.generations,
         "evaluator": result.evaluator,
+        "reach": result.reach.within,
         "score": score,
     }))
 }

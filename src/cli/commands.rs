@@ -496,6 +496,7 @@ fn fit_command(a: &FitArgs) -> Result<()> {
         result.ga.stop,
         a.out.display()
     );
+    println!("reach: {}", result.reach);
     Ok(())
 }
 
@@ -589,6 +590,9 @@ fn demo(a: &DemoArgs) -> Result<()> {
     Ok(())
 }
 
+/// `score`'s reach: the share of the target within this distance of the morphed face.
+const REACH_MM: f64 = 3.0;
+
 fn score_command(a: &ScoreArgs) -> Result<()> {
     let (proto, _) = load_prototype(a.prototype.as_deref())?;
     let (morphed, _) = load_obj(&a.morphed, &LoadOptions { weld: false })
@@ -653,6 +657,9 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
     let part =
         face_part.map(|f| crate::score::score(&morphed.positions, &truth, &f, None, &target));
     let mm = |x: f64| x * a.mm_per_unit;
+    // How much of the target the morphed face reaches, within 3 mm.
+    let reach = crate::fit::reach(&morphed, &target, REACH_MM / a.mm_per_unit)
+        .with_context(|| format!("{} is not a surface", a.morphed.display()))?;
     if a.json {
         println!(
             "{}",
@@ -662,6 +669,7 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
                 "landmark_mean_mm": s.landmark_mean.map(mm), "surface_mean_mm": mm(s.surface_mean),
                 "face_part_mean_mm": part.map(|p| mm(p.face_mean)), "face_part_p95_mm": part.map(|p| mm(p.face_p95)),
                 "region_mean_mm": regions.iter().map(|(n, e)| (n.clone(), serde_json::json!(mm(*e)))).collect::<serde_json::Map<_, _>>(),
+                "reach_within_3mm": reach.within, "reach_p99_mm": mm(reach.p99),
             })
         );
     } else {
@@ -687,6 +695,11 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
             .map(|(n, e)| format!("{n} {:.2}", mm(*e)))
             .collect();
         println!("by region (mean mm): {}", parts.join(", "));
+        println!(
+            "reach: {:.1}% of the target within {REACH_MM} mm of the morphed face, 99% within {:.2} mm",
+            100.0 * reach.within,
+            mm(reach.p99)
+        );
     }
     Ok(())
 }

@@ -10,9 +10,11 @@
 mod outputs;
 mod overlay;
 mod prepare;
+mod reach;
 
 pub use outputs::{FitReport, write_outputs};
 pub use prepare::{PreparedPrototype, PreparedTarget};
+pub use reach::{REACH_TOLERANCE, REACH_WARNING, Reach, reach};
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -464,6 +466,8 @@ pub struct FitResult {
     pub prototype_detected: Vec<DVec3>,
     /// The transferred rig for the morphed face.
     pub rig: Rig,
+    /// How much of the target the fit reaches (the target's units).
+    pub reach: Reach,
     /// Wall time of each stage, seconds.
     pub timings: Vec<(String, f64)>,
     pub evaluator: String,
@@ -775,6 +779,23 @@ pub fn fit_prepared(
             }
         }
     }
+    let t_reach = Instant::now();
+    let reach = {
+        let fitted = TriMesh::new(
+            morphed_frame.clone(),
+            proto.prototype.mesh.triangles.clone(),
+        );
+        let r = reach(&fitted, &tgt.framed, REACH_TOLERANCE * tgt.points.breadth)?;
+        // Frame units back to the target's.
+        let k = 1.0 / tgt.frame.to_frame.scale;
+        Reach {
+            tolerance: r.tolerance * k,
+            p99: r.p99 * k,
+            farthest: r.farthest * k,
+            ..r
+        }
+    };
+    let t_reach = t_reach.elapsed().as_secs_f64();
     let back = tgt.frame.to_frame.inverse();
     let morphed = TriMesh::new(
         morphed_frame.iter().map(|p| back.apply(*p)).collect(),
@@ -844,8 +865,10 @@ pub fn fit_prepared(
                 .collect()
         },
         rig,
+        reach,
         timings: vec![
             ("setup".into(), t_setup),
+            ("reach".into(), t_reach),
             ("ga".into(), t_ga),
             ("polish".into(), t_polish),
             ("dense".into(), t_dense),

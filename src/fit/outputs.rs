@@ -131,6 +131,9 @@ pub struct FitReport {
     pub history: Vec<GenerationStats>,
     /// What each stiffness step of the dense stage did (empty without it).
     pub dense_steps: Vec<crate::dense::StepStats>,
+    /// How much of the target the fit reaches: the share of its area within
+    /// `tolerance` of the fit, and how far the rest lies (the target's units).
+    pub reach: super::Reach,
     /// The target's up and front axes and how they were found (given or detected, with
     /// the cues), where the caller knows.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -191,6 +194,7 @@ impl FitReport {
             timings_s: result.timings.iter().cloned().collect(),
             history: result.ga.history.clone(),
             dense_steps: result.dense_steps.clone(),
+            reach: result.reach,
             target_axes: None,
         }
     }
