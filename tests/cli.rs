@@ -937,6 +937,11 @@ fn an_option_out_of_its_range_is_refused_by_name() {
             "--translation-weight = NaN: must be a positive number",
         ),
         (
+            "--reach-weight",
+            "NaN",
+            "--landmark-weight / --backward-weight / --reach-weight = 0 / 0 / NaN: must be 0 or more",
+        ),
+        (
             "--plane-share",
             "1.5",
             "--plane-share = 1.5: must be from 0 to 1",

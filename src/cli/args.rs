@@ -483,6 +483,12 @@ pub struct SearchArgs {
     /// carries on into the parts a partial scan lacks.
     #[arg(long, default_value_t = DenseParams::default().shape_fade)]
     pub shape_fade: f64,
+    /// Dense stage: weight of the pulls from the parts of the target the prototype does
+    /// not reach (farther than 2% of a skull breadth from it, as a protruding ear of a
+    /// head much wider than the prototype), at the first step, falling with the
+    /// stiffness; 0 = off.
+    #[arg(long, default_value_t = DenseParams::default().reach_weight)]
+    pub reach_weight: f64,
     /// `paper`: the paper's method as published, overriding the options it fixes:
     /// RBF of positions (--rbf positions), no anchor (--anchor 0), no polish
     /// (--polish 0), start from the detected pairs (--start detected), roulette

@@ -106,6 +106,7 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
             gamma: s.translation_weight,
             shape_weight: s.shape_weight,
             shape_fade: s.shape_fade,
+            reach_weight: s.reach_weight,
             ..d.dense_params
         },
         ..d

@@ -11,6 +11,9 @@ use super::system::{Pull, SolveState, StiffnessSystem, SystemError};
 use std::path::Path;
 
 use crate::mesh::{MeshTopology, TriMesh};
+use parry3d_f64::math::Vector as PVec;
+use parry3d_f64::query::PointQueryWithLocation;
+use parry3d_f64::shape::TriMesh as PTriMesh;
 
 /// The dense stage's schedule and match rules. Lengths are in skull breadths, so they
 /// hold in any units.
@@ -81,6 +84,16 @@ pub struct DenseParams {
     /// back of a front-half scan).
     #[serde(default)]
     pub shape_fade: f64,
+    /// Weight of the pulls from the parts of the target the template does not reach
+    /// ([`UNREACHED_TOLERANCE`]), at the first step; it falls in proportion to the
+    /// stiffness. 0 = the template is pulled by its own matches alone. Off by default:
+    /// on the 51 heads of three tune draws, 10 took the wide heads' face error from
+    /// 3.93, 2.99 and 1.99 mm to 2.31, 2.79 and 1.93 and moved no other head by more
+    /// than 0.03 mm (median 1.620 -> 1.614, mean 1.868 -> 1.830), but a fit took 3.3 s
+    /// at the median against 2.1 (its steps keep moving towards what they reach), and
+    /// the test set was not run with it (docs/dense-stage.md, "Session 15").
+    #[serde(default)]
+    pub reach_weight: f64,
 }
 
 impl Default for DenseParams {
@@ -127,6 +140,7 @@ impl Default for DenseParams {
             plane_share: 0.9,
             shape_weight: 1e-4,
             shape_fade: 0.6,
+            reach_weight: 0.0,
         }
     }
 }
@@ -319,6 +333,25 @@ pub fn register_nicp(
                     p.point_weight = total;
                 }
             }
+            if params.reach_weight > 0.0 {
+                let w = params.reach_weight * alpha / params.stiffness_start;
+                let found = unreached_pulls(
+                    &mesh,
+                    &normals,
+                    &template_boundary,
+                    matcher.samples(),
+                    UNREACHED_TOLERANCE * breadth,
+                    max_distance,
+                    max_angle,
+                );
+                for (i, t, share) in found {
+                    let w = w * share;
+                    let p = &mut pulls[i];
+                    let total = p.point_weight + w;
+                    p.target = (p.point_weight * p.target + w * to_unit(t)) / total;
+                    p.point_weight = total;
+                }
+            }
             let shape = shape_weights(&pulls, &neighbours, params);
             let next: Vec<DVec3> = system
                 .solve_with_prior(&pulls, alpha, params.gamma, &shape, &lm, &mut state)?
@@ -453,6 +486,78 @@ fn backward_matches(
         .collect()
 }
 
+/// A part of the target farther than this (breadths) from the template's surface is
+/// not reached: the same tolerance as the fit's reach (`src/fit/reach.rs`).
+pub const UNREACHED_TOLERANCE: f64 = 0.02;
+
+/// Target samples [`unreached_pulls`] tests, at most (every k-th of a finer target).
+const MAX_UNREACHED_SAMPLES: usize = 30_000;
+
+/// The pulls of the parts of the target the template does not reach: each target
+/// sample farther than `tolerance` from the template's surface (and within
+/// `max_distance` of its nearest template vertex, whose normal agrees within
+/// `max_angle`) pulls that vertex; a vertex pulled by several takes their mean, so
+/// the target's density does not weigh in. The dense stage's matches run from the
+/// template to the target, so a protrusion of the target that no template vertex
+/// reaches (the ears of a head much wider than the prototype, laid 2–3 cm forward by
+/// the overlay) pulls nothing back otherwise: its template part settles on the skin
+/// beside it.
+fn unreached_pulls(
+    template: &TriMesh,
+    normals: &[DVec3],
+    template_boundary: &[bool],
+    samples: &[(DVec3, DVec3)],
+    tolerance: f64,
+    max_distance: f64,
+    max_angle: f64,
+) -> Vec<(usize, DVec3, f64)> {
+    let vertices: Vec<PVec> = (template.positions.iter())
+        .map(|p| PVec::new(p.x, p.y, p.z))
+        .collect();
+    let Ok(surface) = PTriMesh::new(vertices, template.triangles.clone()) else {
+        return Vec::new();
+    };
+    let cos = max_angle.cos();
+    let step = samples.len().div_ceil(MAX_UNREACHED_SAMPLES).max(1);
+    // Each sample's weight rises from 0 at the tolerance to 1 at twice it, so a pull
+    // fades as the template comes within reach instead of stopping at once (which
+    // made the vertices at the tolerance gain and lose their pulls in turn, and the
+    // steps never settle).
+    // The pull goes to the corners of the template's triangle nearest the sample, by
+    // their barycentric weights: a nearest vertex would jump from one vertex to the
+    // next as the template moves, and the steps would not settle.
+    let found: Vec<(usize, DVec3, f64)> = (samples.par_iter().step_by(step))
+        .flat_map_iter(|&(p, n)| {
+            let (proj, (t, _)) =
+                surface.project_local_point_and_get_location(PVec::new(p.x, p.y, p.z), false);
+            let q = DVec3::new(proj.point.x, proj.point.y, proj.point.z);
+            let d = p.distance(q);
+            let ramp = (d / tolerance - 1.0).min(1.0);
+            let tri = template.triangles[t as usize];
+            let [a, b, c] = tri.map(|v| template.positions[v as usize]);
+            let w = super::matching::barycentric(q, a, b, c);
+            let ok = ramp > 0.0 && d <= max_distance;
+            (0..3)
+                .filter(move |_| ok)
+                .map(move |k| (tri[k] as usize, p, ramp * w[k]))
+                .filter(move |&(i, _, w)| {
+                    w > 0.0 && !template_boundary[i] && normals[i].dot(n) >= cos
+                })
+        })
+        .collect();
+    let mut sum = vec![(DVec3::ZERO, 0.0, 0usize); template.positions.len()];
+    for (i, p, w) in found {
+        sum[i].0 += w * p;
+        sum[i].1 += w;
+        sum[i].2 += 1;
+    }
+    // A vertex takes its samples' weighted mean, at their mean weight.
+    (sum.into_iter().enumerate())
+        .filter(|(_, (_, w, _))| *w > 0.0)
+        .map(|(i, (s, w, k))| (i, s / w, w / k as f64))
+        .collect()
+}
+
 /// A prototype rim (not the neck): its vertices in loop order, and its corners (the
 /// ends of its longest chord as overlaid) as indices into them.
 struct TemplateRim {
@@ -577,6 +682,49 @@ fn rim_directions(positions: &[DVec3], rims: &[(u32, u32, u32)]) -> Vec<Option<D
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn only_the_target_out_of_reach_pulls_and_it_pulls_its_nearest_triangles_corners() {
+        // A unit square of two triangles in z = 0; target samples above it.
+        let template = TriMesh::new(
+            vec![
+                DVec3::new(0.0, 0.0, 0.0),
+                DVec3::new(1.0, 0.0, 0.0),
+                DVec3::new(1.0, 1.0, 0.0),
+                DVec3::new(0.0, 1.0, 0.0),
+            ],
+            vec![[0, 1, 2], [0, 2, 3]],
+        );
+        let up = DVec3::Z;
+        let normals = vec![up; 4];
+        let free = vec![false; 4];
+        let tolerance = 0.02;
+        let pulls = |samples: &[(DVec3, DVec3)]| {
+            let mut p = unreached_pulls(&template, &normals, &free, samples, tolerance, 0.5, 1.0);
+            p.sort_by_key(|x| x.0);
+            p
+        };
+        // Within the tolerance: reached, no pull.
+        assert!(pulls(&[(DVec3::new(0.6, 0.3, 0.019), up)]).is_empty());
+        // Twice the tolerance and more: a full pull, shared by the corners of the
+        // triangle below (0, 1, 2) by their barycentric weights, towards the sample.
+        let far = DVec3::new(0.6, 0.3, 0.1);
+        let p = pulls(&[(far, up)]);
+        assert_eq!(p.iter().map(|x| x.0).collect::<Vec<_>>(), [0, 1, 2]);
+        let weights: Vec<f64> = p.iter().map(|x| x.2).collect();
+        for (w, want) in weights.iter().zip([0.4, 0.3, 0.3]) {
+            assert!((w - want).abs() < 1e-12, "{weights:?}");
+        }
+        assert!(p.iter().all(|x| x.1 == far));
+        // Halfway up the ramp: half the pull.
+        let p = pulls(&[(DVec3::new(0.6, 0.3, 0.03), up)]);
+        assert!(
+            (p.iter().map(|x| x.2).sum::<f64>() - 0.5).abs() < 1e-9,
+            "{p:?}"
+        );
+        // A sample facing away (a surface's other side) does not pull.
+        assert!(pulls(&[(far, -up)]).is_empty());
+    }
 
     #[test]
     fn the_shape_prior_fades_in_along_the_edges_from_unmatched_vertices() {

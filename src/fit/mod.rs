@@ -383,9 +383,14 @@ impl FitParams {
                 "0 or more",
             ),
             (
-                at_least_0(d.landmark_weight) && at_least_0(d.backward_weight),
-                "--landmark-weight / --backward-weight",
-                format!("{} / {}", d.landmark_weight, d.backward_weight),
+                at_least_0(d.landmark_weight)
+                    && at_least_0(d.backward_weight)
+                    && at_least_0(d.reach_weight),
+                "--landmark-weight / --backward-weight / --reach-weight",
+                format!(
+                    "{} / {} / {}",
+                    d.landmark_weight, d.backward_weight, d.reach_weight
+                ),
                 "0 or more",
             ),
         ];

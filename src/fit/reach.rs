@@ -47,7 +47,7 @@ impl std::fmt::Display for Reach {
         if self.within < REACH_WARNING {
             write!(
                 f,
-                ": the rest is not fitted (a part no head has, such as shoulders or hair, or one the fit missed, such as ears far from where the prototype's were laid)"
+                ": the rest is not fitted (a part no head has, such as shoulders or hair, or one the fit missed, such as the ears of a head much wider than the prototype: --reach-weight 10 lets those pull the fit)"
             )?;
         }
         Ok(())
