@@ -86,12 +86,12 @@ pub struct DenseParams {
     pub shape_fade: f64,
     /// Weight of the pulls from the parts of the target the template does not reach
     /// ([`UNREACHED_TOLERANCE`]), at the first step; it falls in proportion to the
-    /// stiffness. 0 = the template is pulled by its own matches alone. Off by default:
-    /// on the 51 heads of three tune draws, 10 took the wide heads' face error from
-    /// 3.93, 2.99 and 1.99 mm to 2.31, 2.79 and 1.93 and moved no other head by more
-    /// than 0.03 mm (median 1.620 -> 1.614, mean 1.868 -> 1.830), but a fit took 3.3 s
-    /// at the median against 2.1 (its steps keep moving towards what they reach), and
-    /// the test set was not run with it (docs/dense-stage.md, "Session 15").
+    /// stiffness. 0 = the template is pulled by its own matches alone. Off by default
+    /// for its time (docs/dense-stage.md, "Session 15"): on the tune draws 10 took the
+    /// wide heads' face error down by up to 2.7 mm and moved no other head by more
+    /// than 0.07 (85 heads not looked at while choosing: mean 2.029 -> 1.933 mm), but
+    /// a fit 2.3 -> 3.4 s at the median (its steps keep moving towards what they
+    /// reach), slower than trimesh's `nricp_amberg` on 3 of the 8 ICT targets.
     #[serde(default)]
     pub reach_weight: f64,
 }
