@@ -305,22 +305,26 @@ impl SurfaceMatcher {
     }
 }
 
+/// Two triangles making the unit square in z = 0, normal +z (for the tests here and in
+/// `nicp.rs`).
+#[cfg(test)]
+pub(super) fn unit_square() -> TriMesh {
+    TriMesh::new(
+        vec![
+            DVec3::new(0.0, 0.0, 0.0),
+            DVec3::new(1.0, 0.0, 0.0),
+            DVec3::new(1.0, 1.0, 0.0),
+            DVec3::new(0.0, 1.0, 0.0),
+        ],
+        vec![[0, 1, 2], [0, 2, 3]],
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// Two triangles making the unit square in z = 0, normal +z.
-    fn square() -> TriMesh {
-        TriMesh::new(
-            vec![
-                DVec3::new(0.0, 0.0, 0.0),
-                DVec3::new(1.0, 0.0, 0.0),
-                DVec3::new(1.0, 1.0, 0.0),
-                DVec3::new(0.0, 1.0, 0.0),
-            ],
-            vec![[0, 1, 2], [0, 2, 3]],
-        )
-    }
+    use super::unit_square as square;
 
     #[test]
     fn closest_points_and_rejections() {

@@ -686,15 +686,7 @@ mod tests {
     #[test]
     fn only_the_target_out_of_reach_pulls_and_it_pulls_its_nearest_triangles_corners() {
         // A unit square of two triangles in z = 0; target samples above it.
-        let template = TriMesh::new(
-            vec![
-                DVec3::new(0.0, 0.0, 0.0),
-                DVec3::new(1.0, 0.0, 0.0),
-                DVec3::new(1.0, 1.0, 0.0),
-                DVec3::new(0.0, 1.0, 0.0),
-            ],
-            vec![[0, 1, 2], [0, 2, 3]],
-        );
+        let template = super::super::matching::unit_square();
         let up = DVec3::Z;
         let normals = vec![up; 4];
         let free = vec![false; 4];
