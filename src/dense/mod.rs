@@ -13,5 +13,7 @@ mod system;
 
 pub use field::DisplacementField;
 pub use matching::{Match, SurfaceMatcher};
-pub use nicp::{DenseError, DenseParams, DenseResult, StepStats, register_nicp};
+pub use nicp::{
+    DenseError, DenseParams, DenseResult, StepStats, UNREACHED_TOLERANCE, register_nicp,
+};
 pub use system::{Pull, SolveState, StiffnessSystem};

@@ -323,14 +323,10 @@ pub fn register_nicp(
                     max_distance,
                     max_angle,
                 );
-                // Σ w|x − u|² over several targets u of one vertex is (Σ w)|x − ū|² plus
-                // a constant, ū their weighted mean: forward and backward pulls add so.
+                // Forward and backward pulls add ([`Pull::add_point`]).
                 let w = params.backward_weight * current.len() as f64 / found.len().max(1) as f64;
                 for (i, t) in found {
-                    let p = &mut pulls[i];
-                    let total = p.point_weight + w;
-                    p.target = (p.point_weight * p.target + w * to_unit(t)) / total;
-                    p.point_weight = total;
+                    pulls[i].add_point(to_unit(t), w);
                 }
             }
             if params.reach_weight > 0.0 {
@@ -345,11 +341,7 @@ pub fn register_nicp(
                     max_angle,
                 );
                 for (i, t, share) in found {
-                    let w = w * share;
-                    let p = &mut pulls[i];
-                    let total = p.point_weight + w;
-                    p.target = (p.point_weight * p.target + w * to_unit(t)) / total;
-                    p.point_weight = total;
+                    pulls[i].add_point(to_unit(t), w * share);
                 }
             }
             let shape = shape_weights(&pulls, &neighbours, params);
@@ -487,21 +479,25 @@ fn backward_matches(
 }
 
 /// A part of the target farther than this (breadths) from the template's surface is
-/// not reached: the same tolerance as the fit's reach (`src/fit/reach.rs`).
+/// not reached; the fit's reach (`src/fit/reach.rs`) uses the same tolerance.
 pub const UNREACHED_TOLERANCE: f64 = 0.02;
 
 /// Target samples [`unreached_pulls`] tests, at most (every k-th of a finer target).
 const MAX_UNREACHED_SAMPLES: usize = 30_000;
 
-/// The pulls of the parts of the target the template does not reach: each target
-/// sample farther than `tolerance` from the template's surface (and within
-/// `max_distance` of its nearest template vertex, whose normal agrees within
-/// `max_angle`) pulls that vertex; a vertex pulled by several takes their mean, so
-/// the target's density does not weigh in. The dense stage's matches run from the
-/// template to the target, so a protrusion of the target that no template vertex
-/// reaches (the ears of a head much wider than the prototype, laid 2–3 cm forward by
-/// the overlay) pulls nothing back otherwise: its template part settles on the skin
-/// beside it.
+/// The pulls of the parts of the target the template does not reach, as (vertex,
+/// target point, weight). The dense stage's matches run from the template to the
+/// target, so a protrusion of the target that no template vertex reaches (the ears of
+/// a head much wider than the prototype, laid 2–3 cm forward by the overlay) pulls
+/// nothing back otherwise: its template part settles on the skin beside it. Each
+/// target sample farther than `tolerance` from the template's surface (within
+/// `max_distance`) pulls the corners of the template's nearest triangle by their
+/// barycentric weights, those whose normals agree within `max_angle`; its weight rises
+/// from 0 at the tolerance to 1 at twice it. Both keep the pulls continuous as the
+/// template moves: a pull that stopped at the tolerance, or went to the nearest vertex,
+/// would switch on and off or jump between vertices, and the steps would not settle.
+/// A vertex pulled by several samples takes their weighted mean at their mean weight,
+/// so the target's density does not weigh in.
 fn unreached_pulls(
     template: &TriMesh,
     normals: &[DVec3],
@@ -519,13 +515,6 @@ fn unreached_pulls(
     };
     let cos = max_angle.cos();
     let step = samples.len().div_ceil(MAX_UNREACHED_SAMPLES).max(1);
-    // Each sample's weight rises from 0 at the tolerance to 1 at twice it, so a pull
-    // fades as the template comes within reach instead of stopping at once (which
-    // made the vertices at the tolerance gain and lose their pulls in turn, and the
-    // steps never settle).
-    // The pull goes to the corners of the template's triangle nearest the sample, by
-    // their barycentric weights: a nearest vertex would jump from one vertex to the
-    // next as the template moves, and the steps would not settle.
     let found: Vec<(usize, DVec3, f64)> = (samples.par_iter().step_by(step))
         .flat_map_iter(|&(p, n)| {
             let (proj, (t, _)) =
@@ -536,9 +525,10 @@ fn unreached_pulls(
             let tri = template.triangles[t as usize];
             let [a, b, c] = tri.map(|v| template.positions[v as usize]);
             let w = super::matching::barycentric(q, a, b, c);
-            let ok = ramp > 0.0 && d <= max_distance;
-            (0..3)
-                .filter(move |_| ok)
+            let corners = (ramp > 0.0 && d <= max_distance).then_some(0..3);
+            corners
+                .into_iter()
+                .flatten()
                 .map(move |k| (tri[k] as usize, p, ramp * w[k]))
                 .filter(move |&(i, _, w)| {
                     w > 0.0 && !template_boundary[i] && normals[i].dot(n) >= cos

@@ -41,6 +41,15 @@ impl Pull {
             plane_weight: 0.0,
         }
     }
+
+    /// Adds a point pull towards `target` with `weight`: Σ w|x − u|² over several
+    /// targets u of one vertex is (Σ w)|x − ū|² plus a constant, ū their weighted mean,
+    /// so the point part takes that mean at the summed weight.
+    pub fn add_point(&mut self, target: DVec3, weight: f64) {
+        let total = self.point_weight + weight;
+        self.target = (self.point_weight * self.target + weight * target) / total;
+        self.point_weight = total;
+    }
 }
 
 /// The template's vertices and edges, with the symbolic factorisation of their system.

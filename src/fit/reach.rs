@@ -13,10 +13,11 @@ use crate::dense::SurfaceMatcher;
 use crate::mesh::{MeshError, TriMesh};
 
 /// A part of the target counts as reached within this many skull breadths of the fit
-/// (3 mm on a 15 cm skull). On the held-out tune heads, fitted whole heads left
-/// 0–1.5% of their target beyond it; the wide heads whose ears the fit missed
-/// (face error 3–6 mm) 3.4–6% (docs/dense-stage.md, "Session 15").
-pub const REACH_TOLERANCE: f64 = 0.02;
+/// (3 mm on a 15 cm skull), the tolerance beyond which `--reach-weight` pulls. On the
+/// held-out tune heads, fitted whole heads left 0–1.5% of their target beyond it; the
+/// wide heads whose ears the fit missed (face error 3–6 mm) 3.4–6%
+/// (docs/dense-stage.md, "Session 15").
+pub const REACH_TOLERANCE: f64 = crate::dense::UNREACHED_TOLERANCE;
 
 /// Below this share reached, the fit says which parts may be unfitted.
 pub const REACH_WARNING: f64 = 0.97;
