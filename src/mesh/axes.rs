@@ -539,21 +539,22 @@ impl Mirror {
     /// of `axis` (5° apart), so a head turned or tilted in its file is still found
     /// symmetric about its own midplane.
     fn least_asymmetry(&self, axis: DVec3) -> f64 {
+        use rayon::prelude::*;
         let (u, v) = axis.any_orthonormal_pair();
         let n = (TILT_DEG / 5.0).round() as i32;
-        let mut best = f64::INFINITY;
-        for i in -n..=n {
-            for j in -n..=n {
-                let (a, b) = ((5 * i) as f64, (5 * j) as f64);
-                if a.hypot(b) > TILT_DEG + 1e-9 {
-                    continue;
-                }
+        let tilts: Vec<(f64, f64)> = (-n..=n)
+            .flat_map(|i| (-n..=n).map(move |j| ((5 * i) as f64, (5 * j) as f64)))
+            .filter(|(a, b)| a.hypot(*b) <= TILT_DEG + 1e-9)
+            .collect();
+        // The planes apart on the cores: each is a search of its own.
+        tilts
+            .par_iter()
+            .map(|&(a, b)| {
                 let normal =
                     (axis + a.to_radians().tan() * u + b.to_radians().tan() * v).normalize();
-                best = best.min(self.asymmetry(normal));
-            }
-        }
-        best
+                self.asymmetry(normal)
+            })
+            .reduce(|| f64::INFINITY, f64::min)
     }
 }
 
