@@ -214,9 +214,34 @@ impl SurfaceMatcher {
     /// The closest point of the target to `p`, and whether it lies on the target's
     /// boundary (an open edge or a vertex of one).
     pub fn closest(&self, p: DVec3) -> (Match, bool) {
-        let (proj, (t, loc)) = self
+        let found = self
             .bvh
             .project_local_point_and_get_location(PVec::new(p.x, p.y, p.z), false);
+        self.located(p, found)
+    }
+
+    /// [`SurfaceMatcher::closest`] if it lies within `max_distance`: the search then
+    /// skips every part of the target farther than that.
+    pub fn closest_within(&self, p: DVec3, max_distance: f64) -> Option<(Match, bool)> {
+        let found = self
+            .bvh
+            .project_local_point_and_get_location_with_max_dist(
+                PVec::new(p.x, p.y, p.z),
+                false,
+                max_distance,
+            )?;
+        Some(self.located(p, found))
+    }
+
+    /// The match made of parry's projection of `p` and its place on the triangle.
+    fn located(
+        &self,
+        p: DVec3,
+        (proj, (t, loc)): (
+            parry3d_f64::query::PointProjection,
+            (u32, TrianglePointLocation),
+        ),
+    ) -> (Match, bool) {
         let q = DVec3::new(proj.point.x, proj.point.y, proj.point.z);
         let tri = self.triangles[t as usize];
         let on_boundary = match loc {
@@ -299,7 +324,7 @@ impl SurfaceMatcher {
     /// trusted: on the target's boundary, farther than `max_distance`, or with normals
     /// more than `max_angle` (radians) apart.
     pub fn trusted(&self, p: DVec3, n: DVec3, max_distance: f64, max_angle: f64) -> Option<Match> {
-        let (m, on_boundary) = self.closest(p);
+        let (m, on_boundary) = self.closest_within(p, max_distance)?;
         let agree = n.dot(m.normal) >= max_angle.cos();
         (!on_boundary && m.distance <= max_distance && agree).then_some(m)
     }
