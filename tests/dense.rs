@@ -2,8 +2,8 @@
 //! targets with known ground truth: it beats the GA's RBF morph and the overlaid
 //! prototype on a warped, remeshed target and on the same target with holes, a
 //! front-half target leaves the uncovered back following the prototype's shape
-//! smoothly, a face-only target is laid at its size, a widened mouth's rim is followed out to its corners, and the rig follows
-//! the final mesh.
+//! smoothly, a face-only target is laid at its size, a widened mouth's rim is followed out to its corners, a part of the target
+//! out of reach makes the stage run again pulled by it, and the rig follows the final mesh.
 
 use facemorph::dense::{DenseParams, SurfaceMatcher, register_nicp};
 use facemorph::eval::Backend;
@@ -427,4 +427,111 @@ fn from_the_dense_start_the_detected_points_sit_where_the_registration_puts_them
         };
         assert!(e < bar, "{d:?} is {e} cm from where it belongs");
     }
+}
+
+/// A closed box of side `side` centred at `centre`, each face a grid of n × n squares.
+fn cube(centre: DVec3, side: f64, n: u32) -> TriMesh {
+    let mut positions = Vec::new();
+    let mut triangles = Vec::new();
+    // Each face: its normal axis and sign; u × v points out.
+    for (axis, sign) in [
+        (0, 1.0),
+        (0, -1.0),
+        (1, 1.0),
+        (1, -1.0),
+        (2, 1.0),
+        (2, -1.0),
+    ] {
+        let (mut u, mut v, mut w) = (DVec3::ZERO, DVec3::ZERO, DVec3::ZERO);
+        w[axis] = sign;
+        u[(axis + 1) % 3] = 1.0;
+        v[(axis + 2) % 3] = sign;
+        let base = positions.len() as u32;
+        for j in 0..=n {
+            for i in 0..=n {
+                let (a, b) = (i as f64 / n as f64 - 0.5, j as f64 / n as f64 - 0.5);
+                positions.push(centre + side * (0.5 * w + a * u + b * v));
+            }
+        }
+        let at = |i: u32, j: u32| base + j * (n + 1) + i;
+        for j in 0..n {
+            for i in 0..n {
+                triangles.push([at(i, j), at(i + 1, j), at(i + 1, j + 1)]);
+                triangles.push([at(i, j), at(i + 1, j + 1), at(i, j + 1)]);
+            }
+        }
+    }
+    // The faces' shared edges and corners as one vertex each (a closed surface).
+    let mut map = Vec::with_capacity(positions.len());
+    let mut unique: Vec<DVec3> = Vec::new();
+    for p in &positions {
+        let k = (unique.iter()).position(|q| q.distance(*p) < 1e-9 * side);
+        map.push(k.unwrap_or_else(|| {
+            unique.push(*p);
+            unique.len() - 1
+        }) as u32);
+    }
+    let triangles = triangles
+        .iter()
+        .map(|t| t.map(|v| map[v as usize]))
+        .collect();
+    TriMesh::new(unique, triangles)
+}
+
+#[test]
+fn a_part_of_the_target_out_of_reach_makes_the_dense_stage_run_again_pulled_by_it() {
+    use facemorph::dense::ReachPulls;
+    use facemorph::fit::{REACH_RETRY, REACH_TOLERANCE};
+    // The warped head with a slab beside it, a few per cent of its area, that no
+    // prototype vertex reaches, its outer face facing out as the head's side does: the
+    // first run reaches too little of the target, and `Auto` runs the stage again with
+    // the reach pulls.
+    let (p, t) = case();
+    let b = t.mesh.bbox();
+    let width = b.max.x - b.min.x;
+    let side = 0.3 * width;
+    let mut target = t.mesh.clone();
+    let centre = DVec3::new(
+        b.max.x + 0.03 * width,
+        b.center().y + 0.1 * width,
+        b.center().z,
+    );
+    let mut block = cube(centre, side, 8);
+    for q in &mut block.positions {
+        q.x = centre.x + 0.05 * (q.x - centre.x);
+    }
+    let base = target.positions.len() as u32;
+    target.positions.extend(&block.positions);
+    (target.triangles).extend(block.triangles.iter().map(|t| t.map(|v| v + base)));
+    let with = |pulls: ReachPulls| {
+        let mut params = searching(8);
+        params.dense_params.reach_pulls = pulls;
+        fit(p, &target, &params, &Backend::Cpu, &mut |_| {}).unwrap()
+    };
+    let (auto, never) = (with(ReachPulls::Auto), with(ReachPulls::Never));
+    assert!(never.reach_retry.is_none());
+    let retry = auto
+        .reach_retry
+        .expect("the slab leaves the first run short of the target");
+    // The first run is the run without the pulls, measured as the fit measures it.
+    let reached = |r: &FitResult| {
+        let fitted = TriMesh::new(r.morphed.positions.clone(), p.mesh.triangles.clone());
+        let tolerance = REACH_TOLERANCE * r.target_points.breadth / r.target_frame.to_frame.scale;
+        facemorph::fit::reach(&fitted, &target, tolerance)
+            .unwrap()
+            .within
+    };
+    assert!(retry.first < REACH_RETRY, "{retry:?}");
+    assert!(
+        (retry.first - reached(&never)).abs() < 1e-9,
+        "{retry:?} {}",
+        never.reach.within
+    );
+    // The pulls reach more of the slab, and the fit keeps that run.
+    assert!(retry.kept && retry.second > retry.first, "{retry:?}");
+    assert!(
+        (auto.reach.within - retry.second).abs() < 1e-9,
+        "{retry:?} {:?}",
+        auto.reach
+    );
 }

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
-use crate::dense::DenseParams;
+use crate::dense::{DenseParams, ReachPulls};
 use crate::fit::FitParams;
 use crate::ga::GaParams;
 use crate::rbf::RbfOptions;
@@ -489,6 +489,9 @@ pub struct SearchArgs {
     /// stiffness; 0 = off.
     #[arg(long, default_value_t = DenseParams::default().reach_weight)]
     pub reach_weight: f64,
+    /// Dense stage: when the reach pulls are used
+    #[arg(long, value_enum, default_value_t = DenseParams::default().reach_pulls)]
+    pub reach_pulls: ReachPulls,
     /// `paper`: the paper's method as published, overriding the options it fixes:
     /// RBF of positions (--rbf positions), no anchor (--anchor 0), no polish
     /// (--polish 0), start from the detected pairs (--start detected), roulette

@@ -497,6 +497,9 @@ fn fit_command(a: &FitArgs) -> Result<()> {
         a.out.display()
     );
     println!("reach: {}", result.reach);
+    if let Some(retry) = result.reach_retry {
+        println!("reach pulls: {retry}");
+    }
     Ok(())
 }
 

@@ -107,6 +107,7 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
             shape_weight: s.shape_weight,
             shape_fade: s.shape_fade,
             reach_weight: s.reach_weight,
+            reach_pulls: s.reach_pulls,
             ..d.dense_params
         },
         ..d

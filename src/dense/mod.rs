@@ -10,10 +10,12 @@ mod matching;
 mod nicp;
 mod rims;
 mod system;
+mod unreached;
 
 pub use field::DisplacementField;
 pub use matching::{Match, SurfaceMatcher};
 pub use nicp::{
-    DenseError, DenseParams, DenseResult, StepStats, UNREACHED_TOLERANCE, register_nicp,
+    DenseError, DenseParams, DenseResult, ReachPulls, StepStats, pulled_out_of_reach, register_nicp,
 };
 pub use system::{Pull, SolveState, StiffnessSystem};
+pub use unreached::UNREACHED_TOLERANCE;

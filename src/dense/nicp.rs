@@ -8,12 +8,10 @@ use serde::{Deserialize, Serialize};
 
 use super::matching::{SurfaceMatcher, loop_spans, open_edges, outward};
 use super::system::{Pull, SolveState, StiffnessSystem, SystemError};
+use super::unreached::{UNREACHED_TOLERANCE, UnreachedSamples};
 use std::path::Path;
 
 use crate::mesh::{MeshTopology, TriMesh};
-use parry3d_f64::math::Vector as PVec;
-use parry3d_f64::query::PointQueryWithLocation;
-use parry3d_f64::shape::TriMesh as PTriMesh;
 
 /// The dense stage's schedule and match rules. Lengths are in skull breadths, so they
 /// hold in any units.
@@ -85,15 +83,34 @@ pub struct DenseParams {
     #[serde(default)]
     pub shape_fade: f64,
     /// Weight of the pulls from the parts of the target the template does not reach
-    /// ([`UNREACHED_TOLERANCE`]), at the first step; it falls in proportion to the
-    /// stiffness. 0 = the template is pulled by its own matches alone. Off by default
-    /// for its time (docs/dense-stage.md, "Session 15"): on the tune draws 10 took the
-    /// wide heads' face error down by up to 2.7 mm and moved no other head by more
-    /// than 0.07 (85 heads not looked at while choosing: mean 2.029 -> 1.933 mm), but
-    /// a fit 2.3 -> 3.4 s at the median (its steps keep moving towards what they
-    /// reach), slower than trimesh's `nricp_amberg` on 3 of the 8 ICT targets.
+    /// ([`super::UNREACHED_TOLERANCE`]), at the first step; it falls in proportion to
+    /// the stiffness. Used as [`DenseParams::reach_pulls`] says.
     #[serde(default)]
     pub reach_weight: f64,
+    /// When the reach pulls are used: a run of this stage uses them with `Always`
+    /// only; `Auto` is the fit's (`crate::fit`): it runs the stage without them, and
+    /// again with them where that run reaches too little of the target.
+    #[serde(default)]
+    pub reach_pulls: ReachPulls,
+}
+
+/// When the dense stage pulls towards the parts of the target it does not reach
+/// ([`DenseParams::reach_weight`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum ReachPulls {
+    /// Without them first; again with them where that run reaches less than 98% of
+    /// the target (a wide head's ears, left on the skin beside the target's), keeping
+    /// the run that reaches more
+    // The 98% is `crate::fit::REACH_RETRY`. On the held-out tune heads the pulls took the wide heads' face error down by up
+    // to 2.7 mm, and cost every fit a third more time where they ran from the start
+    // (docs/dense-stage.md, "Session 16").
+    #[default]
+    Auto,
+    /// From the first run
+    Always,
+    /// Never: the template is pulled by its own matches alone
+    Never,
 }
 
 impl Default for DenseParams {
@@ -140,7 +157,8 @@ impl Default for DenseParams {
             plane_share: 0.9,
             shape_weight: 1e-4,
             shape_fade: 0.6,
-            reach_weight: 0.0,
+            reach_weight: 10.0,
+            reach_pulls: ReachPulls::Auto,
         }
     }
 }
@@ -257,6 +275,12 @@ pub fn register_nicp(
     let mut steps = Vec::with_capacity(schedule.len());
     let mut state = SolveState::default();
     let share = params.plane_share.clamp(0.0, 1.0);
+    let pull_unreached = params.reach_pulls == ReachPulls::Always && params.reach_weight > 0.0;
+    let mut unreached = UnreachedSamples::new(if pull_unreached {
+        matcher.samples()
+    } else {
+        &[]
+    });
     for &(alpha, max_distance) in &schedule {
         let max_distance = max_distance * breadth;
         let beta = params.landmark_weight * alpha / params.stiffness_start;
@@ -329,13 +353,12 @@ pub fn register_nicp(
                     pulls[i].add_point(to_unit(t), w);
                 }
             }
-            if params.reach_weight > 0.0 {
+            if pull_unreached {
                 let w = params.reach_weight * alpha / params.stiffness_start;
-                let found = unreached_pulls(
+                let found = unreached.pulls(
                     &mesh,
                     &normals,
                     &template_boundary,
-                    matcher.samples(),
                     UNREACHED_TOLERANCE * breadth,
                     max_distance,
                     max_angle,
@@ -367,6 +390,39 @@ pub fn register_nicp(
         positions: mesh.positions,
         steps,
     })
+}
+
+/// Whether any part of the target out of reach of `template` (registered: its
+/// triangles, its vertices where they ended) would pull it ([`UnreachedSamples`], at
+/// the last step's match distance): a fit that reaches too little of its target only
+/// for parts nothing would pull (a longer neck than the template's, beyond its
+/// boundary; a part facing away) gains nothing from the pulls. On the tune heads three
+/// of the 15 fits under 98% were such, and a run with the pulls ended where the run
+/// without them had.
+///
+/// # Errors
+/// [`DenseError::Mesh`] when `template` is not a manifold surface.
+pub fn pulled_out_of_reach(
+    template: &TriMesh,
+    matcher: &SurfaceMatcher,
+    breadth: f64,
+    params: &DenseParams,
+) -> Result<bool, DenseError> {
+    let topology = MeshTopology::build(template, Path::new("prototype"))?;
+    let mut boundary = vec![false; template.positions.len()];
+    for (a, b, _) in open_edges(&topology, &template.triangles) {
+        boundary[a as usize] = true;
+        boundary[b as usize] = true;
+    }
+    let pulls = UnreachedSamples::new(matcher.samples()).pulls(
+        template,
+        &template.vertex_normals(),
+        &boundary,
+        UNREACHED_TOLERANCE * breadth,
+        params.max_distance_end * breadth,
+        params.max_angle_deg.to_radians(),
+    );
+    Ok(!pulls.is_empty())
 }
 
 /// A prototype's rim vertex matches target rims whose boundary loop spans at least this
@@ -475,76 +531,6 @@ fn backward_matches(
                 && normals[i].dot(n) >= cos;
             ok.then_some((i, p))
         })
-        .collect()
-}
-
-/// A part of the target farther than this (breadths) from the template's surface is
-/// not reached; the fit's reach (`src/fit/reach.rs`) uses the same tolerance.
-pub const UNREACHED_TOLERANCE: f64 = 0.02;
-
-/// Target samples [`unreached_pulls`] tests, at most (every k-th of a finer target).
-const MAX_UNREACHED_SAMPLES: usize = 30_000;
-
-/// The pulls of the parts of the target the template does not reach, as (vertex,
-/// target point, weight). The dense stage's matches run from the template to the
-/// target, so a protrusion of the target that no template vertex reaches (the ears of
-/// a head much wider than the prototype, laid 2–3 cm forward by the overlay) pulls
-/// nothing back otherwise: its template part settles on the skin beside it. Each
-/// target sample farther than `tolerance` from the template's surface (within
-/// `max_distance`) pulls the corners of the template's nearest triangle by their
-/// barycentric weights, those whose normals agree within `max_angle`; its weight rises
-/// from 0 at the tolerance to 1 at twice it. Both keep the pulls continuous as the
-/// template moves: a pull that stopped at the tolerance, or went to the nearest vertex,
-/// would switch on and off or jump between vertices, and the steps would not settle.
-/// A vertex pulled by several samples takes their weighted mean at their mean weight,
-/// so the target's density does not weigh in.
-fn unreached_pulls(
-    template: &TriMesh,
-    normals: &[DVec3],
-    template_boundary: &[bool],
-    samples: &[(DVec3, DVec3)],
-    tolerance: f64,
-    max_distance: f64,
-    max_angle: f64,
-) -> Vec<(usize, DVec3, f64)> {
-    let vertices: Vec<PVec> = (template.positions.iter())
-        .map(|p| PVec::new(p.x, p.y, p.z))
-        .collect();
-    let Ok(surface) = PTriMesh::new(vertices, template.triangles.clone()) else {
-        return Vec::new();
-    };
-    let cos = max_angle.cos();
-    let step = samples.len().div_ceil(MAX_UNREACHED_SAMPLES).max(1);
-    let found: Vec<(usize, DVec3, f64)> = (samples.par_iter().step_by(step))
-        .flat_map_iter(|&(p, n)| {
-            let (proj, (t, _)) =
-                surface.project_local_point_and_get_location(PVec::new(p.x, p.y, p.z), false);
-            let q = DVec3::new(proj.point.x, proj.point.y, proj.point.z);
-            let d = p.distance(q);
-            let ramp = (d / tolerance - 1.0).min(1.0);
-            let tri = template.triangles[t as usize];
-            let [a, b, c] = tri.map(|v| template.positions[v as usize]);
-            let w = super::matching::barycentric(q, a, b, c);
-            let corners = (ramp > 0.0 && d <= max_distance).then_some(0..3);
-            corners
-                .into_iter()
-                .flatten()
-                .map(move |k| (tri[k] as usize, p, ramp * w[k]))
-                .filter(move |&(i, _, w)| {
-                    w > 0.0 && !template_boundary[i] && normals[i].dot(n) >= cos
-                })
-        })
-        .collect();
-    let mut sum = vec![(DVec3::ZERO, 0.0, 0usize); template.positions.len()];
-    for (i, p, w) in found {
-        sum[i].0 += w * p;
-        sum[i].1 += w;
-        sum[i].2 += 1;
-    }
-    // A vertex takes its samples' weighted mean, at their mean weight.
-    (sum.into_iter().enumerate())
-        .filter(|(_, (_, w, _))| *w > 0.0)
-        .map(|(i, (s, w, k))| (i, s / w, w / k as f64))
         .collect()
 }
 
@@ -672,41 +658,6 @@ fn rim_directions(positions: &[DVec3], rims: &[(u32, u32, u32)]) -> Vec<Option<D
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn only_the_target_out_of_reach_pulls_and_it_pulls_its_nearest_triangles_corners() {
-        // A unit square of two triangles in z = 0; target samples above it.
-        let template = super::super::matching::unit_square();
-        let up = DVec3::Z;
-        let normals = vec![up; 4];
-        let free = vec![false; 4];
-        let tolerance = 0.02;
-        let pulls = |samples: &[(DVec3, DVec3)]| {
-            let mut p = unreached_pulls(&template, &normals, &free, samples, tolerance, 0.5, 1.0);
-            p.sort_by_key(|x| x.0);
-            p
-        };
-        // Within the tolerance: reached, no pull.
-        assert!(pulls(&[(DVec3::new(0.6, 0.3, 0.019), up)]).is_empty());
-        // Twice the tolerance and more: a full pull, shared by the corners of the
-        // triangle below (0, 1, 2) by their barycentric weights, towards the sample.
-        let far = DVec3::new(0.6, 0.3, 0.1);
-        let p = pulls(&[(far, up)]);
-        assert_eq!(p.iter().map(|x| x.0).collect::<Vec<_>>(), [0, 1, 2]);
-        let weights: Vec<f64> = p.iter().map(|x| x.2).collect();
-        for (w, want) in weights.iter().zip([0.4, 0.3, 0.3]) {
-            assert!((w - want).abs() < 1e-12, "{weights:?}");
-        }
-        assert!(p.iter().all(|x| x.1 == far));
-        // Halfway up the ramp: half the pull.
-        let p = pulls(&[(DVec3::new(0.6, 0.3, 0.03), up)]);
-        assert!(
-            (p.iter().map(|x| x.2).sum::<f64>() - 0.5).abs() < 1e-9,
-            "{p:?}"
-        );
-        // A sample facing away (a surface's other side) does not pull.
-        assert!(pulls(&[(far, -up)]).is_empty());
-    }
 
     #[test]
     fn the_shape_prior_fades_in_along_the_edges_from_unmatched_vertices() {

@@ -14,7 +14,7 @@ mod reach;
 
 pub use outputs::{FitReport, write_outputs};
 pub use prepare::{PreparedPrototype, PreparedTarget};
-pub use reach::{REACH_TOLERANCE, REACH_WARNING, Reach, reach};
+pub use reach::{REACH_RETRY, REACH_TOLERANCE, REACH_WARNING, Reach, reach};
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -23,7 +23,8 @@ use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use crate::dense::{
-    DenseError, DenseParams, DenseResult, DisplacementField, StepStats, register_nicp,
+    DenseError, DenseParams, DenseResult, DisplacementField, ReachPulls, StepStats,
+    pulled_out_of_reach, register_nicp,
 };
 use crate::detect::DetectError;
 use crate::eval::{Backend, CpuEvaluator, EvalError, Evaluator};
@@ -426,6 +427,37 @@ pub enum FitError {
     NoDetectedPoints,
 }
 
+/// The dense stage's run as the fit made it: the result, its wall time, and the second
+/// run with the reach pulls where there was one.
+struct DenseRun {
+    result: DenseResult,
+    seconds: f64,
+    retry: Option<ReachRetry>,
+}
+
+/// The dense stage's second run, with the reach pulls ([`ReachPulls::Auto`]): the share
+/// of the target each run reached, and whether the second's result was kept (it
+/// reached more).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ReachRetry {
+    pub first: f64,
+    pub second: f64,
+    pub kept: bool,
+}
+
+impl std::fmt::Display for ReachRetry {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "the dense stage reached {:.1}% of the target, under {:.0}%, so it ran again pulled by the rest: {:.1}%, {}",
+            100.0 * self.first,
+            100.0 * REACH_RETRY,
+            100.0 * self.second,
+            if self.kept { "kept" } else { "not kept" }
+        )
+    }
+}
+
 /// The result of a fit, in the target's frame and in its own coordinates.
 #[derive(Debug, Clone)]
 pub struct FitResult {
@@ -473,6 +505,8 @@ pub struct FitResult {
     pub rig: Rig,
     /// How much of the target the fit reaches (the target's units).
     pub reach: Reach,
+    /// Where the dense stage ran again with the reach pulls ([`ReachPulls::Auto`]).
+    pub reach_retry: Option<ReachRetry>,
     /// Wall time of each stage, seconds.
     pub timings: Vec<(String, f64)>,
     pub evaluator: String,
@@ -683,17 +717,53 @@ pub fn fit_prepared(
 ) -> Result<FitResult, FitError> {
     params.check()?;
     let t0 = Instant::now();
-    let dense_stage = |landmarks: &[(usize, DVec3)]| -> Result<(DenseResult, f64), FitError> {
+    let dense_stage = |landmarks: &[(usize, DVec3)]| -> Result<DenseRun, FitError> {
         let t = Instant::now();
-        let r = register_nicp(
-            &proto.framed,
-            &proto.lip_slit,
-            &tgt.matcher,
-            landmarks,
-            tgt.points.breadth,
-            &params.dense_params,
-        )?;
-        Ok((r, t.elapsed().as_secs_f64()))
+        let run = |dense: &DenseParams| {
+            register_nicp(
+                &proto.framed,
+                &proto.lip_slit,
+                &tgt.matcher,
+                landmarks,
+                tgt.points.breadth,
+                dense,
+            )
+        };
+        let d = &params.dense_params;
+        let mut result = run(d)?;
+        let mut retry = None;
+        if d.reach_pulls == ReachPulls::Auto && d.reach_weight > 0.0 {
+            let reached = |r: &DenseResult| {
+                let fitted = TriMesh::new(r.positions.clone(), proto.framed.triangles.clone());
+                let tolerance = REACH_TOLERANCE * tgt.points.breadth;
+                Ok::<_, FitError>(reach(&fitted, &tgt.framed, tolerance)?.within)
+            };
+            let first = reached(&result)?;
+            let registered = TriMesh::new(result.positions.clone(), proto.framed.triangles.clone());
+            if first < REACH_RETRY
+                && pulled_out_of_reach(&registered, &tgt.matcher, tgt.points.breadth, d)?
+            {
+                let pulled = run(&DenseParams {
+                    reach_pulls: ReachPulls::Always,
+                    ..*d
+                })?;
+                let second = reached(&pulled)?;
+                let kept = second > first;
+                if kept {
+                    result = pulled;
+                }
+                retry = Some(ReachRetry {
+                    first,
+                    second,
+                    kept,
+                });
+            }
+        }
+        Ok(DenseRun {
+            result,
+            seconds: t.elapsed().as_secs_f64(),
+            retry,
+        })
     };
     // From `--start dense` the GA starts where the dense stage put the points, so the
     // dense stage comes first.
@@ -705,7 +775,7 @@ pub fn fit_prepared(
         proto,
         tgt,
         params,
-        first.as_ref().map(|(r, _)| r.positions.as_slice()),
+        first.as_ref().map(|r| r.result.positions.as_slice()),
     )?;
     let SearchSpace {
         pairs,
@@ -719,7 +789,7 @@ pub fn fit_prepared(
     } = space;
     let det_centers: Vec<DVec3> = pairs.iter().map(|&(k, _)| proto.centers[k]).collect();
     let det_targets: Vec<DVec3> = pairs.iter().map(|&(_, y)| y).collect();
-    let t_setup = t0.elapsed().as_secs_f64() - first.as_ref().map_or(0.0, |(_, t)| *t);
+    let t_setup = t0.elapsed().as_secs_f64() - first.as_ref().map_or(0.0, |r| r.seconds);
 
     // The dense stage starts from the prototype as overlaid; it needs the GA only for
     // its points as landmarks. Without them (the default) it runs on its own thread
@@ -761,17 +831,17 @@ pub fn fit_prepared(
         y[k] = polished.best[j];
     }
     let ga_frame = proto.operator.apply(&y);
-    let (mut morphed_frame, dense_steps, t_dense) = match (params.dense, beside) {
-        (Dense::None, _) => (ga_frame.clone(), Vec::new(), 0.0),
-        (Dense::Nicp, Some((r, t))) => (r.positions, r.steps, t),
+    let (mut morphed_frame, dense_steps, t_dense, reach_retry) = match (params.dense, beside) {
+        (Dense::None, _) => (ga_frame.clone(), Vec::new(), 0.0, None),
+        (Dense::Nicp, Some(r)) => (r.result.positions, r.result.steps, r.seconds, r.retry),
         (Dense::Nicp, None) => {
             // The GA's points as landmarks on their rig vertices.
             let landmarks: Vec<(usize, DVec3)> = (proto.prototype.rig.feature_points.iter())
                 .zip(&y)
                 .map(|(f, p)| (f.vertex as usize, *p))
                 .collect();
-            let (r, t) = dense_stage(&landmarks)?;
-            (r.positions, r.steps, t)
+            let r = dense_stage(&landmarks)?;
+            (r.result.positions, r.result.steps, r.seconds, r.retry)
         }
     };
     let t_finish = Instant::now();
@@ -871,6 +941,7 @@ pub fn fit_prepared(
         },
         rig,
         reach,
+        reach_retry,
         timings: vec![
             ("setup".into(), t_setup),
             ("reach".into(), t_reach),

@@ -134,6 +134,9 @@ pub struct FitReport {
     /// How much of the target the fit reaches: the share of its area within
     /// `tolerance` of the fit, and how far the rest lies (the target's units).
     pub reach: super::Reach,
+    /// Where the dense stage ran again with the reach pulls, what each run reached.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reach_retry: Option<super::ReachRetry>,
     /// The target's up and front axes and how they were found (given or detected, with
     /// the cues), where the caller knows.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -195,6 +198,7 @@ impl FitReport {
             history: result.ga.history.clone(),
             dense_steps: result.dense_steps.clone(),
             reach: result.reach,
+            reach_retry: result.reach_retry,
             target_axes: None,
         }
     }

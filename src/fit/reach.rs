@@ -19,6 +19,13 @@ use crate::mesh::{MeshError, TriMesh};
 /// (docs/dense-stage.md, "Session 15").
 pub const REACH_TOLERANCE: f64 = crate::dense::UNREACHED_TOLERANCE;
 
+/// Below this share reached, the dense stage runs again with the reach pulls
+/// ([`crate::dense::ReachPulls::Auto`]). Chosen on the held-out tune heads
+/// (docs/dense-stage.md, "Session 16"): of the 85 heads of draws 4–8, the 16 that
+/// reached less than 98% took 92% of what the pulls gained (wide heads' ears), the
+/// other 69 moved by 0.01 mm on average.
+pub const REACH_RETRY: f64 = 0.98;
+
 /// Below this share reached, the fit says which parts may be unfitted.
 pub const REACH_WARNING: f64 = 0.97;
 
@@ -48,7 +55,7 @@ impl std::fmt::Display for Reach {
         if self.within < REACH_WARNING {
             write!(
                 f,
-                ": the rest is not fitted (a part no head has, such as shoulders or hair, or one the fit missed, such as the ears of a head much wider than the prototype: --reach-weight 10 lets those pull the fit)"
+                ": the rest is not fitted (a part no head has, such as shoulders or hair, or one the fit missed, such as the ears of a head much wider than the prototype; below 98% the dense stage runs again pulled by what it misses, and --reach-pulls always pulls from the start)"
             )?;
         }
         Ok(())
