@@ -281,6 +281,9 @@ fn fit_one(
         "generations": rep.generations,
         "evaluator": result.evaluator,
         "reach": result.reach.within,
+        // Whether the dense stage ran twice (it reached too little at first): the
+        // heads whose fits to look at first.
+        "reach_retry": result.reach_retry,
         "score": score,
     }))
 }
