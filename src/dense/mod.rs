@@ -15,7 +15,7 @@ mod unreached;
 pub use field::DisplacementField;
 pub use matching::{Match, SurfaceMatcher};
 pub use nicp::{
-    DenseError, DenseParams, DenseResult, ReachPulls, StepStats, pulled_out_of_reach, register_nicp,
+    DenseError, DenseParams, DenseResult, ReachPulls, StepStats, out_of_reach_pull, register_nicp,
 };
 pub use system::{Pull, SolveState, StiffnessSystem};
 pub use unreached::UNREACHED_TOLERANCE;

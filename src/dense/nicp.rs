@@ -100,9 +100,10 @@ pub struct DenseParams {
 #[serde(rename_all = "snake_case")]
 pub enum ReachPulls {
     /// Without them first; again with them where that run reaches less than 98% of
-    /// the target (a wide head's ears, left on the skin beside the target's), keeping
-    /// the run that reaches more
-    // The 98% is `crate::fit::REACH_RETRY`. On the held-out tune heads the pulls took the wide heads' face error down by up
+    /// the target and what it misses would pull (a wide head's ears, left on the skin
+    /// beside the target's; not a neck beyond the prototype's edge), keeping the run
+    /// that reaches more
+    // The 98% is `crate::fit::REACH_RETRY`, the pull `crate::fit::REACH_RETRY_PULL`. On the held-out tune heads the pulls took the wide heads' face error down by up
     // to 2.7 mm, and cost every fit a third more time where they ran from the start
     // (docs/dense-stage.md, "Session 16").
     #[default]
@@ -392,22 +393,21 @@ pub fn register_nicp(
     })
 }
 
-/// Whether any part of the target out of reach of `template` (registered: its
+/// How hard the parts of the target out of reach of `template` (registered: its
 /// triangles, its vertices where they ended) would pull it ([`UnreachedSamples`], at
-/// the last step's match distance): a fit that reaches too little of its target only
-/// for parts nothing would pull (a longer neck than the template's, beyond its
-/// boundary; a part facing away) gains nothing from the pulls. On the tune heads three
-/// of the 15 fits under 98% were such, and a run with the pulls ended where the run
-/// without them had.
+/// the last step's match distance): the pulls' weights summed, per template vertex. A
+/// fit that reaches too little of its target only for parts nothing would pull (a
+/// longer neck than the template's, beyond its boundary; a part facing away) gains
+/// nothing from the pulls (`crate::fit::REACH_RETRY_PULL`).
 ///
 /// # Errors
 /// [`DenseError::Mesh`] when `template` is not a manifold surface.
-pub fn pulled_out_of_reach(
+pub fn out_of_reach_pull(
     template: &TriMesh,
     matcher: &SurfaceMatcher,
     breadth: f64,
     params: &DenseParams,
-) -> Result<bool, DenseError> {
+) -> Result<f64, DenseError> {
     let topology = MeshTopology::build(template, Path::new("prototype"))?;
     let mut boundary = vec![false; template.positions.len()];
     for (a, b, _) in open_edges(&topology, &template.triangles) {
@@ -422,7 +422,8 @@ pub fn pulled_out_of_reach(
         params.max_distance_end * breadth,
         params.max_angle_deg.to_radians(),
     );
-    Ok(!pulls.is_empty())
+    let total: f64 = pulls.iter().map(|p| p.2).sum();
+    Ok(total / template.positions.len().max(1) as f64)
 }
 
 /// A prototype's rim vertex matches target rims whose boundary loop spans at least this

@@ -14,7 +14,7 @@ mod reach;
 
 pub use outputs::{FitReport, write_outputs};
 pub use prepare::{PreparedPrototype, PreparedTarget};
-pub use reach::{REACH_RETRY, REACH_TOLERANCE, REACH_WARNING, Reach, reach};
+pub use reach::{REACH_RETRY, REACH_RETRY_PULL, REACH_TOLERANCE, REACH_WARNING, Reach, reach};
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::dense::{
     DenseError, DenseParams, DenseResult, DisplacementField, ReachPulls, StepStats,
-    pulled_out_of_reach, register_nicp,
+    out_of_reach_pull, register_nicp,
 };
 use crate::detect::DetectError;
 use crate::eval::{Backend, CpuEvaluator, EvalError, Evaluator};
@@ -741,7 +741,8 @@ pub fn fit_prepared(
             let first = reached(&result)?;
             let registered = TriMesh::new(result.positions.clone(), proto.framed.triangles.clone());
             if first < REACH_RETRY
-                && pulled_out_of_reach(&registered, &tgt.matcher, tgt.points.breadth, d)?
+                && out_of_reach_pull(&registered, &tgt.matcher, tgt.points.breadth, d)?
+                    >= REACH_RETRY_PULL
             {
                 let pulled = run(&DenseParams {
                     reach_pulls: ReachPulls::Always,

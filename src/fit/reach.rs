@@ -26,6 +26,14 @@ pub const REACH_TOLERANCE: f64 = crate::dense::UNREACHED_TOLERANCE;
 /// other 69 moved by 0.01 mm on average.
 pub const REACH_RETRY: f64 = 0.98;
 
+/// ...and only where what it misses would pull the fit at least this hard
+/// ([`crate::dense::out_of_reach_pull`]: the pulls' weights per prototype vertex, 0.001
+/// about three of the ICT prototype's vertices pulled in full). On the same tune heads
+/// the 13 fits that ran twice without it split cleanly: the six whose misses pulled at
+/// 0.0013 or more (wide heads: 0.0013–0.0072) took the face error down by 0.13–2.7 mm,
+/// the seven at 0.0009 or less changed it by −0.01 to +0.04 mm for a fit's time again.
+pub const REACH_RETRY_PULL: f64 = 0.001;
+
 /// Below this share reached, the fit says which parts may be unfitted.
 pub const REACH_WARNING: f64 = 0.97;
 
