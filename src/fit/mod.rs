@@ -732,23 +732,24 @@ pub fn fit_prepared(
         let d = &params.dense_params;
         let mut result = run(d)?;
         let mut retry = None;
+        // `Auto`: again with the reach pulls where this run reaches too little of the
+        // target and what it misses would pull (REACH_RETRY, REACH_RETRY_PULL).
         if d.reach_pulls == ReachPulls::Auto && d.reach_weight > 0.0 {
-            let reached = |r: &DenseResult| {
-                let fitted = TriMesh::new(r.positions.clone(), proto.framed.triangles.clone());
-                let tolerance = REACH_TOLERANCE * tgt.points.breadth;
-                Ok::<_, FitError>(reach(&fitted, &tgt.framed, tolerance)?.within)
-            };
-            let first = reached(&result)?;
-            let registered = TriMesh::new(result.positions.clone(), proto.framed.triangles.clone());
+            let registered =
+                |r: &DenseResult| TriMesh::new(r.positions.clone(), proto.framed.triangles.clone());
+            let tolerance = REACH_TOLERANCE * tgt.points.breadth;
+            let reached = |m: &TriMesh| Ok::<_, FitError>(reach(m, &tgt.framed, tolerance)?.within);
+            let fitted = registered(&result);
+            let first = reached(&fitted)?;
             if first < REACH_RETRY
-                && out_of_reach_pull(&registered, &tgt.matcher, tgt.points.breadth, d)?
+                && out_of_reach_pull(&fitted, &tgt.matcher, tgt.points.breadth, d)?
                     >= REACH_RETRY_PULL
             {
                 let pulled = run(&DenseParams {
                     reach_pulls: ReachPulls::Always,
                     ..*d
                 })?;
-                let second = reached(&pulled)?;
+                let second = reached(&registered(&pulled))?;
                 let kept = second > first;
                 if kept {
                     result = pulled;
