@@ -16,8 +16,8 @@ same target file as a user would.
     python3 benches/heldout.py [--set test|tune] [--out DIR] [--flags "FIT FLAGS"] [--label NAME] [--no-peer]
 
 Cases, fits and peer results are kept under DIR (default target/heldout) and reused;
-a fit is redone when its flags differ (each label has its own folder; a fit made by an
-older build with the same flags is reused, so give a new label after changing defaults). Prints a table
+a fit is redone when its flags or the facemorph build differ (each label has its own
+folder; the build is the binary's SHA-256, so any rebuild refits). Prints a table
 per case and the median, p95 and worst over the set, and writes DIR/SET/LABEL.json.
 Needs ../shared; installs trimesh into target/peer-venv the first time; never run in CI.
 """
@@ -218,9 +218,16 @@ def point_errors(np, trimesh, fit_dir, case_dir, mm_per_unit):
     return {k: float(np.mean(v)) if v else None for k, v in groups.items()}
 
 
-def run_ours(fm, rig, case_dir, fit_dir, flags):
+def build_id(fm):
+    """The facemorph binary's SHA-256: a fit stamped with another was made by another build."""
+    import hashlib
+    return hashlib.sha256(open(fm, "rb").read()).hexdigest()
+
+
+def run_ours(fm, rig, case_dir, fit_dir, flags, build):
     stamp = os.path.join(fit_dir, "flags.txt")
-    if os.path.exists(stamp) and open(stamp).read() == flags and os.path.exists(os.path.join(fit_dir, "report.json")):
+    made = flags + "\nbuild " + build
+    if os.path.exists(stamp) and open(stamp).read() == made and os.path.exists(os.path.join(fit_dir, "report.json")):
         return json.load(open(os.path.join(fit_dir, "report.json")))["timings_s"]["total"]
     os.makedirs(fit_dir, exist_ok=True)
     start = time.time()
@@ -230,7 +237,7 @@ def run_ours(fm, rig, case_dir, fit_dir, flags):
     if p.returncode != 0:
         open(os.path.join(fit_dir, "error.txt"), "w").write(p.stderr)
         return None
-    open(stamp, "w").write(flags)
+    open(stamp, "w").write(made)
     if os.path.exists(os.path.join(fit_dir, "error.txt")):
         os.remove(os.path.join(fit_dir, "error.txt"))
     return secs
@@ -263,6 +270,7 @@ def summary(np, values):
 def tessellation(np, trimesh, fm, rig, base, cases_dir, flags, label):
     """One surface at five tessellations, each fitted and scored against the same truth
     (fits kept per --label, like the sets', so a new label refits)."""
+    build = build_id(fm)
     import fast_simplification
 
     src = os.path.join(cases_dir, "identity_a")
@@ -283,7 +291,7 @@ def tessellation(np, trimesh, fm, rig, base, cases_dir, flags, label):
         os.link(os.path.join(src, "truth.obj"), os.path.join(d, "truth.obj")) if not os.path.exists(
             os.path.join(d, "truth.obj")) else None
         fit_dir = os.path.join(d, "fits", label)
-        secs = run_ours(fm, rig, d, fit_dir, flags)
+        secs = run_ours(fm, rig, d, fit_dir, flags, build)
         if secs is None:
             why = open(os.path.join(fit_dir, "error.txt")).read().strip().splitlines()[-1]
             print("| %s | %d | refused: %s | | | |" % (name, len(lf), why.split(": ")[-1]))
@@ -317,6 +325,7 @@ def main():
 
     subprocess.check_call(["cargo", "build", "--release", "--quiet"], cwd=ROOT)
     fm = os.path.join(ROOT, "target", "release", "facemorph")
+    build = build_id(fm)
     base = os.path.join(os.path.abspath(a.out), a.set)
     cases_dir = os.path.join(base, "cases")
     os.makedirs(cases_dir, exist_ok=True)
@@ -338,7 +347,7 @@ def main():
         mm = meta["mm_per_unit"]
         fit_dir = os.path.join(base, "fits", a.label, kind)
         flags = a.flags + " " + CASE_FLAGS[kind] if kind in CASE_FLAGS else a.flags
-        secs = run_ours(fm, rig, cd, fit_dir, flags)
+        secs = run_ours(fm, rig, cd, fit_dir, flags, build)
         row = {"case": kind, "triangles": meta["triangles"], "seconds": secs}
         if secs is not None:
             row["ours"] = score(fm, rig, os.path.join(fit_dir, "morphed.obj"), cd, mm)
