@@ -87,6 +87,17 @@ pub(crate) fn open_edges(topology: &MeshTopology, triangles: &[[u32; 3]]) -> Vec
         .collect()
 }
 
+/// Per vertex of a mesh with `vertex_count` vertices: whether it lies on one of its
+/// `open` edges ([`open_edges`]).
+pub(crate) fn on_open_edges(vertex_count: usize, open: &[(u32, u32, u32)]) -> Vec<bool> {
+    let mut on = vec![false; vertex_count];
+    for &(a, b, _) in open {
+        on[a as usize] = true;
+        on[b as usize] = true;
+    }
+    on
+}
+
 /// For each vertex, the span (bounding-box diagonal) of the boundary loop it lies on;
 /// 0 off the boundary.
 pub(crate) fn loop_spans(topology: &MeshTopology, positions: &[DVec3]) -> Vec<f64> {
@@ -137,11 +148,7 @@ impl SurfaceMatcher {
         })?;
         // Open edges are the boundary (holes, cuts, the neck).
         let open = open_edges(&topology, &target.triangles);
-        let mut boundary_vertex = vec![false; target.vertex_count()];
-        for &(a, b, _) in &open {
-            boundary_vertex[a as usize] = true;
-            boundary_vertex[b as usize] = true;
-        }
+        let boundary_vertex = on_open_edges(target.vertex_count(), &open);
         let open_sides: Vec<u8> = (topology.triangle_edges.iter())
             .map(|sides| {
                 (0..3)

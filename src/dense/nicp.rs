@@ -6,7 +6,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::matching::{SurfaceMatcher, loop_spans, open_edges, outward};
+use super::matching::{SurfaceMatcher, loop_spans, on_open_edges, open_edges, outward};
 use super::system::{Pull, SolveState, StiffnessSystem, SystemError};
 use super::unreached::{UNREACHED_TOLERANCE, UnreachedSamples};
 use std::path::Path;
@@ -103,7 +103,8 @@ pub enum ReachPulls {
     /// the target and what it misses would pull (a wide head's ears, left on the skin
     /// beside the target's; not a neck beyond the prototype's edge), keeping the run
     /// that reaches more
-    // The 98% is `crate::fit::REACH_RETRY`, the pull `crate::fit::REACH_RETRY_PULL`. On the held-out tune heads the pulls took the wide heads' face error down by up
+    // The 98% is `crate::fit::REACH_RETRY`, the pull `crate::fit::REACH_RETRY_PULL`.
+    // On the held-out tune heads the pulls took the wide heads' face error down by up
     // to 2.7 mm, and cost every fit a third more time where they ran from the start
     // (docs/dense-stage.md, "Session 16").
     #[default]
@@ -251,11 +252,7 @@ pub fn register_nicp(
     let unit_landmarks: Vec<(usize, DVec3)> =
         landmarks.iter().map(|&(i, y)| (i, to_unit(y))).collect();
     let schedule = params.schedule();
-    let mut template_boundary = vec![false; template.positions.len()];
-    for &(a, b, _) in &open {
-        template_boundary[a as usize] = true;
-        template_boundary[b as usize] = true;
-    }
+    let template_boundary = on_open_edges(template.positions.len(), &open);
     let rims = if params.rims {
         rims_but_the_neck(&topology, &open, &template.positions)
     } else {
@@ -409,11 +406,8 @@ pub fn out_of_reach_pull(
     params: &DenseParams,
 ) -> Result<f64, DenseError> {
     let topology = MeshTopology::build(template, Path::new("prototype"))?;
-    let mut boundary = vec![false; template.positions.len()];
-    for (a, b, _) in open_edges(&topology, &template.triangles) {
-        boundary[a as usize] = true;
-        boundary[b as usize] = true;
-    }
+    let open = open_edges(&topology, &template.triangles);
+    let boundary = on_open_edges(template.positions.len(), &open);
     let pulls = UnreachedSamples::new(matcher.samples()).pulls(
         template,
         &template.vertex_normals(),
