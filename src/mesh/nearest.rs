@@ -5,6 +5,10 @@
 use glam::DVec3;
 use rustc_hash::FxHashMap;
 
+/// Shells of cells a nearest-point search looks through before it looks at every point
+/// instead (shell 16 alone is 6500 cells).
+const LINEAR_AFTER_SHELLS: i64 = 16;
+
 /// Points bucketed in cubic cells of side `cell`.
 #[derive(Debug, Clone)]
 pub struct PointGrid {
@@ -63,6 +67,13 @@ impl PointGrid {
             if r > shells {
                 break;
             }
+            // A query far from every point (a pose run away while laying a head over the
+            // prototype the wrong way up) would search ever larger shells, (2r + 1)³
+            // cells each: past a few, all points at once are cheaper, and nearest alike.
+            if r > LINEAR_AFTER_SHELLS {
+                best = self.nearest_by_scan(q);
+                break;
+            }
             for i in -r..=r {
                 for j in -r..=r {
                     for k in -r..=r {
@@ -83,6 +94,13 @@ impl PointGrid {
             }
         }
         best.filter(|b| b.0 <= radius * radius).map(|b| b.1)
+    }
+
+    /// The nearest point to `q` and its squared distance, by looking at every point.
+    fn nearest_by_scan(&self, q: DVec3) -> Option<(f64, usize)> {
+        (self.points.iter().enumerate())
+            .map(|(i, p)| (p.distance_squared(q), i))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
     }
 
     /// The point at `index`, as given to [`PointGrid::new`].
@@ -147,6 +165,28 @@ mod tests {
                 .unwrap();
             assert_eq!(grid.nearest(q).unwrap(), brute);
         }
+    }
+
+    #[test]
+    fn a_query_far_from_every_point_finds_the_nearest_at_once() {
+        // 10⁴ cells away: shell by shell that was 10¹² cell lookups; the scan past
+        // LINEAR_AFTER_SHELLS shells answers in microseconds, the same point.
+        let pts: Vec<DVec3> = (0..400)
+            .map(|i| {
+                let t = i as f64 * 0.53;
+                DVec3::new(t.cos() * 3.0, (t * 0.8).sin() * 2.0, (t * 1.9).cos() * 1.5)
+            })
+            .collect();
+        let grid = PointGrid::new(pts.clone(), 0.01);
+        let start = std::time::Instant::now();
+        for q in [DVec3::new(100.0, 0.0, 0.0), DVec3::new(-3.0, 70.0, -55.0)] {
+            let brute = (0..pts.len())
+                .min_by(|&a, &b| pts[a].distance(q).total_cmp(&pts[b].distance(q)))
+                .unwrap();
+            assert_eq!(grid.nearest_index(q), Some(brute));
+            assert_eq!(grid.nearest_index_within(q, 1.0), None);
+        }
+        assert!(start.elapsed().as_secs_f64() < 5.0, "{:?}", start.elapsed());
     }
 
     #[test]
