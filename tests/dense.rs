@@ -12,8 +12,8 @@ use facemorph::mesh::TriMesh;
 use facemorph::score::{distance_to_mesh, score};
 use glam::DVec3;
 
-use crate::support::searching;
 use crate::support::warped_case as case;
+use crate::support::{compact, searching};
 
 /// `mesh` without the triangles that touch any vertex within `radius` of one of
 /// `centres` (holes in a scan), unreferenced vertices dropped.
@@ -26,24 +26,6 @@ fn with_holes(mesh: &TriMesh, centres: &[DVec3], radius: f64) -> TriMesh {
         .copied()
         .collect();
     compact(mesh, kept)
-}
-
-fn compact(mesh: &TriMesh, triangles: Vec<[u32; 3]>) -> TriMesh {
-    let mut map = vec![u32::MAX; mesh.positions.len()];
-    let mut positions = Vec::new();
-    let triangles = triangles
-        .iter()
-        .map(|t| {
-            t.map(|v| {
-                if map[v as usize] == u32::MAX {
-                    map[v as usize] = positions.len() as u32;
-                    positions.push(mesh.positions[v as usize]);
-                }
-                map[v as usize]
-            })
-        })
-        .collect();
-    TriMesh::new(positions, triangles)
 }
 
 /// The triangles of `mesh` wholly within the front `share` of its box's depth, and the

@@ -12,6 +12,7 @@ mod fuzz;
 mod gpu;
 mod muscle;
 mod obj;
+mod orient;
 mod prototype;
 mod render;
 mod rig;

@@ -5,6 +5,7 @@
 //! targets whose folder exists are skipped. A target is fitted only under its claim
 //! (`crate::batch::claim`), so runs sharing a folder never fit one target twice.
 
+use std::borrow::Cow;
 use std::io::Write;
 use std::path::Path;
 use std::time::Instant;
@@ -14,7 +15,7 @@ use serde_json::json;
 
 use super::args::{BatchArgs, FrameArgs, Prefetch};
 use super::shared::{
-    FitNames, convention, fit_params, load_prototype, open_backend, truth_from_correspondence,
+    FitNames, fit_axes, fit_params, load_prototype, open_backend, truth_from_correspondence,
     write_fit,
 };
 use crate::batch::{ClaimOutcome, Entry, claim, parse_shard, read_targets, shard};
@@ -194,7 +195,7 @@ fn prepare(
     };
     let (target, _) = load_obj(&e.target, &LoadOptions::default())
         .with_context(|| format!("reading target mesh {}", e.target.display()))?;
-    let axes = convention(&frame, &target, &e.target)?;
+    let axes = fit_axes(&frame, &target, &e.target, || Ok(Cow::Borrowed(prepared)))?;
     let mut params = FitParams {
         target_convention: axes.convention(),
         ..*base

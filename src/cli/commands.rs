@@ -1,5 +1,6 @@
 //! One function per subcommand: check the flags, call the library, print the result.
 
+use std::borrow::Cow;
 use std::path::Path;
 
 use anyhow::{Context, Result, bail};
@@ -10,10 +11,10 @@ use super::args::{
     RenderView, RigArgs, ScoreArgs,
 };
 use super::shared::{
-    FitNames, axis_flags, convention, correspondence_table, fit_params, load_prototype,
+    FitNames, axis_flags, convention, correspondence_table, fit_axes, fit_params, load_prototype,
     open_backend, write_fit, write_glb,
 };
-use crate::fit::fit;
+use crate::fit::{PreparedPrototype, fit};
 use crate::ga::GenerationStats;
 use crate::gpu::{GpuContext, GpuOptions, transform_points};
 use crate::mesh::{Axis, AxisConvention, HeadFrame, LoadOptions, Similarity, load_obj};
@@ -454,7 +455,12 @@ fn fit_command(a: &FitArgs) -> Result<()> {
     let (proto, proto_name) = load_prototype(a.prototype.as_deref())?;
     let (target, _) = load_obj(&a.target, &LoadOptions::default())
         .with_context(|| format!("reading target mesh {}", a.target.display()))?;
-    let axes = convention(&a.frame, &target, &a.target)?;
+    let axes = fit_axes(&a.frame, &target, &a.target, || {
+        Ok(Cow::Owned(PreparedPrototype::new(
+            &proto,
+            Default::default(),
+        )?))
+    })?;
     if axes.how != "given" {
         eprintln!(
             "axes: up {}, front {} ({}; --up and --front fix them)",

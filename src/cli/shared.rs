@@ -3,6 +3,7 @@
 //! table. It sits below the commands (`commands`, `batch`, `sweep`, `bench`), which
 //! import from it and never the other way.
 
+use std::borrow::Cow;
 use std::path::Path;
 
 use anyhow::{Context, Result, bail};
@@ -11,7 +12,7 @@ use glam::DVec3;
 use super::args::{FrameArgs, SearchArgs};
 use crate::dense::DenseParams;
 use crate::eval::Backend;
-use crate::fit::{FitParams, FitReport, FitResult, write_outputs};
+use crate::fit::{FitParams, FitReport, FitResult, PreparedPrototype, write_outputs};
 use crate::ga::GaParams;
 use crate::gpu::{GpuContext, GpuEvaluatorOptions, GpuOptions};
 use crate::mesh::{Axis, AxisConvention, Similarity, TriMesh};
@@ -42,6 +43,32 @@ pub(super) fn convention(
 ) -> Result<crate::mesh::FoundAxes> {
     let (up, front) = axis_flags(f)?;
     Ok(crate::mesh::resolve_axes(mesh, up, front, path)?)
+}
+
+/// The axes to fit `mesh` in: as [`convention`], except where the shape cues are unsure
+/// (a head open at the crown as well as the neck, or without its neck): then the way up
+/// in which the prototype, laid over the mesh, explains it far better
+/// ([`crate::fit::choose_axes`]). `prototype` gives the prepared prototype, asked for
+/// only then.
+pub(super) fn fit_axes<'p>(
+    f: &FrameArgs,
+    mesh: &TriMesh,
+    path: &Path,
+    prototype: impl FnOnce() -> Result<Cow<'p, PreparedPrototype>>,
+) -> Result<crate::mesh::FoundAxes> {
+    let (up, front) = axis_flags(f)?;
+    let candidates = crate::mesh::axes_candidates(mesh, up, front, path)?;
+    if candidates.others.is_empty()
+        && let Some(found) = candidates.found
+    {
+        return Ok(found);
+    }
+    eprintln!(
+        "axes: {}; laying the prototype over the mesh each way (--up and --front skip this)",
+        candidates.why
+    );
+    let prototype = prototype()?;
+    Ok(crate::fit::choose_axes(mesh, &prototype, candidates, path)?)
 }
 
 /// The evaluator backend `s` asks for; a fall-back to the CPU is said on stderr.

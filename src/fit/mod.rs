@@ -7,11 +7,13 @@
 //! operator ([`PreparedPrototype`], reusable across targets), and the target's samples
 //! and range image ([`PreparedTarget`]).
 
+mod orient;
 mod outputs;
 mod overlay;
 mod prepare;
 mod reach;
 
+pub use orient::{ORIENT_MARGIN, choose_axes};
 pub use outputs::{FitReport, write_outputs};
 pub use prepare::{PreparedPrototype, PreparedTarget};
 pub use reach::{REACH_RETRY, REACH_RETRY_PULL, REACH_TOLERANCE, REACH_WARNING, Reach, reach};

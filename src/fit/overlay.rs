@@ -62,18 +62,34 @@ pub(super) fn align_to_prototype(
     points: &HeadPoints,
 ) -> Similarity {
     let b = points.breadth;
-    let band: Vec<DVec3> = proto
-        .positions
-        .iter()
+    let sample = band_sample(proto, points);
+    let surface = SurfaceSamples::new(target, 0.05 * b);
+    let s = match_stage(Similarity::IDENTITY, &sample, &surface, b, f64::INFINITY);
+    let (s, _) = larger_head_if_better(s, target, proto, points, &sample, &surface);
+    settle_stage(s, &sample, &surface, b)
+}
+
+/// How badly the prototype explains `target` once laid over it by the matching stage
+/// (the settling stage moves the pose by far less than a misfit can tell): the mean
+/// Cauchy loss of [`misfit`]. Compares ways of framing one target.
+pub(super) fn placement_misfit(target: &TriMesh, proto: &TriMesh, points: &HeadPoints) -> f64 {
+    let b = points.breadth;
+    let sample = band_sample(proto, points);
+    let surface = SurfaceSamples::new(target, 0.05 * b);
+    let s = match_stage(Similarity::IDENTITY, &sample, &surface, b, f64::INFINITY);
+    larger_head_if_better(s, target, proto, points, &sample, &surface).1
+}
+
+/// About [`SAMPLES`] of the prototype's vertices between its chin and top: what the
+/// matching stage matches.
+fn band_sample(proto: &TriMesh, points: &HeadPoints) -> Vec<DVec3> {
+    let b = points.breadth;
+    let band: Vec<DVec3> = (proto.positions.iter())
         .copied()
         .filter(|p| p.y > points.chin.y - 0.05 * b && p.y < points.top_of_head.y - 0.05 * b)
         .collect();
     let step = (band.len() / SAMPLES).max(1);
-    let sample: Vec<DVec3> = band.into_iter().step_by(step).collect();
-    let surface = SurfaceSamples::new(target, 0.05 * b);
-    let s = match_stage(Similarity::IDENTITY, &sample, &surface, b, f64::INFINITY);
-    let s = larger_head_if_better(s, target, proto, points, &sample, &surface);
-    settle_stage(s, &sample, &surface, b)
+    band.into_iter().step_by(step).collect()
 }
 
 /// How much of a head a scan may cover, as the share of the head's height its own
@@ -98,7 +114,7 @@ const PARTIAL_MISFIT: f64 = 1.0;
 /// the original does.
 const START_MARGIN: f64 = 0.5;
 
-/// The pose `first` (the matching stage from the frame's guess) or, where the target is
+/// The pose `first` (the matching stage from the frame's guess), with its [`misfit`], or, where the target is
 /// explained much better so, the matching stage from the prototype enlarged as though
 /// the target were part of a head ([`PARTIAL_HEIGHTS`]). A face-only scan framed by its
 /// height is 1.6 times too large for the prototype, and the matching stage from there
@@ -111,20 +127,20 @@ fn larger_head_if_better(
     points: &HeadPoints,
     sample: &[DVec3],
     surface: &SurfaceSamples,
-) -> Similarity {
+) -> (Similarity, f64) {
     let b = points.breadth;
-    let Some(front) = (target.positions.iter())
-        .copied()
-        .max_by(|a, c| a.z.total_cmp(&c.z))
-    else {
-        return first;
-    };
     let prototype = SurfaceSamples::new(proto, 0.05 * b);
     let step = (target.positions.len() / SAMPLES).max(1);
     let scan: Vec<DVec3> = target.positions.iter().copied().step_by(step).collect();
     let first_misfit = misfit(&first, &scan, &prototype, b);
+    let Some(front) = (target.positions.iter())
+        .copied()
+        .max_by(|a, c| a.z.total_cmp(&c.z))
+    else {
+        return (first, first_misfit);
+    };
     if first_misfit <= PARTIAL_MISFIT {
-        return first;
+        return (first, first_misfit);
     }
     let mut best = (first, first_misfit);
     for share in PARTIAL_HEIGHTS {
@@ -141,9 +157,9 @@ fn larger_head_if_better(
         }
     }
     if best.1 < START_MARGIN * first_misfit {
-        best.0
+        best
     } else {
-        first
+        (first, first_misfit)
     }
 }
 

@@ -21,6 +21,20 @@ pub struct FoundAxes {
     /// The cues' values, where any axis was detected.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub evidence: Option<AxesEvidence>,
+    /// Where the cues were unsure: each convention tried, with how badly the prototype
+    /// laid over the mesh that way explains it (`fit::choose_axes`).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub trials: Vec<AxesTrial>,
+}
+
+/// One convention tried for a mesh whose axes the shape cues left open, and the misfit
+/// of the prototype laid over the mesh in it (the mean Cauchy loss of the mesh's points
+/// against the prototype's surface: 0.2–0.6 on a head the right way up).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct AxesTrial {
+    pub up: Axis,
+    pub front: Axis,
+    pub misfit: f64,
 }
 
 impl FoundAxes {
@@ -75,6 +89,135 @@ const TILT_DEG: f64 = 20.0;
 /// the mesh's longest extent): the holes of a scan do not.
 const SIGNIFICANT_LOOP: f64 = 0.25;
 
+/// A bottom found by openings at both ends that win by less than this is checked by
+/// laying the prototype over the mesh both ways up (`fit::choose_axes`): a scan open at
+/// the crown as well as at the neck (hair not captured) has an opening at the top that
+/// can outweigh the neck's (a crown cut 8% down the head won by 3.6, the wrong way up,
+/// and the fit ended 140 mm off). The front halves' cut rims, the only other openings
+/// at a top, lose by 8.6–27 and are checked too: a check only changes the answer where
+/// the prototype fits the other way up much better.
+const OPENINGS_CHECK: f64 = 100.0;
+
+/// The axes a fit should consider for a mesh: what the shape cues found, and where they
+/// are unsure, the other conventions they could not rule out, for a prototype laid over
+/// the mesh to decide between ([`axes_candidates`]).
+#[derive(Debug, Clone)]
+pub struct AxesCandidates {
+    /// The cues' answer ([`resolve_axes`]), where they gave one.
+    pub found: Option<FoundAxes>,
+    /// The conventions the cues could not rule out, each found as for a given up.
+    pub others: Vec<FoundAxes>,
+    /// Why the others are considered (the unsure cue), or why the cues refused.
+    pub why: String,
+    /// The flags' axes, for [`every_way_up`] where the others all fit badly.
+    pub up: Option<Axis>,
+    pub front: Option<Axis>,
+}
+
+/// Every signed axis.
+const AXES: [Axis; 6] = [
+    Axis::PosX,
+    Axis::NegX,
+    Axis::PosY,
+    Axis::NegY,
+    Axis::PosZ,
+    Axis::NegZ,
+];
+
+/// The conventions to consider for `mesh` (`up` and `front` where given): the cues'
+/// answer alone where they are sure; with the other way up as well where the bottom was
+/// told by openings at both ends; and where a cue refused, every up the flags allow whose
+/// front the cues then find (a head without its neck is about as tall as it is deep, so
+/// its height is unclear, but each up given, its front is not).
+///
+/// # Errors
+/// As [`resolve_axes`], where no convention is left to consider.
+pub fn axes_candidates(
+    mesh: &TriMesh,
+    up: Option<Axis>,
+    front: Option<Axis>,
+    source: &Path,
+) -> Result<AxesCandidates, MeshError> {
+    match resolve_axes(mesh, up, front, source) {
+        Ok(found) => {
+            let open_both = (found.evidence.as_ref())
+                .filter(|e| e.bottom_by == "neck opening" && e.bottom_ratio < OPENINGS_CHECK)
+                .map(|e| e.bottom_ratio);
+            let Some(ratio) = open_both else {
+                return Ok(AxesCandidates {
+                    found: Some(found),
+                    others: Vec::new(),
+                    why: String::new(),
+                    up,
+                    front,
+                });
+            };
+            let flipped = opposite(found.up);
+            let others = resolve_axes(mesh, Some(flipped), front, source)
+                .ok()
+                .into_iter()
+                .collect();
+            Ok(AxesCandidates {
+                found: Some(found),
+                others,
+                why: format!(
+                    "both of its ends are open (the bottom's opening {ratio:.1} times the top's)"
+                ),
+                up,
+                front,
+            })
+        }
+        Err(MeshError::AxesUnclear { path, why }) => {
+            let others = every_way_up(mesh, up, front, source);
+            if others.is_empty() {
+                return Err(MeshError::AxesUnclear { path, why });
+            }
+            Ok(AxesCandidates {
+                found: None,
+                others,
+                why,
+                up,
+                front,
+            })
+        }
+        Err(e) => Err(e),
+    }
+}
+
+/// Every up the flags allow, each with the front the cues find for it, or where they
+/// cannot, every front across it (a head without its neck has its nose below the upper
+/// part the front's cues look at).
+pub fn every_way_up(
+    mesh: &TriMesh,
+    up: Option<Axis>,
+    front: Option<Axis>,
+    source: &Path,
+) -> Vec<FoundAxes> {
+    let mut all = Vec::new();
+    let ups = (AXES.into_iter())
+        .filter(|&u| up.is_none_or(|g| g == u))
+        .filter(|&u| front.is_none_or(|f| index_of(f) != index_of(u)));
+    for u in ups {
+        match resolve_axes(mesh, Some(u), front, source) {
+            Ok(found) => all.push(found),
+            Err(MeshError::AxesUnclear { .. }) if front.is_none() => {
+                let fronts = (AXES.into_iter())
+                    .filter(|&f| index_of(f) != index_of(u))
+                    .filter_map(|f| resolve_axes(mesh, Some(u), Some(f), source).ok());
+                all.extend(fronts);
+            }
+            Err(_) => {}
+        }
+    }
+    all
+}
+
+/// The axis pointing the other way.
+fn opposite(a: Axis) -> Axis {
+    let k = index_of(a);
+    axis_of(k, a.vector()[k] < 0.0)
+}
+
 /// `up` and `front` where given, the rest detected from `mesh` ([`detect_axes`]).
 ///
 /// # Errors
@@ -94,6 +237,7 @@ pub fn resolve_axes(
             front,
             how: "given".into(),
             evidence: None,
+            trials: Vec::new(),
         });
     }
     let (found, evidence) = detect_axes(mesh, up, front, source)?;
@@ -107,6 +251,7 @@ pub fn resolve_axes(
         front: found.front,
         how: how.into(),
         evidence: Some(evidence),
+        trials: Vec::new(),
     })
 }
 

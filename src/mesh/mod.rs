@@ -10,7 +10,10 @@ mod raycast;
 mod topology;
 mod trimesh;
 
-pub use axes::{AxesEvidence, FoundAxes, detect_axes, resolve_axes};
+pub use axes::{
+    AxesCandidates, AxesEvidence, AxesTrial, FoundAxes, axes_candidates, detect_axes, every_way_up,
+    resolve_axes,
+};
 pub use error::MeshError;
 pub use frame::{Axis, AxisConvention, HeadFrame, REFERENCE_HEIGHT, Similarity};
 pub use nearest::PointGrid;

@@ -146,3 +146,26 @@ pub fn gltf_validator() -> Option<std::process::Command> {
     cmd.env("NODE_PATH", modules).arg(script);
     Some(cmd)
 }
+
+/// `mesh` with only `triangles` (of its own), unreferenced vertices dropped: a cut or
+/// holed scan.
+pub fn compact(
+    mesh: &facemorph::mesh::TriMesh,
+    triangles: Vec<[u32; 3]>,
+) -> facemorph::mesh::TriMesh {
+    let mut map = vec![u32::MAX; mesh.positions.len()];
+    let mut positions = Vec::new();
+    let triangles = triangles
+        .iter()
+        .map(|t| {
+            t.map(|v| {
+                if map[v as usize] == u32::MAX {
+                    map[v as usize] = positions.len() as u32;
+                    positions.push(mesh.positions[v as usize]);
+                }
+                map[v as usize]
+            })
+        })
+        .collect();
+    facemorph::mesh::TriMesh::new(positions, triangles)
+}
