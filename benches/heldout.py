@@ -92,8 +92,9 @@ KINDS = ["identity_a", "identity_b", "identity_c", "wide_a", "wide_b", "smile", 
          "remesh_fine", "face_only"]
 
 
-# A face scan's up cannot be told from its shape (its rim marks no neck; `facemorph`
-# asks for it), so it is given, as a user would.
+# A face scan's up cannot be told from its shape (its rim marks no neck), so it is given,
+# as a user had to before session 17; without the flags `fit` now lays the prototype over
+# the scan each way and takes the same axes (+y, +z) on every draw's face scan.
 CASE_FLAGS = {"face_only": "--up +y --front +z"}
 
 

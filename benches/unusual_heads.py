@@ -1,0 +1,135 @@
+#!/usr/bin/env python3
+"""Unusual heads: ICT heads drawn fresh (seed 555 unless --seed) in ways the held-out sets
+(benches/heldout.py) do not draw, to find where the fit breaks rather than to tune it:
+wide identities with a smile or the jaw open, the jaw fully open, six strong expressions,
+0.8 mm of noise with 25 holes of 8 mm, the crown not captured (the top 8% of the height
+gone), tilted by 25 degrees, in inches and moved, without the neck (cut 30% up the
+height), and a wide head's front half. Every case is fitted with `facemorph fit`
+defaults and no flags, scored like the held-out sets (ICT's face part and the whole
+head, mm), beside the prototype as overlaid and the peer (trimesh's nricp_amberg).
+
+    python3 benches/unusual_heads.py [--seed N] [--out DIR] [--flags "FIT FLAGS"] [--no-peer]
+
+Never tune on these: they exist to catch failures (a refusal, a head taken upside down),
+each of which is then understood and fixed for every head. Needs ../shared and the
+peer's venv (heldout.py makes it); never run in CI.
+"""
+import argparse
+import json
+import os
+import subprocess
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import heldout as H  # noqa: E402
+
+KINDS = ["wide_smile", "wide_jaw", "jaw_1.0", "expression_strong", "heavy_noise", "crown_missing", "tilted_25",
+         "inches_moved", "no_neck", "wide_front_half"]
+SMILE = {"mouthSmile_L": 0.7, "mouthSmile_R": 0.7, "cheekSquint_L": 0.3, "cheekSquint_R": 0.3}
+
+
+def make_case(np, rng, base, faces, ident, expr, names, kind):
+    """(target vertices, target faces, truth vertices, mm per unit) for one kind."""
+    ex = {n: i for i, n in enumerate(names)}
+    sigma = {"wide_smile": 1.8, "wide_front_half": 1.8, "wide_jaw": 1.5}.get(kind, 1.0)
+    v = base + np.tensordot(rng.normal(0.0, sigma, len(ident)), ident, axes=1)
+    e = {}
+    if kind == "wide_smile":
+        e = SMILE
+    elif kind == "wide_jaw":
+        e = {"jawOpen": 0.6}
+    elif kind == "jaw_1.0":
+        e = {"jawOpen": 1.0}
+    elif kind == "expression_strong":
+        e = {str(n): float(rng.uniform(0.6, 1.0)) for n in rng.choice(names, size=6, replace=False)}
+    for n, x in e.items():
+        v = v + x * expr[ex[n]]
+    scale, rot, shift = 1.0, np.eye(3), np.zeros(3)
+    if kind == "tilted_25":
+        rot = H.rotation(np, rng.normal(size=3), 25.0)
+    elif kind == "inches_moved":
+        scale, shift = 1 / 2.54, rng.uniform(-20, 20, 3)
+    truth = scale * v @ rot.T + shift
+    tv, tf = truth, faces
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    keep = None
+    if kind == "heavy_noise":
+        tv = truth + rng.normal(0.0, 0.08, truth.shape)
+        centres = rng.choice(H.FACE_PART, size=25, replace=False)
+        d = np.linalg.norm(truth[:, None, :] - truth[centres][None, :, :], axis=2).min(axis=1)
+        keep = ~(d < 0.4)[faces].any(axis=1)
+    elif kind == "crown_missing":
+        keep = (v[faces][:, :, 1] < hi[1] - 0.08 * (hi[1] - lo[1])).all(axis=1)
+    elif kind == "no_neck":
+        keep = (v[faces][:, :, 1] > lo[1] + 0.30 * (hi[1] - lo[1])).all(axis=1)
+    elif kind == "wide_front_half":
+        keep = (v[faces][:, :, 2] > 0.5 * (lo[2] + hi[2])).all(axis=1)
+    if keep is not None:
+        tv, tf = H.compact(np, tv, faces[keep])
+    return tv, tf, truth, 10.0 / scale
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seed", type=int, default=555)
+    ap.add_argument("--out", default=os.path.join(H.ROOT, "target", "unusual"))
+    ap.add_argument("--flags", default="", help="extra flags for facemorph fit")
+    ap.add_argument("--no-peer", action="store_true")
+    a = ap.parse_args()
+    if os.environ.get("HELDOUT_INNER") != "1":
+        py = H.ensure_venv()
+        os.execve(py, [py, os.path.abspath(__file__)] + sys.argv[1:], dict(os.environ, HELDOUT_INNER="1"))
+    import numpy as np
+    import trimesh
+
+    subprocess.check_call(["cargo", "build", "--release", "--quiet"], cwd=H.ROOT)
+    fm = os.path.join(H.ROOT, "target", "release", "facemorph")
+    build = H.build_id(fm)
+    out = os.path.join(os.path.abspath(a.out), str(a.seed))
+    os.makedirs(out, exist_ok=True)
+    rig = os.path.join(out, "ict.rig.json")
+    subprocess.check_call([fm, "rig", "--mesh", os.path.join(H.SHARED, "prototype_5k.obj"), "--landmarks",
+                           os.path.join(H.SHARED, "landmarks68.csv"), "--vertex-column", "prototype_vertex",
+                           "--out", rig], stdout=subprocess.DEVNULL)
+    rng = np.random.default_rng(a.seed)
+    neutral = trimesh.load(os.path.join(H.SHARED, "head_neutral.obj"), process=False)
+    base, faces = np.asarray(neutral.vertices, float), np.asarray(neutral.faces)
+    ident, expr, names = H.load_modes(np)
+    print("| case | tris | ours face | ours whole | overlay face | peer face | peer whole | ours s | axes |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for kind in KINDS:
+        tv, tf, truth, mm = make_case(np, rng, base, faces, ident, expr, names, kind)
+        d = os.path.join(out, kind)
+        os.makedirs(d, exist_ok=True)
+        H.write_obj(os.path.join(d, "target.obj"), tv, tf, "facemorph unusual head %s, seed %d" % (kind, a.seed))
+        H.write_obj(os.path.join(d, "truth.obj"), truth, faces, "ground truth mesh (head_neutral topology)")
+        fit_dir = os.path.join(d, "fit")
+        secs = H.run_ours(fm, rig, d, fit_dir, a.flags, build)
+        cells = [kind, str(len(tf))]
+        if secs is None:
+            why = open(os.path.join(fit_dir, "error.txt")).read().strip().splitlines()[-1]
+            cells += ["refused", "", "", "", "", "", why[:160]]
+        else:
+            ours = H.score(fm, rig, os.path.join(fit_dir, "morphed.obj"), d, mm)
+            overlay = H.score(fm, rig, os.path.join(fit_dir, "placed_prototype.obj"), d, mm)
+            report = json.load(open(os.path.join(fit_dir, "report.json")))
+            axes = report.get("target_axes") or {}
+            cells += ["%.2f" % ours["face"], "%.2f" % ours["whole"], "%.2f" % overlay["face"]]
+            if a.no_peer:
+                cells += ["-", "-"]
+            else:
+                p = H.run_peer(np, trimesh, d, os.path.join(d, "peer.obj"))
+                try:
+                    s = H.score(fm, rig, os.path.join(d, "peer.obj"), d, mm) if p["ok"] else None
+                except subprocess.CalledProcessError:  # its output is not a mesh (vertices collapsed)
+                    s = None
+                cells += ["%.2f" % s["face"], "%.2f" % s["whole"]] if s else ["fails", "fails"]
+            tried = len(axes.get("trials", []))
+            cells += ["%.1f" % secs, "up %s front %s%s" % (axes.get("up"), axes.get("front"),
+                                                            ", %d ways tried" % tried if tried else "")]
+        print("| " + " | ".join(cells) + " |")
+        sys.stdout.flush()
+
+
+if __name__ == "__main__":
+    main()
