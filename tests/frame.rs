@@ -57,14 +57,7 @@ fn a_z_up_millimetre_head_comes_back_to_the_frame_and_returns_to_its_own_coordin
 
 #[test]
 fn every_convention_is_a_proper_rotation_taking_up_and_front_home() {
-    let axes = [
-        Axis::PosX,
-        Axis::NegX,
-        Axis::PosY,
-        Axis::NegY,
-        Axis::PosZ,
-        Axis::NegZ,
-    ];
+    let axes = Axis::ALL;
     let mut count = 0;
     for up in axes {
         for front in axes {

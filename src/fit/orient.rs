@@ -52,31 +52,40 @@ pub fn choose_axes(
             })
         });
     }
-    let misfit = |axes: &FoundAxes| -> Result<f64, FitError> {
+    let misfit = |axes: &FoundAxes, partial_starts: bool| -> Result<f64, FitError> {
         let frame = HeadFrame::fit(target, axes.convention(), source)?;
         Ok(placement_misfit(
             &frame.to_frame_mesh(target),
             &proto.framed,
             &proto.points,
+            partial_starts,
         ))
     };
+    // The cues' answer against the other way up (both ends open) needs no enlarged
+    // starts: such a head is not a face scan, whose size its height misjudges (a front
+    // half took 3.6 s a fit with them, 3.2 without, 2.1 unchecked; its misfits the same).
+    let has_found = found.is_some();
     let mut tried: Vec<(FoundAxes, f64)> = Vec::new();
     for axes in found.iter().chain(&others) {
-        let m = misfit(axes)?;
+        let m = misfit(axes, !has_found)?;
         tried.push((axes.clone(), m));
     }
-    let has_found = found.is_some();
     let mut pick = choice(&tried, has_found);
     // Where no way tried wins clearly, or the winner fits badly, the cues may be wrong
     // about more than the sign (a head cut short can be deeper than it is tall): then
     // every way up is tried, against the same rival.
     if !pick.decisive || tried[pick.chosen.unwrap_or(pick.best)].1 > POOR_MISFIT {
+        let mut ways: Vec<FoundAxes> = tried.iter().map(|t| t.0.clone()).collect();
         for axes in every_way_up(target, up, front, source) {
-            if !tried.iter().any(|t| t.0.convention() == axes.convention()) {
-                let m = misfit(&axes)?;
-                tried.push((axes, m));
+            if !ways.iter().any(|w| w.convention() == axes.convention()) {
+                ways.push(axes);
             }
         }
+        // All with the enlarged starts, the ones tried already again, so each way is
+        // measured alike.
+        tried = (ways.into_iter())
+            .map(|axes| misfit(&axes, true).map(|m| (axes, m)))
+            .collect::<Result<_, _>>()?;
         pick = choice(&tried, has_found);
         why = format!("{why}, and no way up the cues left fitted clearly best");
     }

@@ -71,13 +71,27 @@ pub(super) fn align_to_prototype(
 
 /// How badly the prototype explains `target` once laid over it by the matching stage
 /// (the settling stage moves the pose by far less than a misfit can tell): the mean
-/// Cauchy loss of [`misfit`]. Compares ways of framing one target.
-pub(super) fn placement_misfit(target: &TriMesh, proto: &TriMesh, points: &HeadPoints) -> f64 {
+/// Cauchy loss of [`misfit`]. Compares ways of framing one target. With
+/// `partial_starts`, as the overlay does, a badly explained target is tried again from
+/// the prototype enlarged as though the target were part of a head (a face scan needs
+/// them); without, from the frame's guess alone (three matching stages fewer for a way
+/// that fits badly).
+pub(super) fn placement_misfit(
+    target: &TriMesh,
+    proto: &TriMesh,
+    points: &HeadPoints,
+    partial_starts: bool,
+) -> f64 {
     let b = points.breadth;
     let sample = band_sample(proto, points);
     let surface = SurfaceSamples::new(target, 0.05 * b);
     let s = match_stage(Similarity::IDENTITY, &sample, &surface, b, f64::INFINITY);
-    larger_head_if_better(s, target, proto, points, &sample, &surface).1
+    if partial_starts {
+        return larger_head_if_better(s, target, proto, points, &sample, &surface).1;
+    }
+    let step = (target.positions.len() / SAMPLES).max(1);
+    let scan: Vec<DVec3> = target.positions.iter().copied().step_by(step).collect();
+    misfit(&s, &scan, &SurfaceSamples::new(proto, 0.05 * b), b)
 }
 
 /// About [`SAMPLES`] of the prototype's vertices between its chin and top: what the

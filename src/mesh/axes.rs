@@ -114,16 +114,6 @@ pub struct AxesCandidates {
     pub front: Option<Axis>,
 }
 
-/// Every signed axis.
-const AXES: [Axis; 6] = [
-    Axis::PosX,
-    Axis::NegX,
-    Axis::PosY,
-    Axis::NegY,
-    Axis::PosZ,
-    Axis::NegZ,
-];
-
 /// The conventions to consider for `mesh` (`up` and `front` where given): the cues'
 /// answer alone where they are sure; with the other way up as well where the bottom was
 /// told by openings at both ends; and where a cue refused, every up the flags allow whose
@@ -194,14 +184,14 @@ pub fn every_way_up(
     source: &Path,
 ) -> Vec<FoundAxes> {
     let mut all = Vec::new();
-    let ups = (AXES.into_iter())
+    let ups = (Axis::ALL.into_iter())
         .filter(|&u| up.is_none_or(|g| g == u))
         .filter(|&u| front.is_none_or(|f| index_of(f) != index_of(u)));
     for u in ups {
         match resolve_axes(mesh, Some(u), front, source) {
             Ok(found) => all.push(found),
             Err(MeshError::AxesUnclear { .. }) if front.is_none() => {
-                let fronts = (AXES.into_iter())
+                let fronts = (Axis::ALL.into_iter())
                     .filter(|&f| index_of(f) != index_of(u))
                     .filter_map(|f| resolve_axes(mesh, Some(u), Some(f), source).ok());
                 all.extend(fronts);
@@ -720,8 +710,7 @@ mod tests {
 
     #[test]
     fn every_convention_of_the_builtin_head_is_found_in_any_units() {
-        use Axis::*;
-        let all = [PosX, NegX, PosY, NegY, PosZ, NegZ];
+        let all = Axis::ALL;
         let mut tried = 0;
         for up in all {
             for front in all {
@@ -787,8 +776,7 @@ mod tests {
         // The front half keeps half the neck's opening at the bottom, and the cut's rim
         // runs over the crown at the top: by the boundary's length the two ends were
         // 1.14 apart here, by the opening's size 8.1 (the margin is 3).
-        use Axis::*;
-        let all = [PosX, NegX, PosY, NegY, PosZ, NegZ];
+        let all = Axis::ALL;
         let front_half = builtin_in_front_of(0.0);
         let mut least = f64::INFINITY;
         for up in all {

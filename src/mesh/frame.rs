@@ -34,6 +34,16 @@ pub enum Axis {
 }
 
 impl Axis {
+    /// Every signed axis.
+    pub const ALL: [Axis; 6] = [
+        Axis::PosX,
+        Axis::NegX,
+        Axis::PosY,
+        Axis::NegY,
+        Axis::PosZ,
+        Axis::NegZ,
+    ];
+
     /// The unit vector of this axis.
     pub fn vector(self) -> DVec3 {
         match self {
