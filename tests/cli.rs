@@ -1209,3 +1209,60 @@ fn a_z_up_millimetre_head_fits_without_flags_exactly_like_with_them() {
     assert_eq!(given["target_axes"]["how"], "given");
     assert_eq!(auto["final_e"], given["final_e"]);
 }
+
+#[test]
+fn a_face_scan_fits_without_flags_where_inspect_names_the_way() {
+    // The built-in warped head cut to the front quarter of its depth: its rim marks no
+    // neck, so the cues alone (`inspect`) refuse and say that `fit` decides, and `fit`
+    // lays the prototype over it each way, says so, and lists the ways in its report.
+    let dir = tempfile::tempdir().unwrap();
+    let (_, t) = crate::support::warped_case();
+    let b = t.mesh.bbox();
+    let cut = b.max.z - 0.25 * (b.max.z - b.min.z);
+    let kept: Vec<[u32; 3]> = (t.mesh.triangles.iter())
+        .filter(|tri| tri.iter().all(|&v| t.mesh.positions[v as usize].z > cut))
+        .copied()
+        .collect();
+    let face = crate::support::compact(&t.mesh, kept);
+    facemorph::mesh::write_obj(&dir.path().join("f.obj"), &face, &["face scan"]).unwrap();
+    let (code, _, err) = facemorph(&["inspect", "f.obj"], dir.path());
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("--up and --front") && err.contains("`facemorph fit` decides"),
+        "{err}"
+    );
+    let fit = [
+        "fit",
+        "--target",
+        "f.obj",
+        "--out",
+        "o",
+        "--backend",
+        "cpu",
+        "--dense",
+        "none",
+        "--population",
+        "8",
+        "--generations",
+        "2",
+        "--polish",
+        "1",
+    ];
+    let (code, _, err) = facemorph(&fit, dir.path());
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        err.contains("laying the prototype over the mesh each way"),
+        "{err}"
+    );
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("o/report.json")).unwrap()).unwrap();
+    let axes = &report["target_axes"];
+    assert_eq!(
+        (axes["up"].as_str(), axes["front"].as_str()),
+        (Some("+y"), Some("+z"))
+    );
+    assert!(
+        axes["trials"].as_array().is_some_and(|t| t.len() >= 2),
+        "{axes}"
+    );
+}

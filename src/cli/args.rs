@@ -567,8 +567,10 @@ pub struct DemoArgs {
 pub struct FrameArgs {
     /// The mesh's up axis (top of the head): +x, -x, +y, -y, +z or -z (Z-up scans: +z),
     /// or auto: found from the mesh's shape (its height, the neck's opening at the
-    /// bottom), said in report.json; a mesh whose shape does not tell is refused with a
-    /// request for the flags.
+    /// bottom), said in report.json; where the shape does not tell (a face scan, a head
+    /// without its neck or open at the crown), fit and batch lay the prototype over the
+    /// mesh each way and take the one it fits far better, else refuse and ask for the
+    /// flags.
     #[arg(long, default_value = "auto", allow_hyphen_values = true)]
     pub up: String,
     /// The mesh's front axis (out of the face), perpendicular to --up, or auto (its

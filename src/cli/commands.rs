@@ -17,7 +17,7 @@ use super::shared::{
 use crate::fit::{PreparedPrototype, fit};
 use crate::ga::GenerationStats;
 use crate::gpu::{GpuContext, GpuOptions, transform_points};
-use crate::mesh::{Axis, AxisConvention, HeadFrame, LoadOptions, Similarity, load_obj};
+use crate::mesh::{Axis, AxisConvention, HeadFrame, LoadOptions, MeshError, Similarity, load_obj};
 use crate::rig::Prototype;
 use crate::rig::prototype::builtin_prototype;
 use crate::rig::{RigOptions, read_landmarks_csv, rig_from_landmarks};
@@ -48,7 +48,15 @@ fn inspect(a: &InspectArgs) -> Result<()> {
     let (mesh, report) = load_obj(&a.mesh, &LoadOptions { weld: !a.no_weld })
         .with_context(|| format!("reading mesh {}", a.mesh.display()))?;
     let topo = mesh.check(&a.mesh)?;
-    let axes = convention(&a.frame, &mesh, &a.mesh)?;
+    let axes = match convention(&a.frame, &mesh, &a.mesh) {
+        // `inspect` runs the shape's cues alone; `fit` goes on where they stop.
+        Err(e) if matches!(e.downcast_ref(), Some(MeshError::AxesUnclear { .. })) => {
+            bail!(
+                "{e}; `facemorph fit` decides such a mesh by laying the prototype over it each way"
+            )
+        }
+        r => r?,
+    };
     let conv = axes.convention();
     let frame = HeadFrame::fit(&mesh, conv, &a.mesh)?;
     let b = mesh.bbox();
