@@ -65,7 +65,7 @@ pub(super) fn align_to_prototype(
     let sample = band_sample(proto, points);
     let surface = SurfaceSamples::new(target, 0.05 * b);
     let s = match_stage(Similarity::IDENTITY, &sample, &surface, b, f64::INFINITY);
-    let (s, _) = larger_head_if_better(s, target, proto, points, &sample, &surface);
+    let (s, _) = larger_head_if_better(s, target, proto, points, &sample, &surface, true);
     settle_stage(s, &sample, &surface, b)
 }
 
@@ -86,12 +86,7 @@ pub(super) fn placement_misfit(
     let sample = band_sample(proto, points);
     let surface = SurfaceSamples::new(target, 0.05 * b);
     let s = match_stage(Similarity::IDENTITY, &sample, &surface, b, f64::INFINITY);
-    if partial_starts {
-        return larger_head_if_better(s, target, proto, points, &sample, &surface).1;
-    }
-    let step = (target.positions.len() / SAMPLES).max(1);
-    let scan: Vec<DVec3> = target.positions.iter().copied().step_by(step).collect();
-    misfit(&s, &scan, &SurfaceSamples::new(proto, 0.05 * b), b)
+    larger_head_if_better(s, target, proto, points, &sample, &surface, partial_starts).1
 }
 
 /// About [`SAMPLES`] of the prototype's vertices between its chin and top: what the
@@ -128,9 +123,10 @@ const PARTIAL_MISFIT: f64 = 1.0;
 /// the original does.
 const START_MARGIN: f64 = 0.5;
 
-/// The pose `first` (the matching stage from the frame's guess), with its [`misfit`], or, where the target is
-/// explained much better so, the matching stage from the prototype enlarged as though
-/// the target were part of a head ([`PARTIAL_HEIGHTS`]). A face-only scan framed by its
+/// The pose `first` (the matching stage from the frame's guess), with its [`misfit`],
+/// or, with `partial_starts` and where the target is explained much better so, the
+/// matching stage from the prototype enlarged as though the target were part of a head
+/// ([`PARTIAL_HEIGHTS`]). A face-only scan framed by its
 /// height is 1.6 times too large for the prototype, and the matching stage from there
 /// ends in a wrong pose (the tune draw's face crop, to a quarter of the depth: 64 mm
 /// off where the same scan given the right size starts within reach).
@@ -141,6 +137,7 @@ fn larger_head_if_better(
     points: &HeadPoints,
     sample: &[DVec3],
     surface: &SurfaceSamples,
+    partial_starts: bool,
 ) -> (Similarity, f64) {
     let b = points.breadth;
     let prototype = SurfaceSamples::new(proto, 0.05 * b);
@@ -153,7 +150,7 @@ fn larger_head_if_better(
     else {
         return (first, first_misfit);
     };
-    if first_misfit <= PARTIAL_MISFIT {
+    if !partial_starts || first_misfit <= PARTIAL_MISFIT {
         return (first, first_misfit);
     }
     let mut best = (first, first_misfit);
