@@ -188,6 +188,35 @@ fn non_manifold_edges_are_named() {
 }
 
 #[test]
+fn repeated_triangles_are_dropped_so_a_decimated_fold_loads() {
+    // A square, and on its diagonal (0-based 0–2) a fold wound both ways to a fifth
+    // vertex: five triangles on one edge would be refused as non-manifold.
+    let square = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0.5 0.5 0.1\nf 1 2 3\nf 1 3 4\n";
+    let fold = format!("{square}f 1 3 5\nf 3 1 5\n");
+    let (mesh, report) = parse_obj(&fold, Path::new("fold.obj"), &LoadOptions::default()).unwrap();
+    assert_eq!(mesh.triangles, vec![[0, 1, 2], [0, 2, 3]]);
+    assert_eq!(report.repeated_triangles, 2);
+    assert_eq!(report.unreferenced_vertices, 1);
+    // A copy wound the same way (or rotated) leaves one; with a third wound the other
+    // way, one of the first two is left.
+    let copies = format!("{square}f 2 3 1\nf 1 2 3\n");
+    let (mesh, report) = parse_obj(&copies, Path::new("c.obj"), &LoadOptions::default()).unwrap();
+    assert_eq!(mesh.triangles, vec![[0, 1, 2], [0, 2, 3]]);
+    assert_eq!(report.repeated_triangles, 2);
+    let (mesh, report) = parse_obj(
+        &format!("{square}f 1 3 2\nf 2 3 1\n"),
+        Path::new("c.obj"),
+        &LoadOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(mesh.triangles, vec![[0, 1, 2], [0, 2, 3]]);
+    assert_eq!(report.repeated_triangles, 2);
+    // The same triangles with nothing repeated are kept as they are.
+    let (_, report) = parse_obj(square, Path::new("s.obj"), &LoadOptions::default()).unwrap();
+    assert_eq!(report.repeated_triangles, 0);
+}
+
+#[test]
 fn inconsistent_winding_is_named() {
     let e = error_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 3 4\n");
     assert!(e.contains("same direction") && e.contains("flipped"), "{e}");

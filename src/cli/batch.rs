@@ -15,13 +15,13 @@ use serde_json::json;
 
 use super::args::{BatchArgs, FrameArgs, Prefetch};
 use super::shared::{
-    FitNames, fit_axes, fit_params, load_prototype, open_backend, truth_from_correspondence,
-    write_fit,
+    FitNames, fit_axes, fit_params, load_prototype, load_target, open_backend,
+    truth_from_correspondence, write_fit,
 };
 use crate::batch::{ClaimOutcome, Entry, claim, parse_shard, read_targets, shard};
 use crate::eval::Backend;
 use crate::fit::{FitParams, PreparedPrototype, PreparedTarget, fit_prepared};
-use crate::mesh::{AxisConvention, FoundAxes, LoadOptions, TriMesh, load_obj};
+use crate::mesh::{AxisConvention, FoundAxes, TriMesh};
 use crate::rig::Prototype;
 
 pub fn batch(a: &BatchArgs) -> Result<()> {
@@ -193,8 +193,7 @@ fn prepare(
         up: e.up.clone().unwrap_or_else(|| a.frame.up.clone()),
         front: e.front.clone().unwrap_or_else(|| a.frame.front.clone()),
     };
-    let (target, _) = load_obj(&e.target, &LoadOptions::default())
-        .with_context(|| format!("reading target mesh {}", e.target.display()))?;
+    let target = load_target(&e.target)?;
     let axes = fit_axes(&frame, &target, &e.target, || Ok(Cow::Borrowed(prepared)))?;
     let mut params = FitParams {
         target_convention: axes.convention(),

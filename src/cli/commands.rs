@@ -12,7 +12,7 @@ use super::args::{
 };
 use super::shared::{
     FitNames, axis_flags, convention, correspondence_table, fit_axes, fit_params, load_prototype,
-    open_backend, write_fit, write_glb,
+    load_target, open_backend, write_fit, write_glb,
 };
 use crate::fit::{PreparedPrototype, fit};
 use crate::ga::GenerationStats;
@@ -93,6 +93,7 @@ fn inspect(a: &InspectArgs) -> Result<()> {
                 "unreferenced_vertices": report.unreferenced_vertices,
                 "polygons_triangulated": report.polygons_triangulated,
                 "zero_area_triangles": report.zero_area_triangles,
+                "repeated_triangles": report.repeated_triangles,
             },
             "frame": frame,
             "axes": axes,
@@ -110,10 +111,11 @@ fn inspect(a: &InspectArgs) -> Result<()> {
         report.unreferenced_vertices
     );
     println!(
-        "triangles    {} (polygons triangulated {}, zero-area {})",
+        "triangles    {} (polygons triangulated {}, zero-area {}, repeated and dropped {})",
         mesh.triangle_count(),
         report.polygons_triangulated,
-        report.zero_area_triangles
+        report.zero_area_triangles,
+        report.repeated_triangles
     );
     println!("edges        {}", topo.edges.len());
     println!("components   {}", topo.components);
@@ -461,8 +463,7 @@ fn fit_command(a: &FitArgs) -> Result<()> {
     let start = std::time::Instant::now();
     axis_flags(&a.frame)?;
     let (proto, proto_name) = load_prototype(a.prototype.as_deref())?;
-    let (target, _) = load_obj(&a.target, &LoadOptions::default())
-        .with_context(|| format!("reading target mesh {}", a.target.display()))?;
+    let target = load_target(&a.target)?;
     let axes = fit_axes(&a.frame, &target, &a.target, || {
         Ok(Cow::Owned(PreparedPrototype::new(
             &proto,

@@ -15,7 +15,7 @@ use crate::eval::Backend;
 use crate::fit::{FitParams, FitReport, FitResult, PreparedPrototype, write_outputs};
 use crate::ga::GaParams;
 use crate::gpu::{GpuContext, GpuEvaluatorOptions, GpuOptions};
-use crate::mesh::{Axis, AxisConvention, Similarity, TriMesh};
+use crate::mesh::{Axis, AxisConvention, LoadOptions, Similarity, TriMesh, load_obj};
 use crate::rbf::RbfOptions;
 use crate::rig::Prototype;
 use crate::rig::prototype::builtin_prototype;
@@ -154,6 +154,20 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
     }
     p.check()?;
     Ok(p)
+}
+
+/// Reads a target mesh, saying on stderr what loading dropped from it.
+pub(super) fn load_target(path: &Path) -> Result<TriMesh> {
+    let (target, report) = load_obj(path, &LoadOptions::default())
+        .with_context(|| format!("reading target mesh {}", path.display()))?;
+    if report.repeated_triangles > 0 {
+        eprintln!(
+            "{}: dropped {} triangles that repeat another's corners (a copy, or a fold wound both ways)",
+            path.display(),
+            report.repeated_triangles
+        );
+    }
+    Ok(target)
 }
 
 pub(super) fn load_prototype(path: Option<&Path>) -> Result<(Prototype, String)> {

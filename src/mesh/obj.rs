@@ -43,6 +43,8 @@ pub struct LoadReport {
     pub unreferenced_vertices: usize,
     /// Triangles of zero area (collinear corners); kept.
     pub zero_area_triangles: usize,
+    /// Triangles dropped because they repeat another's corners ([`drop_repeated_triangles`]).
+    pub repeated_triangles: usize,
 }
 
 /// Reads and checks an OBJ mesh.
@@ -57,6 +59,47 @@ pub fn load_obj(path: &Path, options: &LoadOptions) -> Result<(TriMesh, LoadRepo
         source,
     })?;
     parse_obj(&text, path, options)
+}
+
+/// Drops triangles that repeat another's three corners, keeping file order: of copies
+/// wound the same way one stays; a pair wound both ways goes whole. Such a pair is a fold
+/// of no area that decimation leaves (quadric simplification of an ICT head to 6k
+/// triangles made one); it shares its edges with the surface around it, so the mesh would
+/// be refused as non-manifold, while without it the surface is the same.
+fn drop_repeated_triangles(triangles: Vec<[u32; 3]>) -> Vec<[u32; 3]> {
+    // The corners sorted, and whether sorting took an odd permutation (the other winding).
+    let key = |t: &[u32; 3]| {
+        let mut s = *t;
+        s.sort_unstable();
+        let rotations = [[t[0], t[1], t[2]], [t[1], t[2], t[0]], [t[2], t[0], t[1]]];
+        (s, !rotations.contains(&s))
+    };
+    // Per set of corners: the triangles wound each way, in file order.
+    let mut seen: HashMap<[u32; 3], [Vec<usize>; 2]> = HashMap::new();
+    for (i, t) in triangles.iter().enumerate() {
+        let (s, flipped) = key(t);
+        seen.entry(s).or_default()[usize::from(flipped)].push(i);
+    }
+    if seen.len() == triangles.len() {
+        return triangles;
+    }
+    let mut keep = vec![false; triangles.len()];
+    for [ways, back] in seen.values() {
+        // Opposite windings cancel pairwise; of what is left, the first copy stays.
+        let (more, fewer) = if ways.len() >= back.len() {
+            (ways, back)
+        } else {
+            (back, ways)
+        };
+        if more.len() > fewer.len() {
+            keep[more[0]] = true;
+        }
+    }
+    triangles
+        .into_iter()
+        .zip(keep)
+        .filter_map(|(t, k)| k.then_some(t))
+        .collect()
 }
 
 /// Parses OBJ text; `path` only names the source in errors.
@@ -133,6 +176,9 @@ pub fn parse_obj(
         }
     }
 
+    let before = triangles.len();
+    let triangles = drop_repeated_triangles(triangles);
+    let repeated = before - triangles.len();
     let mesh = TriMesh::new(positions, triangles);
     let welded = scan.positions.len() - mesh.positions.len();
     if let Err(MeshError::DegenerateTriangle {
@@ -171,6 +217,7 @@ pub fn parse_obj(
         zero_area_triangles: (0..mesh.triangle_count())
             .filter(|&t| mesh.triangle_normal(t).length_squared() == 0.0)
             .count(),
+        repeated_triangles: repeated,
     };
     Ok((mesh, report))
 }
