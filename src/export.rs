@@ -151,11 +151,11 @@ impl FaceScene {
                 targets.push((label, deform(rest, rig, &one, 1.0)?));
             }
         }
-        let to_gltf = rig.frame.rotation();
+        let to_gltf = rig.to_frame_rotation();
         let (metres_per_unit, units_note) = match units {
             Units::Metres(m) => (m, format!("given: {m} m per mesh unit")),
             Units::Guess => {
-                let up = rig.frame.up.vector();
+                let up = rig.up_vector();
                 let (m, name) = guess_units(mesh, up);
                 (
                     m,

@@ -1266,3 +1266,102 @@ fn a_face_scan_fits_without_flags_where_inspect_names_the_way() {
         "{axes}"
     );
 }
+
+#[test]
+fn a_head_turned_any_way_in_its_file_fits_as_it_does_upright() {
+    // The built-in warped head, upright and turned two ways about oblique axes (and
+    // moved): each turned fit, turned back, is the upright fit; their expressions agree
+    // (the rig each writes records the turn, so its muscles act in the head's frame);
+    // and the report says the mesh was stood upright.
+    let dir = tempfile::tempdir().unwrap();
+    let (_, t) = crate::support::warped_case();
+    let place = |axis: glam::DVec3, deg: f64| facemorph::mesh::Similarity {
+        rotation: glam::DMat3::from_quat(glam::DQuat::from_axis_angle(
+            axis.normalize(),
+            deg.to_radians(),
+        )),
+        scale: 1.0,
+        translation: glam::DVec3::new(0.4, -0.2, 1.5),
+    };
+    let turns = [
+        place(glam::DVec3::new(1.0, 2.0, 3.0), 70.0),
+        place(glam::DVec3::new(-2.0, 1.0, 0.5), 125.0),
+    ];
+    let fit = |target: &str, mesh: &facemorph::mesh::TriMesh| {
+        facemorph::mesh::write_obj(&dir.path().join(format!("{target}.obj")), mesh, &[target])
+            .unwrap();
+        let args = [
+            "fit",
+            "--target",
+            &format!("{target}.obj"),
+            "--out",
+            target,
+            "--backend",
+            "cpu",
+            "--dense",
+            "none",
+            "--population",
+            "8",
+            "--generations",
+            "2",
+            "--polish",
+            "1",
+            "--expressions",
+        ];
+        let (code, _, err) = facemorph(&args, dir.path());
+        assert_eq!(code, 0, "{err}");
+        err
+    };
+    fit("up", &t.mesh);
+    for (k, turn) in turns.iter().enumerate() {
+        let err = fit(&format!("turned{k}"), &t.mesh.transformed(turn));
+        assert!(err.contains("turning it upright"), "{err}");
+    }
+    let read = |p: &str| {
+        facemorph::mesh::load_obj(&dir.path().join(p), &Default::default())
+            .unwrap()
+            .0
+    };
+    let height = t.mesh.bbox().size().y;
+    // The largest distance between `a`'s vertices, placed by `pa`, and `b`'s, by `pb`,
+    // both taken back to the upright head's coordinates, in heights.
+    let gap =
+        |a: &str, pa: &facemorph::mesh::Similarity, b: &str, pb: &facemorph::mesh::Similarity| {
+            let (u, v) = (read(a), read(b));
+            (u.positions.iter().zip(&v.positions))
+                .map(|(p, q)| pa.inverse().apply(*p).distance(pb.inverse().apply(*q)))
+                .fold(0.0, f64::max)
+                / height
+        };
+    let upright = facemorph::mesh::Similarity::IDENTITY;
+    for (k, turn) in turns.iter().enumerate() {
+        let g = gap(
+            "up/morphed.obj",
+            &upright,
+            &format!("turned{k}/morphed.obj"),
+            turn,
+        );
+        assert!(g < 1e-3, "turned{k}: {g} heights from the upright fit");
+    }
+    let names: Vec<String> = (std::fs::read_dir(dir.path().join("up/expressions")).unwrap())
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    assert!(names.len() >= 5, "{names:?}");
+    for name in names {
+        let e = |k: usize| format!("turned{k}/expressions/{name}");
+        let g = gap(&e(0), &turns[0], &e(1), &turns[1]);
+        assert!(g < 1e-3, "{name}: {g} heights apart");
+    }
+    for k in 0..2 {
+        let json = |f: &str| -> serde_json::Value {
+            serde_json::from_slice(
+                &std::fs::read(dir.path().join(format!("turned{k}/{f}"))).unwrap(),
+            )
+            .unwrap()
+        };
+        let axes = &json("report.json")["target_axes"];
+        let off = axes["turn"]["off_axes_deg"].as_f64();
+        assert!(off.is_some_and(|d| d > 25.0), "{axes}");
+        assert!(json("rig.json")["frame_turn"].is_object());
+    }
+}

@@ -356,7 +356,16 @@ fn a_z_up_prototype_rigs_to_the_same_vertices_with_its_convention() {
         translation: DVec3::new(3.0, 4.0, 5.0),
     };
     let scan = p.mesh.transformed(&to_scan);
-    let rig = rig_from_landmarks(&scan, &lm, &RigOptions { convention: conv }, "scan.obj").unwrap();
+    let rig = rig_from_landmarks(
+        &scan,
+        &lm,
+        &RigOptions {
+            convention: conv,
+            turn: None,
+        },
+        "scan.obj",
+    )
+    .unwrap();
     assert_eq!(rig.frame, conv);
     assert_eq!(rig.feature_points, p.rig.feature_points);
     // Region rules compare positions with thresholds, so rounding in other units may

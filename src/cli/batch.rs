@@ -197,6 +197,7 @@ fn prepare(
     let axes = fit_axes(&frame, &target, &e.target, || Ok(Cow::Borrowed(prepared)))?;
     let mut params = FitParams {
         target_convention: axes.convention(),
+        target_turn: axes.turn,
         ..*base
     };
     if let Some(seed) = e.seed {

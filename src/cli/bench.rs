@@ -21,8 +21,10 @@ pub fn bench(a: &BenchArgs) -> Result<()> {
             };
             let (t, _) = load_obj(target, &LoadOptions::default())
                 .with_context(|| format!("reading target mesh {}", target.display()))?;
+            let axes = convention(&a.frame, &t, target)?;
             let params = FitParams {
-                target_convention: convention(&a.frame, &t, target)?.convention(),
+                target_convention: axes.convention(),
+                target_turn: axes.turn,
                 ..FitParams::default()
             };
             BenchCase::new(

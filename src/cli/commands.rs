@@ -58,7 +58,7 @@ fn inspect(a: &InspectArgs) -> Result<()> {
         r => r?,
     };
     let conv = axes.convention();
-    let frame = HeadFrame::fit(&mesh, conv, &a.mesh)?;
+    let frame = HeadFrame::fit_turned(&mesh, axes.turn_rotation(), conv, &a.mesh)?;
     let b = mesh.bbox();
     let mut loops: Vec<usize> = topo.boundary_loops.iter().map(Vec::len).collect();
     let mut dihedral = topo.dihedral_angles(&mesh);
@@ -144,13 +144,19 @@ fn inspect(a: &InspectArgs) -> Result<()> {
         fmt_v(b.max),
         fmt_v(b.size())
     );
+    if let Some(turn) = &axes.turn {
+        println!(
+            "turned       its own axes are up to {:.1}° from the file's, so it is stood upright by them first; up and front are the turned mesh's",
+            turn.off_axes_deg
+        );
+    }
     println!(
         "frame        up {}, front {} ({}); scale {:.6} (height {:.4} -> {}), translation {}",
         conv.up,
         conv.front,
         axes.how,
         t.scale,
-        b.size().dot(conv.up.vector().abs()),
+        crate::mesh::REFERENCE_HEIGHT / t.scale,
         crate::mesh::REFERENCE_HEIGHT,
         fmt_v(t.translation)
     );
@@ -203,7 +209,7 @@ fn rig(a: &RigArgs) -> Result<()> {
     axis_flags(&a.frame)?;
     let (mesh, _) = load_obj(&a.mesh, &LoadOptions::default())
         .with_context(|| format!("reading mesh {}", a.mesh.display()))?;
-    let conv = convention(&a.frame, &mesh, &a.mesh)?.convention();
+    let axes = convention(&a.frame, &mesh, &a.mesh)?;
     let landmarks = read_landmarks_csv(&a.landmarks, &a.vertex_column)?;
     let out_dir = a
         .out
@@ -220,14 +226,22 @@ fn rig(a: &RigArgs) -> Result<()> {
     let Some(rel) = rel.to_str() else {
         bail!("the mesh path {} is not valid UTF-8", rel.display());
     };
-    let rig = rig_from_landmarks(&mesh, &landmarks, &RigOptions { convention: conv }, rel)
-        .with_context(|| {
-            format!(
-                "rigging {} from {}",
-                a.mesh.display(),
-                a.landmarks.display()
-            )
-        })?;
+    let rig = rig_from_landmarks(
+        &mesh,
+        &landmarks,
+        &RigOptions {
+            convention: axes.convention(),
+            turn: axes.turn,
+        },
+        rel,
+    )
+    .with_context(|| {
+        format!(
+            "rigging {} from {}",
+            a.mesh.display(),
+            a.landmarks.display()
+        )
+    })?;
     rig.save(&a.out)?;
     let detected: Vec<&str> = rig
         .feature_points
@@ -337,7 +351,10 @@ fn render(a: &RenderArgs) -> Result<()> {
             .with_context(|| format!("reading mesh {}", path.display()))?;
         // Each mesh in its own axes (given, or found from its shape).
         let turn = Similarity {
-            rotation: convention(&a.frame, &mesh, path)?.convention().rotation(),
+            rotation: {
+                let axes = convention(&a.frame, &mesh, path)?;
+                axes.convention().rotation() * axes.turn_rotation()
+            },
             ..Similarity::IDENTITY
         };
         let framed = mesh.transformed(&turn);
@@ -476,7 +493,8 @@ fn fit_command(a: &FitArgs) -> Result<()> {
             axes.up, axes.front, axes.how
         );
     }
-    let params = fit_params(&a.search, axes.convention())?;
+    let mut params = fit_params(&a.search, axes.convention())?;
+    params.target_turn = axes.turn;
     let backend = open_backend(&a.search)?;
     let result = fit(
         &proto,

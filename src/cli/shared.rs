@@ -7,7 +7,7 @@ use std::borrow::Cow;
 use std::path::Path;
 
 use anyhow::{Context, Result, bail};
-use glam::DVec3;
+use glam::{DMat3, DVec3};
 
 use super::args::{FrameArgs, SearchArgs};
 use crate::dense::DenseParams;
@@ -15,7 +15,7 @@ use crate::eval::Backend;
 use crate::fit::{FitParams, FitReport, FitResult, PreparedPrototype, write_outputs};
 use crate::ga::GaParams;
 use crate::gpu::{GpuContext, GpuEvaluatorOptions, GpuOptions};
-use crate::mesh::{Axis, AxisConvention, LoadOptions, Similarity, TriMesh, load_obj};
+use crate::mesh::{Axis, AxisConvention, LoadOptions, Similarity, TriMesh, UprightTurn, load_obj};
 use crate::rbf::RbfOptions;
 use crate::rig::Prototype;
 use crate::rig::prototype::builtin_prototype;
@@ -42,7 +42,35 @@ pub(super) fn convention(
     path: &Path,
 ) -> Result<crate::mesh::FoundAxes> {
     let (up, front) = axis_flags(f)?;
-    Ok(crate::mesh::resolve_axes(mesh, up, front, path)?)
+    let (mesh, turn) = upright(up, front, mesh);
+    let mut found = crate::mesh::resolve_axes(&mesh, up, front, path)?;
+    found.turn = turn;
+    Ok(found)
+}
+
+/// `mesh` stood upright by its own axes where it is turned any way in its file
+/// ([`crate::mesh::upright_turn`]) and neither axis is given (said on stderr), with the
+/// turn; else `mesh` as it is.
+fn upright(
+    up: Option<Axis>,
+    front: Option<Axis>,
+    mesh: &TriMesh,
+) -> (Cow<'_, TriMesh>, Option<UprightTurn>) {
+    let turn = (up.is_none() && front.is_none())
+        .then(|| crate::mesh::upright_turn(mesh))
+        .flatten();
+    let Some(t) = turn else {
+        return (Cow::Borrowed(mesh), None);
+    };
+    eprintln!(
+        "axes: the mesh's own axes are up to {:.0}° from its file's; turning it upright by them first",
+        t.off_axes_deg
+    );
+    let rotation = Similarity {
+        rotation: t.rotation,
+        ..Similarity::IDENTITY
+    };
+    (Cow::Owned(mesh.transformed(&rotation)), turn)
 }
 
 /// The axes to fit `mesh` in: as [`convention`], except where the shape cues are unsure
@@ -57,18 +85,21 @@ pub(super) fn fit_axes<'p>(
     prototype: impl FnOnce() -> Result<Cow<'p, PreparedPrototype>>,
 ) -> Result<crate::mesh::FoundAxes> {
     let (up, front) = axis_flags(f)?;
-    let candidates = crate::mesh::axes_candidates(mesh, up, front, path)?;
-    if candidates.others.is_empty()
-        && let Some(found) = candidates.found
-    {
-        return Ok(found);
-    }
-    eprintln!(
-        "axes: {}; laying the prototype over the mesh each way (--up and --front skip this)",
-        candidates.why
-    );
-    let prototype = prototype()?;
-    Ok(crate::fit::choose_axes(mesh, &prototype, candidates, path)?)
+    let (mesh, turn) = upright(up, front, mesh);
+    let candidates = crate::mesh::axes_candidates(&mesh, up, front, path)?;
+    let mut found = match candidates.found {
+        Some(found) if candidates.others.is_empty() => found,
+        _ => {
+            eprintln!(
+                "axes: {}; laying the prototype over the mesh each way (--up and --front skip this)",
+                candidates.why
+            );
+            let prototype = prototype()?;
+            crate::fit::choose_axes(&mesh, &prototype, candidates, path)?
+        }
+    };
+    found.turn = turn;
+    Ok(found)
 }
 
 /// The evaluator backend `s` asks for; a fall-back to the CPU is said on stderr.
@@ -224,11 +255,13 @@ pub(super) fn write_figures(
         ..Default::default()
     };
     let bg = opts.background;
-    let turn = |c: AxisConvention| Similarity {
-        rotation: c.rotation(),
+    let turn = |rotation: DMat3| Similarity {
+        rotation,
         ..Similarity::IDENTITY
     };
-    let (to_target, to_proto) = (turn(params.target_convention), turn(proto.rig.frame));
+    let to_target =
+        turn(params.target_convention.rotation() * UprightTurn::rotation_of(params.target_turn));
+    let to_proto = turn(proto.rig.to_frame_rotation());
     let target_framed = target.transformed(&to_target);
     let morphed_framed = result.morphed.transformed(&to_target);
     let proto_framed = proto.mesh.transformed(&to_proto);
@@ -270,7 +303,8 @@ pub(super) fn write_figures(
     // Where the fit is off: the morphed head coloured by each vertex's distance to the
     // target's surface, in mm (the target's units guessed from its height), beside the
     // target.
-    let metres = crate::export::guess_units(target, params.target_convention.up.vector()).0;
+    let up = to_target.rotation.transpose() * DVec3::Y;
+    let metres = crate::export::guess_units(target, up).0;
     let off_mm: Vec<f64> = crate::score::surface_distances(&result.morphed.positions, target)
         .into_iter()
         .map(|d| d * metres * 1000.0)

@@ -178,11 +178,15 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
             "demo target".to_string(),
         ),
     };
-    let conv = match &a.target {
-        Some(t) => convention(&a.frame, &target, t)?.convention(),
-        None => crate::mesh::AxisConvention::default(),
+    let axes = match &a.target {
+        Some(t) => Some(convention(&a.frame, &target, t)?),
+        None => None,
     };
+    let conv = axes
+        .as_ref()
+        .map_or_else(Default::default, |x| x.convention());
     let mut base = fit_params(&one_mode, conv)?;
+    base.target_turn = axes.and_then(|x| x.turn);
     // Equal budgets: no run stops early on stagnation.
     base.ga.stagnation = usize::MAX;
     // The GA alone, unless the polish is one of the varied options; no dense stage, so

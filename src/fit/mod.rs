@@ -34,7 +34,7 @@ use crate::ga::{
     Codec, GaParams, GaProblem, GaResult, GenerationStats, PolishParams, PolishResult, Projection,
     polish, run_ga,
 };
-use crate::mesh::{AxisConvention, MeshError, TriMesh};
+use crate::mesh::{AxisConvention, MeshError, TriMesh, UprightTurn};
 use crate::rbf::{RbfError, RbfNetwork, RbfOptions};
 use crate::rig::{Prototype, Rig};
 use crate::sampling::SamplingParams;
@@ -125,8 +125,12 @@ const RIG_FIELD_RADIUS: f64 = 0.1;
 /// Everything a fit can be told; `Default` is `facemorph fit` without options.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct FitParams {
-    /// The target's own axes.
+    /// The target's own axes (the turned target's, where `target_turn` is given).
     pub target_convention: AxisConvention,
+    /// Where the target is turned any way in its file: the turn that stands it upright
+    /// first ([`crate::mesh::upright_turn`]).
+    #[serde(default)]
+    pub target_turn: Option<UprightTurn>,
     pub rbf: RbfOptions,
     /// The network that makes the initial guess from the detected pairs.
     pub initial_rbf: RbfOptions,
@@ -159,6 +163,7 @@ impl Default for FitParams {
     fn default() -> Self {
         FitParams {
             target_convention: AxisConvention::default(),
+            target_turn: None,
             // Measured (examples/02_rbf_oracle on the ICT heads): with the true feature
             // points, displacements give the smallest error, face and whole head.
             rbf: RbfOptions {

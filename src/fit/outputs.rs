@@ -47,6 +47,13 @@ pub fn transfer_rig(
     let mut rig = proto.prototype.rig.clone();
     rig.mesh = "morphed.obj".into();
     rig.frame = params.target_convention;
+    // A turned target's rig records the whole turn the fit found (the upright turn and
+    // the overlay's correction of it, up to 10° on ICT heads): its muscles then act in
+    // the head's own frame, as on an upright target.
+    rig.frame_turn = params.target_turn.map(|t| crate::mesh::UprightTurn {
+        rotation: params.target_convention.rotation().transpose() * tgt.frame.to_frame.rotation,
+        ..t
+    });
     for t in &mut rig.tags {
         let o = map(t.pivot.origin);
         let tip =

@@ -9,7 +9,7 @@ use super::overlay::align_to_prototype;
 use super::{FitError, FitParams};
 use crate::dense::SurfaceMatcher;
 use crate::detect::{HeadPoints, detect_head_points, detect_head_points_partial};
-use crate::mesh::{HeadFrame, MeshTopology, TriMesh};
+use crate::mesh::{HeadFrame, MeshTopology, TriMesh, UprightTurn};
 use crate::rbf::{MorphOperator, RbfNetwork, RbfOptions};
 use crate::rig::Prototype;
 use crate::sampling::{RangeImage, SamplingSetup};
@@ -37,7 +37,12 @@ impl PreparedPrototype {
     /// [`FitError::Mesh`] for an unusable mesh, [`FitError::Rbf`] for coincident
     /// feature points.
     pub fn new(prototype: &Prototype, rbf: RbfOptions) -> Result<PreparedPrototype, FitError> {
-        let frame = HeadFrame::fit(&prototype.mesh, prototype.rig.frame, Path::new("prototype"))?;
+        let frame = HeadFrame::fit_turned(
+            &prototype.mesh,
+            UprightTurn::rotation_of(prototype.rig.frame_turn),
+            prototype.rig.frame,
+            Path::new("prototype"),
+        )?;
         let framed = frame.to_frame_mesh(&prototype.mesh);
         // Detected points are centred where the detector finds them on the prototype
         // (the same rule as on the target), not at the nearest vertex the rig names.
@@ -131,7 +136,12 @@ impl PreparedTarget {
     ) -> Result<PreparedTarget, FitError> {
         params.check()?;
         target.check(Path::new("target"))?;
-        let mut frame = HeadFrame::fit(target, params.target_convention, Path::new("target"))?;
+        let mut frame = HeadFrame::fit_turned(
+            target,
+            UprightTurn::rotation_of(params.target_turn),
+            params.target_convention,
+            Path::new("target"),
+        )?;
         // Lay the target over the prototype (`overlay`): a robust similarity ICP of the
         // prototype's head band onto the target, settled on a smooth surface, says how
         // the target is turned, placed and sized. The frame then depends on the

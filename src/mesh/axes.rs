@@ -25,6 +25,10 @@ pub struct FoundAxes {
     /// laid over the mesh that way explains it (`fit::choose_axes`).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub trials: Vec<AxesTrial>,
+    /// Where the mesh is turned any way in its file: the turn that stood it upright
+    /// first; `up` and `front` are then the turned mesh's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub turn: Option<super::UprightTurn>,
 }
 
 /// One convention tried for a mesh whose axes the shape cues left open, and the misfit
@@ -43,6 +47,12 @@ impl FoundAxes {
             up: self.up,
             front: self.front,
         }
+    }
+
+    /// The turn applied before the convention (the identity for a mesh upright in its
+    /// file).
+    pub fn turn_rotation(&self) -> glam::DMat3 {
+        super::UprightTurn::rotation_of(self.turn)
     }
 }
 
@@ -228,6 +238,7 @@ pub fn resolve_axes(
             how: "given".into(),
             evidence: None,
             trials: Vec::new(),
+            turn: None,
         });
     }
     let (found, evidence) = detect_axes(mesh, up, front, source)?;
@@ -242,6 +253,7 @@ pub fn resolve_axes(
         how: how.into(),
         evidence: Some(evidence),
         trials: Vec::new(),
+        turn: None,
     })
 }
 
@@ -509,14 +521,14 @@ fn axis_of(k: usize, positive: bool) -> Axis {
 
 /// The surface as triangle centroids weighted by area, so the cues do not depend on
 /// how finely it is tessellated.
-struct Samples {
-    points: Vec<DVec3>,
-    weights: Vec<f64>,
-    area: f64,
+pub(super) struct Samples {
+    pub(super) points: Vec<DVec3>,
+    pub(super) weights: Vec<f64>,
+    pub(super) area: f64,
 }
 
 impl Samples {
-    fn new(mesh: &TriMesh) -> Samples {
+    pub(super) fn new(mesh: &TriMesh) -> Samples {
         let mut points = Vec::with_capacity(mesh.triangles.len());
         let mut weights = Vec::with_capacity(mesh.triangles.len());
         for t in &mesh.triangles {
@@ -568,7 +580,7 @@ impl Samples {
             })
     }
 
-    fn extents(&self) -> DVec3 {
+    pub(super) fn extents(&self) -> DVec3 {
         DVec3::from_array(std::array::from_fn(|k| {
             let (lo, hi) = self.range(unit(k));
             hi - lo
@@ -607,7 +619,7 @@ impl Samples {
 /// What the mirror-symmetry test compares: at most 2000 of the mesh's vertices, to be
 /// reflected, against the surface near at most 20000 (each set evenly taken), made once
 /// for both candidate axes.
-struct Mirror {
+pub(super) struct Mirror {
     sub: Vec<DVec3>,
     grid: PointGrid,
     normals: Vec<DVec3>,
@@ -621,7 +633,7 @@ struct Mirror {
 }
 
 impl Mirror {
-    fn new(samples: &Samples, mesh: &TriMesh, scale: f64) -> Mirror {
+    pub(super) fn new(samples: &Samples, mesh: &TriMesh, scale: f64) -> Mirror {
         let every = |k: usize| (mesh.positions.len() / k).max(1);
         let taken = |of: &[DVec3], k: usize| -> Vec<DVec3> {
             of.iter().step_by(every(k)).copied().collect()
@@ -649,7 +661,7 @@ impl Mirror {
     /// distance to the surface near the nearest vertex of the denser set (along that
     /// vertex's normal, so that how the surface is tessellated does not count), each
     /// capped.
-    fn asymmetry(&self, normal: DVec3) -> f64 {
+    pub(super) fn asymmetry(&self, normal: DVec3) -> f64 {
         let (cap, mid) = (self.cap, self.centre.dot(normal));
         let mut d: Vec<f64> = (self.sub.iter())
             .map(|p| {

@@ -224,7 +224,7 @@ impl Similarity {
     }
 }
 
-mod mat3_rows {
+pub(crate) mod mat3_rows {
     use glam::{DMat3, DVec3};
     use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
@@ -272,8 +272,23 @@ impl HeadFrame {
         convention: AxisConvention,
         source: &Path,
     ) -> Result<Self, MeshError> {
+        Self::fit_turned(mesh, DMat3::IDENTITY, convention, source)
+    }
+
+    /// As [`HeadFrame::fit`], for a mesh first turned by `turn` (a rotation: a head
+    /// turned any way in its file, stood upright by [`super::upright_turn`]); the
+    /// convention is the turned mesh's.
+    ///
+    /// # Errors
+    /// As [`HeadFrame::fit`].
+    pub fn fit_turned(
+        mesh: &TriMesh,
+        turn: DMat3,
+        convention: AxisConvention,
+        source: &Path,
+    ) -> Result<Self, MeshError> {
         let rot = Similarity {
-            rotation: convention.rotation(),
+            rotation: convention.rotation() * turn,
             ..Similarity::IDENTITY
         };
         let rotated = mesh.transformed(&rot);

@@ -9,6 +9,7 @@ mod obj;
 mod raycast;
 mod topology;
 mod trimesh;
+mod upright;
 
 pub use axes::{
     AxesCandidates, AxesEvidence, AxesTrial, FoundAxes, axes_candidates, detect_axes, every_way_up,
@@ -21,3 +22,4 @@ pub use obj::{LoadOptions, LoadReport, load_obj, parse_obj, write_obj, write_obj
 pub use raycast::{RayHit, cast_ray};
 pub use topology::{MeshTopology, NO_TRIANGLE};
 pub use trimesh::{Aabb, MAX_COORDINATE, TriMesh};
+pub use upright::{UPRIGHT_ABOVE_DEG, UprightTurn, upright_turn};

@@ -159,7 +159,7 @@ pub fn deform(
             value: intensity,
         });
     }
-    let to_frame = rig.frame.rotation();
+    let to_frame = rig.to_frame_rotation();
     let k_of = |name: &str| intensity * contractions.get(name).copied().unwrap_or(0.0);
     let mut out = rest.to_vec();
     for m in &rig.muscles {

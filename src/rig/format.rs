@@ -18,7 +18,9 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::RigError;
-use crate::mesh::{AxisConvention, LoadOptions, TriMesh, load_obj, write_obj};
+use glam::{DMat3, DVec3};
+
+use crate::mesh::{AxisConvention, LoadOptions, TriMesh, UprightTurn, load_obj, write_obj};
 
 /// The `format` value every rig file carries.
 pub const RIG_FORMAT: &str = "facemorph-rig";
@@ -37,6 +39,10 @@ pub struct Rig {
     pub triangle_count: usize,
     /// Which of the mesh's own axes are up and front.
     pub frame: AxisConvention,
+    /// Where the mesh is turned any way in its file (the fit of a target that was): the
+    /// turn applied before `frame`, which is then the turned mesh's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame_turn: Option<UprightTurn>,
     /// The 68 iBUG/Multi-PIE landmarks as vertex indices, when the rig was made from them.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub landmarks68: Option<Vec<u32>>,
@@ -217,6 +223,17 @@ impl Prototype {
 }
 
 impl Rig {
+    /// The rotation that takes the mesh's coordinates to the head frame's axes (+Y up,
+    /// +Z front): `frame_turn`, then `frame`.
+    pub fn to_frame_rotation(&self) -> DMat3 {
+        self.frame.rotation() * UprightTurn::rotation_of(self.frame_turn)
+    }
+
+    /// The head's up direction in the mesh's coordinates.
+    pub fn up_vector(&self) -> DVec3 {
+        self.to_frame_rotation().transpose() * DVec3::Y
+    }
+
     /// Reads and checks a rig file on its own (indices against its `vertex_count`).
     ///
     /// # Errors

@@ -15,13 +15,16 @@ use super::landmarks::LANDMARK_COUNT;
 use super::muscle_rules::standard_muscles;
 use super::{RIG_FORMAT, RIG_VERSION, RigError};
 use crate::detect::{DETECTED, detect_head_points};
-use crate::mesh::{AxisConvention, Similarity, TriMesh, cast_ray};
+use crate::mesh::{AxisConvention, Similarity, TriMesh, UprightTurn, cast_ray};
 
 /// Options for [`rig_from_landmarks`].
 #[derive(Debug, Clone, Default)]
 pub struct RigOptions {
     /// Which of the mesh's own axes are up and front.
     pub convention: AxisConvention,
+    /// Where the mesh is turned any way in its file: the turn applied before
+    /// `convention` ([`crate::mesh::upright_turn`]).
+    pub turn: Option<UprightTurn>,
 }
 
 /// Landmarks that become feature points, with their names; the GA searches for them.
@@ -158,7 +161,7 @@ pub fn rig_from_landmarks(
         }
     }
     let rot = Similarity {
-        rotation: options.convention.rotation(),
+        rotation: options.convention.rotation() * UprightTurn::rotation_of(options.turn),
         ..Similarity::IDENTITY
     };
     let framed = mesh.transformed(&rot);
@@ -266,6 +269,7 @@ pub fn rig_from_landmarks(
         vertex_count: mesh.vertex_count(),
         triangle_count: mesh.triangle_count(),
         frame: options.convention,
+        frame_turn: options.turn,
         landmarks68: Some(landmarks.to_vec()),
         feature_points: points,
         regions,
