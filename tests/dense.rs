@@ -517,3 +517,17 @@ fn a_part_of_the_target_out_of_reach_makes_the_dense_stage_run_again_pulled_by_i
         auto.reach
     );
 }
+
+#[test]
+fn a_target_wound_inward_fits_as_the_same_target_wound_outward() {
+    // Its normals reversed, every match's normals would disagree with the prototype's;
+    // the fit takes the triangles reversed and says so.
+    let (_, t) = case();
+    let out = fit_case(&t.mesh, 8);
+    let inward = fit_case(&t.mesh.flipped(), 8);
+    assert!(inward.target_inside_out && !out.target_inside_out);
+    let gap = (out.morphed.positions.iter().zip(&inward.morphed.positions))
+        .map(|(a, b)| a.distance(*b))
+        .fold(0.0, f64::max);
+    assert!(gap < 1e-9, "{gap}");
+}

@@ -194,3 +194,33 @@ fn the_lowest_loop_of_an_open_tube_is_its_bottom_rim() {
         None
     );
 }
+
+#[test]
+fn a_surface_wound_inward_is_told_from_one_wound_outward_whole_or_cut() {
+    // The octahedron is wound outward; the built-in head, open at the neck, too; so are
+    // its front half and its face (the front quarter of its depth), and each reversed
+    // faces inward.
+    let head = &facemorph::rig::prototype::builtin_head().mesh;
+    let b = head.bbox();
+    let front = |share: f64| {
+        let cut = b.max.z - share * (b.max.z - b.min.z);
+        let kept = (head.triangles.iter())
+            .filter(|t| t.iter().all(|&v| head.positions[v as usize].z > cut))
+            .copied()
+            .collect();
+        TriMesh::new(head.positions.clone(), kept)
+    };
+    for (name, m) in [
+        ("octahedron", octahedron()),
+        ("head", head.clone()),
+        ("front half", front(0.5)),
+        ("face", front(0.25)),
+    ] {
+        assert!(!m.faces_inward(), "{name} faces out");
+        assert!(m.flipped().faces_inward(), "{name} reversed faces in");
+    }
+    assert!(
+        !grid(3).faces_inward() && !grid(3).flipped().faces_inward(),
+        "a flat sheet has no inside"
+    );
+}

@@ -85,6 +85,7 @@ fn inspect(a: &InspectArgs) -> Result<()> {
             "components": topo.components,
             "boundary_loops": loops,
             "euler_characteristic": topo.euler_characteristic(&mesh),
+            "faces_inward": mesh.faces_inward(),
             "dihedral_deg": {"median": pct(50), "p95": pct(95), "max": sharpest.map(|s| s.0)},
             "bbox": {"min": b.min.to_array(), "max": b.max.to_array(), "size": b.size().to_array()},
             "load": {
@@ -130,6 +131,11 @@ fn inspect(a: &InspectArgs) -> Result<()> {
         );
     }
     println!("euler        {}", topo.euler_characteristic(&mesh));
+    if mesh.faces_inward() {
+        println!(
+            "facing       inward: the triangles are wound the other way round (a fit takes them reversed)"
+        );
+    }
     if let Some((a, at)) = sharpest {
         println!(
             "dihedral     median {:.1}°, p95 {:.1}°, max {a:.1}° at {}",

@@ -198,6 +198,12 @@ pub(super) fn load_target(path: &Path) -> Result<TriMesh> {
             report.repeated_triangles
         );
     }
+    if target.faces_inward() {
+        eprintln!(
+            "{}: its triangles face into the surface (wound the other way round); the fit takes them reversed",
+            path.display()
+        );
+    }
     Ok(target)
 }
 

@@ -504,6 +504,8 @@ pub struct FitResult {
     pub error_e: (f64, f64),
     /// How the target was framed, and the points detected on it (frame coordinates).
     pub target_frame: crate::mesh::HeadFrame,
+    /// The target's triangles faced into its surface and were fitted reversed.
+    pub target_inside_out: bool,
     pub target_points: crate::detect::HeadPoints,
     /// The detectors' points on the prototype, its own coordinates: the RBF centres of
     /// the detected feature points (between vertices), where their target points belong.
@@ -940,6 +942,7 @@ pub fn fit_prepared(
         kept_start,
         error_e,
         target_frame: tgt.frame,
+        target_inside_out: tgt.inside_out,
         target_points: tgt.points,
         prototype_detected: {
             let back = proto.frame.to_frame.inverse();

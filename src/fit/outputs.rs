@@ -104,6 +104,9 @@ pub struct FitReport {
     pub params: FitParams,
     pub evaluator: String,
     pub target_frame: HeadFrame,
+    /// The target's triangles faced into its surface (wound the other way round), so
+    /// the fit used them reversed.
+    pub target_inside_out: bool,
     /// Detected points on the target, its own coordinates.
     pub detected: BTreeMap<String, [f64; 3]>,
     /// The same detectors' points on the prototype, its own coordinates (where each
@@ -182,6 +185,7 @@ impl FitReport {
             params: *params,
             evaluator: result.evaluator.clone(),
             target_frame: result.target_frame,
+            target_inside_out: result.target_inside_out,
             detected,
             skull_breadth_frame_units: p.breadth,
             start: result.start,

@@ -118,6 +118,8 @@ pub struct PreparedTarget {
     pub range: RangeImage,
     /// Closest points on the framed target, for the dense stage.
     pub matcher: Arc<SurfaceMatcher>,
+    /// The target's triangles faced into its surface, so `framed` has them reversed.
+    pub inside_out: bool,
 }
 
 impl PreparedTarget {
@@ -136,6 +138,17 @@ impl PreparedTarget {
     ) -> Result<PreparedTarget, FitError> {
         params.check()?;
         target.check(Path::new("target"))?;
+        // Normals facing in (an exporter's winding the other way round) would make the
+        // dense stage reject every match whose normals disagree: a σ = 1 head fitted at
+        // 6.6 mm inside out against 1.3 the right way out.
+        let inside_out = target.faces_inward();
+        let reversed;
+        let target = if inside_out {
+            reversed = target.flipped();
+            &reversed
+        } else {
+            target
+        };
         let mut frame = HeadFrame::fit_turned(
             target,
             UprightTurn::rotation_of(params.target_turn),
@@ -181,6 +194,7 @@ impl PreparedTarget {
         );
         let matcher = Arc::new(SurfaceMatcher::new(&framed)?);
         Ok(PreparedTarget {
+            inside_out,
             matcher,
             frame,
             framed,

@@ -146,6 +146,41 @@ impl TriMesh {
             .sum()
     }
 
+    /// Whether the triangles face into the surface rather than out of it: the area-
+    /// weighted sum of their normals' components away from the surface's centroid is
+    /// negative. For a closed surface that sum is three times its signed volume; a
+    /// head open at the neck or cut to its face, a part of a convex-ish whole, keeps the
+    /// sign of the whole (every held-out head, front halves and face scans among them,
+    /// faces out).
+    pub fn faces_inward(&self) -> bool {
+        let (mut centre, mut area) = (DVec3::ZERO, 0.0);
+        for t in 0..self.triangles.len() {
+            let [a, b, c] = self.corners(t);
+            let w = 0.5 * (b - a).cross(c - a).length();
+            centre += w * (a + b + c) / 3.0;
+            area += w;
+        }
+        if area <= 0.0 {
+            return false;
+        }
+        let centre = centre / area;
+        let outward: f64 = (0..self.triangles.len())
+            .map(|t| {
+                let [a, b, c] = self.corners(t);
+                0.5 * (b - a).cross(c - a).dot((a + b + c) / 3.0 - centre)
+            })
+            .sum();
+        outward < 0.0
+    }
+
+    /// The same surface with every triangle's winding reversed (its normals flipped).
+    pub fn flipped(&self) -> TriMesh {
+        TriMesh {
+            positions: self.positions.clone(),
+            triangles: self.triangles.iter().map(|&[a, b, c]| [a, c, b]).collect(),
+        }
+    }
+
     /// A copy with every position mapped by `s`; triangles are unchanged (a similarity
     /// with positive scale keeps orientation).
     pub fn transformed(&self, s: &Similarity) -> TriMesh {
