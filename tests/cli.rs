@@ -1365,3 +1365,103 @@ fn a_head_turned_any_way_in_its_file_fits_as_it_does_upright() {
         assert!(json("rig.json")["frame_turn"].is_object());
     }
 }
+
+#[test]
+fn stray_pieces_of_a_target_are_left_out_and_the_fit_is_the_clean_targets() {
+    // The built-in warped head with 30 specks of debris strewn about it: the fit leaves
+    // them out, says so in its report, and comes out as the clean head's fit;
+    // `--keep-stray-pieces` keeps them.
+    let dir = tempfile::tempdir().unwrap();
+    let (_, t) = crate::support::warped_case();
+    let mut positions = t.mesh.positions.clone();
+    let mut triangles = t.mesh.triangles.clone();
+    let b = t.mesh.bbox();
+    for k in 0..30 {
+        // Evenly through a box 1.6 times the head's, by a fixed low-discrepancy walk.
+        let u = glam::DVec3::new(
+            (k as f64 * 0.618_034).fract(),
+            (k as f64 * 0.414_214).fract(),
+            (k as f64 * 0.732_051).fract(),
+        );
+        let o = b.center() + (u - glam::DVec3::splat(0.5)) * 1.6 * b.size();
+        let s = 0.01 * b.size().y;
+        let n = positions.len() as u32;
+        positions.extend([o, o + glam::DVec3::X * s, o + glam::DVec3::Y * s]);
+        triangles.push([n, n + 1, n + 2]);
+    }
+    let dusty = facemorph::mesh::TriMesh::new(positions, triangles);
+    facemorph::mesh::write_obj(&dir.path().join("clean.obj"), &t.mesh, &["clean"]).unwrap();
+    facemorph::mesh::write_obj(&dir.path().join("dusty.obj"), &dusty, &["dusty"]).unwrap();
+    let fit = |target: &str, extra: &[&str]| {
+        let mut args = vec![
+            "fit",
+            "--target",
+            target,
+            "--out",
+            &target[..target.len() - 4],
+            "--backend",
+            "cpu",
+            "--dense",
+            "none",
+            "--population",
+            "8",
+            "--generations",
+            "2",
+            "--polish",
+            "1",
+        ];
+        args.extend_from_slice(extra);
+        let (code, _, err) = facemorph(&args, dir.path());
+        assert_eq!(code, 0, "{err}");
+        err
+    };
+    fit("clean.obj", &[]);
+    let err = fit("dusty.obj", &[]);
+    assert!(err.contains("30 stray pieces left out"), "{err}");
+    let read = |p: &str| {
+        facemorph::mesh::load_obj(&dir.path().join(p), &Default::default())
+            .unwrap()
+            .0
+    };
+    let (clean, dusty_fit) = (read("clean/morphed.obj"), read("dusty/morphed.obj"));
+    let gap = (clean.positions.iter().zip(&dusty_fit.positions))
+        .map(|(a, b)| a.distance(*b))
+        .fold(0.0, f64::max);
+    assert!(gap < 1e-9 * b.size().y, "{gap}");
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("dusty/report.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        report["target_stray_pieces"]["pieces"], 30,
+        "{}",
+        report["target_stray_pieces"]
+    );
+    let (code, _, err) = facemorph(
+        &[
+            "fit",
+            "--target",
+            "dusty.obj",
+            "--out",
+            "kept",
+            "--backend",
+            "cpu",
+            "--dense",
+            "none",
+            "--population",
+            "8",
+            "--generations",
+            "2",
+            "--polish",
+            "1",
+            "--keep-stray-pieces",
+        ],
+        dir.path(),
+    );
+    assert!(!err.contains("stray pieces left out"), "{err}");
+    if code == 0 {
+        let kept: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.path().join("kept/report.json")).unwrap())
+                .unwrap();
+        assert!(kept.get("target_stray_pieces").is_none());
+    }
+}

@@ -110,6 +110,9 @@ pub struct BatchArgs {
     /// summary-I-of-N.jsonl with --shard).
     #[arg(long)]
     pub out: PathBuf,
+    /// Fit each target with its stray pieces (see `fit --keep-stray-pieces`).
+    #[arg(long)]
+    pub keep_stray_pieces: bool,
     /// Take share I of N (0 <= I < N): every N-th target from the I-th, in manifest
     /// order. With Slurm: --shard $SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT.
     #[arg(long)]
@@ -549,6 +552,11 @@ pub struct FitArgs {
     pub prototype: Option<PathBuf>,
     #[command(flatten)]
     pub frame: FrameArgs,
+    /// Fit the target with its stray pieces: edge-connected pieces under 5% of the
+    /// largest's area (debris, floaters, an eyeball) are otherwise left out, and
+    /// report.json says how many.
+    #[arg(long)]
+    pub keep_stray_pieces: bool,
     #[command(flatten)]
     pub search: SearchArgs,
 }

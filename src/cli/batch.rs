@@ -179,6 +179,7 @@ struct Ready {
     params: FitParams,
     target: TriMesh,
     axes: FoundAxes,
+    stray: Option<crate::mesh::StrayPieces>,
     prepared: PreparedTarget,
 }
 
@@ -193,7 +194,7 @@ fn prepare(
         up: e.up.clone().unwrap_or_else(|| a.frame.up.clone()),
         front: e.front.clone().unwrap_or_else(|| a.frame.front.clone()),
     };
-    let target = load_target(&e.target)?;
+    let (target, stray) = load_target(&e.target, a.keep_stray_pieces)?;
     let axes = fit_axes(&frame, &target, &e.target, || Ok(Cow::Borrowed(prepared)))?;
     let mut params = FitParams {
         target_convention: axes.convention(),
@@ -209,6 +210,7 @@ fn prepare(
         params,
         target,
         axes,
+        stray,
         prepared: tgt,
     })
 }
@@ -229,6 +231,7 @@ fn fit_one(
         params,
         target,
         axes,
+        stray,
         prepared: tgt,
     } = ready;
     let result = fit_prepared(prepared, &tgt, &params, backend, &mut |_| {})
@@ -239,10 +242,12 @@ fn fit_one(
         std::fs::remove_dir_all(&partial)
             .with_context(|| format!("removing {}", partial.display()))?;
     }
+    let had_stray = stray.is_some();
     let names = FitNames {
         prototype: proto_name,
         target: e.target.display().to_string(),
         axes: Some(axes),
+        stray,
     };
     let rep = write_fit(
         &partial,
@@ -255,7 +260,16 @@ fn fit_one(
     )?;
     let score = match &e.correspondence {
         Some(c) => {
-            let truth = truth_from_correspondence(c, &target, proto.mesh.vertex_count())?;
+            // The table names the file's triangles: where stray pieces were left out,
+            // the file as read.
+            let as_read;
+            let target = if had_stray {
+                as_read = crate::mesh::load_obj(&e.target, &Default::default())?.0;
+                &as_read
+            } else {
+                &target
+            };
+            let truth = truth_from_correspondence(c, target, proto.mesh.vertex_count())?;
             let face = proto
                 .rig
                 .region_mask("face")
@@ -265,7 +279,7 @@ fn fit_one(
                 &truth,
                 &face,
                 proto.rig.landmarks68.as_deref(),
-                &target,
+                target,
             );
             Some(serde_json::to_value(s)?)
         }

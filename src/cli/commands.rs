@@ -83,6 +83,7 @@ fn inspect(a: &InspectArgs) -> Result<()> {
             "triangles": mesh.triangle_count(),
             "edges": topo.edges.len(),
             "components": topo.components,
+            "stray_pieces": crate::mesh::without_stray_pieces(&mesh, &a.mesh)?.map(|(_, s)| s),
             "boundary_loops": loops,
             "euler_characteristic": topo.euler_characteristic(&mesh),
             "faces_inward": mesh.faces_inward(),
@@ -119,7 +120,17 @@ fn inspect(a: &InspectArgs) -> Result<()> {
         report.repeated_triangles
     );
     println!("edges        {}", topo.edges.len());
-    println!("components   {}", topo.components);
+    let stray = crate::mesh::without_stray_pieces(&mesh, &a.mesh)?.map(|(_, s)| s);
+    match stray {
+        Some(s) => println!(
+            "components   {} ({} stray: under {}% of the largest's area, {} triangles; `fit` leaves them out)",
+            topo.components,
+            s.pieces,
+            100.0 * crate::mesh::STRAY_PIECE_SHARE,
+            s.triangles
+        ),
+        None => println!("components   {}", topo.components),
+    }
     if loops.is_empty() {
         println!("boundaries   none (closed surface)");
     } else {
@@ -486,7 +497,7 @@ fn fit_command(a: &FitArgs) -> Result<()> {
     let start = std::time::Instant::now();
     axis_flags(&a.frame)?;
     let (proto, proto_name) = load_prototype(a.prototype.as_deref())?;
-    let target = load_target(&a.target)?;
+    let (target, stray) = load_target(&a.target, a.keep_stray_pieces)?;
     let axes = fit_axes(&a.frame, &target, &a.target, || {
         Ok(Cow::Owned(PreparedPrototype::new(
             &proto,
@@ -514,6 +525,7 @@ fn fit_command(a: &FitArgs) -> Result<()> {
         prototype: proto_name.as_str(),
         target: a.target.display().to_string(),
         axes: Some(axes),
+        stray,
     };
     let rep = write_fit(
         &a.out,
@@ -566,6 +578,7 @@ fn demo(a: &DemoArgs) -> Result<()> {
         prototype: "built-in",
         target: "demo target (built-in head remeshed and warped)".into(),
         axes: None,
+        stray: None,
     };
     let rep = write_fit(
         &a.out,

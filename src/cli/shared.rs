@@ -15,7 +15,9 @@ use crate::eval::Backend;
 use crate::fit::{FitParams, FitReport, FitResult, PreparedPrototype, write_outputs};
 use crate::ga::GaParams;
 use crate::gpu::{GpuContext, GpuEvaluatorOptions, GpuOptions};
-use crate::mesh::{Axis, AxisConvention, LoadOptions, Similarity, TriMesh, UprightTurn, load_obj};
+use crate::mesh::{
+    Axis, AxisConvention, LoadOptions, Similarity, StrayPieces, TriMesh, UprightTurn, load_obj,
+};
 use crate::rbf::RbfOptions;
 use crate::rig::Prototype;
 use crate::rig::prototype::builtin_prototype;
@@ -187,10 +189,30 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
     Ok(p)
 }
 
-/// Reads a target mesh, saying on stderr what loading dropped from it.
-pub(super) fn load_target(path: &Path) -> Result<TriMesh> {
+/// Reads a target mesh, without its stray pieces ([`crate::mesh::without_stray_pieces`])
+/// unless `keep_stray` says, saying on stderr what loading dropped from it.
+pub(super) fn load_target(path: &Path, keep_stray: bool) -> Result<(TriMesh, Option<StrayPieces>)> {
     let (target, report) = load_obj(path, &LoadOptions::default())
         .with_context(|| format!("reading target mesh {}", path.display()))?;
+    let stray = if keep_stray {
+        None
+    } else {
+        crate::mesh::without_stray_pieces(&target, path)?
+    };
+    let (target, stray) = match stray {
+        Some((clean, stray)) => {
+            eprintln!(
+                "{}: {} stray pieces left out ({} triangles, {:.2}% of the area: each under {}% of the largest piece's)",
+                path.display(),
+                stray.pieces,
+                stray.triangles,
+                100.0 * stray.area_share,
+                100.0 * crate::mesh::STRAY_PIECE_SHARE
+            );
+            (clean, Some(stray))
+        }
+        None => (target, None),
+    };
     if report.repeated_triangles > 0 {
         eprintln!(
             "{}: dropped {} triangles that repeat another's corners (a copy, or a fold wound both ways)",
@@ -204,7 +226,7 @@ pub(super) fn load_target(path: &Path) -> Result<TriMesh> {
             path.display()
         );
     }
-    Ok(target)
+    Ok((target, stray))
 }
 
 pub(super) fn load_prototype(path: Option<&Path>) -> Result<(Prototype, String)> {
@@ -375,6 +397,8 @@ pub(super) struct FitNames<'a> {
     pub prototype: &'a str,
     pub target: String,
     pub axes: Option<crate::mesh::FoundAxes>,
+    /// What was left out of the target as stray pieces.
+    pub stray: Option<StrayPieces>,
 }
 
 /// Writes a fit's outputs into `out`, with its expressions and figures where `search`
@@ -391,6 +415,7 @@ pub(super) fn write_fit(
 ) -> Result<FitReport> {
     let mut rep = FitReport::new(result, params, names.prototype, &names.target);
     rep.target_axes = names.axes;
+    rep.target_stray_pieces = names.stray;
     if let Some(start) = start {
         rep.timings_s
             .insert("total".into(), start.elapsed().as_secs_f64());

@@ -151,6 +151,10 @@ pub struct FitReport {
     /// the cues), where the caller knows.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub target_axes: Option<crate::mesh::FoundAxes>,
+    /// The target's stray pieces, left out of the fit (`facemorph fit` reads targets
+    /// without them).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub target_stray_pieces: Option<crate::mesh::StrayPieces>,
 }
 
 impl FitReport {
@@ -211,6 +215,7 @@ impl FitReport {
             reach: result.reach,
             reach_retry: result.reach_retry,
             target_axes: None,
+            target_stray_pieces: None,
         }
     }
 }

@@ -34,6 +34,12 @@ pub struct MeshTopology {
 }
 
 impl MeshTopology {
+    /// For each triangle, which edge-connected piece of the surface it is on (a
+    /// representative triangle's index, the same across the piece).
+    pub fn triangle_pieces(&self) -> Vec<u32> {
+        component_labels(self.triangle_neighbours.len(), &self.triangle_neighbours)
+    }
+
     /// Builds the adjacency of `mesh`, whose indices must already be in range and whose
     /// triangles must not repeat a vertex ([`TriMesh::check`] calls this after those
     /// checks).
@@ -233,6 +239,13 @@ fn trace_boundary_loops(half_edges: &[(u32, u32)]) -> Vec<Vec<u32>> {
 
 /// Connected components of triangles across shared edges (union–find).
 fn count_components(nt: usize, neighbours: &[[u32; 3]]) -> usize {
+    let labels = component_labels(nt, neighbours);
+    (0..nt).filter(|&t| labels[t] as usize == t).count()
+}
+
+/// For each triangle, a representative triangle of its edge-connected piece (the same
+/// for every triangle of the piece, and a member of it).
+fn component_labels(nt: usize, neighbours: &[[u32; 3]]) -> Vec<u32> {
     let mut parent: Vec<u32> = (0..nt as u32).collect();
     fn root(parent: &mut [u32], mut x: u32) -> u32 {
         while parent[x as usize] != x {
@@ -251,7 +264,5 @@ fn count_components(nt: usize, neighbours: &[[u32; 3]]) -> usize {
             }
         }
     }
-    (0..nt as u32)
-        .filter(|&t| root(&mut parent, t) == t)
-        .count()
+    (0..nt as u32).map(|t| root(&mut parent, t)).collect()
 }

@@ -1,0 +1,131 @@
+//! A scan's stray pieces: specks of debris, floaters, an eyeball or a tooth captured
+//! apart from the skin. They are not the head, yet they stretch its box and its extents
+//! and make the axis cues unsure (a σ = 1 ICT head with 40 specks of 3 mm strewn
+//! within 1.6 times its box fitted at 1.31 mm against 1.28, but only after laying the
+//! prototype over it 21 ways, 19.5 s against 1.5), so a target is fitted without them.
+
+use std::path::Path;
+
+use super::{MeshError, MeshTopology, TriMesh};
+
+/// An edge-connected piece with under this share of the largest piece's area is
+/// stray. An eyeball is about 2% of an ICT head's area; a scalp or a face split off
+/// by a crack is far more.
+pub const STRAY_PIECE_SHARE: f64 = 0.05;
+
+/// What [`without_stray_pieces`] dropped.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct StrayPieces {
+    pub pieces: usize,
+    pub triangles: usize,
+    /// Their area over the whole mesh's.
+    pub area_share: f64,
+}
+
+/// `mesh` without its stray pieces and the vertices only they used (the others keep
+/// their order), and what went; `None` where none is stray.
+///
+/// # Errors
+/// The topology's, for a mesh that is not an edge-manifold surface.
+pub fn without_stray_pieces(
+    mesh: &TriMesh,
+    source: &Path,
+) -> Result<Option<(TriMesh, StrayPieces)>, MeshError> {
+    let topology = MeshTopology::build(mesh, source)?;
+    if topology.components < 2 {
+        return Ok(None);
+    }
+    let piece = topology.triangle_pieces();
+    let area: Vec<f64> = (0..mesh.triangle_count())
+        .map(|t| 0.5 * mesh.triangle_normal(t).length())
+        .collect();
+    let mut piece_area = vec![0.0; mesh.triangle_count()];
+    for (t, &p) in piece.iter().enumerate() {
+        piece_area[p as usize] += area[t];
+    }
+    let largest = piece_area.iter().copied().fold(0.0, f64::max);
+    let stray = |t: usize| piece_area[piece[t] as usize] < STRAY_PIECE_SHARE * largest;
+    let dropped: Vec<usize> = (0..mesh.triangle_count()).filter(|&t| stray(t)).collect();
+    if dropped.is_empty() {
+        return Ok(None);
+    }
+    let mut pieces: Vec<u32> = dropped.iter().map(|&t| piece[t]).collect();
+    pieces.sort_unstable();
+    pieces.dedup();
+    let total: f64 = area.iter().sum();
+    let kept: Vec<[u32; 3]> = (mesh.triangles.iter().enumerate())
+        .filter(|&(t, _)| !stray(t))
+        .map(|(_, tri)| *tri)
+        .collect();
+    // The vertices the kept triangles use, in order: a stray piece's vertices would
+    // still count where the cues look at every vertex (the mirror test).
+    let mut new_index = vec![u32::MAX; mesh.vertex_count()];
+    let mut positions = Vec::new();
+    for tri in &kept {
+        for &v in tri {
+            if new_index[v as usize] == u32::MAX {
+                new_index[v as usize] = 0;
+            }
+        }
+    }
+    for (v, slot) in new_index.iter_mut().enumerate() {
+        if *slot == 0 {
+            *slot = positions.len() as u32;
+            positions.push(mesh.positions[v]);
+        }
+    }
+    let kept = kept
+        .iter()
+        .map(|t| t.map(|v| new_index[v as usize]))
+        .collect();
+    Ok(Some((
+        TriMesh::new(positions, kept),
+        StrayPieces {
+            pieces: pieces.len(),
+            triangles: dropped.len(),
+            area_share: dropped.iter().map(|&t| area[t]).sum::<f64>()
+                / total.max(f64::MIN_POSITIVE),
+        },
+    )))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rig::prototype::builtin_head;
+    use glam::DVec3;
+
+    #[test]
+    fn specks_are_dropped_and_a_piece_of_the_head_is_kept() {
+        let head = &builtin_head().mesh;
+        assert_eq!(without_stray_pieces(head, Path::new("h")).unwrap(), None);
+        // Ten specks of one triangle each, and a copy of the head moved aside (a piece
+        // as large as the head is no speck).
+        let mut positions = head.positions.clone();
+        let mut triangles = head.triangles.clone();
+        for k in 0..10 {
+            let o = DVec3::new(30.0 + k as f64, 0.0, 0.0);
+            let n = positions.len() as u32;
+            positions.extend([o, o + DVec3::X * 0.1, o + DVec3::Y * 0.1]);
+            triangles.push([n, n + 1, n + 2]);
+        }
+        let specks = TriMesh::new(positions.clone(), triangles.clone());
+        let (clean, what) = without_stray_pieces(&specks, Path::new("s"))
+            .unwrap()
+            .unwrap();
+        assert_eq!(clean.triangles, head.triangles);
+        assert_eq!(
+            clean.positions, head.positions,
+            "the specks' vertices go too"
+        );
+        assert_eq!((what.pieces, what.triangles), (10, 10));
+        assert!(what.area_share > 0.0 && what.area_share < 1e-3);
+        let n = positions.len() as u32;
+        positions.extend(head.positions.iter().map(|p| *p + DVec3::Z * 50.0));
+        triangles.extend(head.triangles.iter().map(|t| t.map(|v| v + n)));
+        let two = TriMesh::new(positions, triangles);
+        let (clean, what) = without_stray_pieces(&two, Path::new("t")).unwrap().unwrap();
+        assert_eq!(clean.triangle_count(), 2 * head.triangle_count());
+        assert_eq!(what.pieces, 10);
+    }
+}
