@@ -1368,7 +1368,7 @@ fn a_head_turned_any_way_in_its_file_fits_as_it_does_upright() {
 
 #[test]
 fn stray_pieces_of_a_target_are_left_out_and_the_fit_is_the_clean_targets() {
-    // The built-in warped head with 30 specks of debris strewn about it: the fit leaves
+    // The built-in warped head with 30 specks of debris about it: the fit leaves
     // them out, says so in its report, and comes out as the clean head's fit;
     // `--keep-stray-pieces` keeps them.
     let dir = tempfile::tempdir().unwrap();
@@ -1377,13 +1377,15 @@ fn stray_pieces_of_a_target_are_left_out_and_the_fit_is_the_clean_targets() {
     let mut triangles = t.mesh.triangles.clone();
     let b = t.mesh.bbox();
     for k in 0..30 {
-        // Evenly through a box 1.6 times the head's, by a fixed low-discrepancy walk.
+        // About the head at 0.6 to 0.8 of its box's diagonal from its centre, off its
+        // surface, in directions of a fixed low-discrepancy walk.
         let u = glam::DVec3::new(
             (k as f64 * 0.618_034).fract(),
             (k as f64 * 0.414_214).fract(),
             (k as f64 * 0.732_051).fract(),
-        );
-        let o = b.center() + (u - glam::DVec3::splat(0.5)) * 1.6 * b.size();
+        ) - glam::DVec3::splat(0.5);
+        let r = (0.6 + 0.2 * (k as f64 * 0.5437).fract()) * b.diagonal();
+        let o = b.center() + u.normalize() * r;
         let s = 0.01 * b.size().y;
         let n = positions.len() as u32;
         positions.extend([o, o + glam::DVec3::X * s, o + glam::DVec3::Y * s]);

@@ -553,8 +553,8 @@ pub struct FitArgs {
     #[command(flatten)]
     pub frame: FrameArgs,
     /// Fit the target with its stray pieces: edge-connected pieces under 5% of the
-    /// largest's area (debris, floaters, an eyeball) are otherwise left out, and
-    /// report.json says how many.
+    /// largest's area and over 2% of the box's diagonal from the larger ones (debris,
+    /// floaters) are otherwise left out, and report.json says how many.
     #[arg(long)]
     pub keep_stray_pieces: bool,
     #[command(flatten)]

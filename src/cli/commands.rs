@@ -123,7 +123,7 @@ fn inspect(a: &InspectArgs) -> Result<()> {
     let stray = crate::mesh::without_stray_pieces(&mesh, &a.mesh)?.map(|(_, s)| s);
     match stray {
         Some(s) => println!(
-            "components   {} ({} stray: under {}% of the largest's area, {} triangles; `fit` leaves them out)",
+            "components   {} ({} stray: under {}% of the largest's area and apart from it, {} triangles; `fit` leaves them out)",
             topo.components,
             s.pieces,
             100.0 * crate::mesh::STRAY_PIECE_SHARE,

@@ -202,7 +202,7 @@ pub(super) fn load_target(path: &Path, keep_stray: bool) -> Result<(TriMesh, Opt
     let (target, stray) = match stray {
         Some((clean, stray)) => {
             eprintln!(
-                "{}: {} stray pieces left out ({} triangles, {:.2}% of the area: each under {}% of the largest piece's)",
+                "{}: {} stray pieces left out ({} triangles, {:.2}% of the area: each under {}% of the largest piece's, and apart from it)",
                 path.display(),
                 stray.pieces,
                 stray.triangles,

@@ -1,17 +1,22 @@
-//! A scan's stray pieces: specks of debris, floaters, an eyeball or a tooth captured
-//! apart from the skin. They are not the head, yet they stretch its box and its extents
-//! and make the axis cues unsure (a σ = 1 ICT head with 40 specks of 3 mm strewn
+//! A scan's stray pieces: specks of debris and floaters captured apart from the skin.
+//! They are not the head, yet they stretch its box and its extents and make the axis
+//! cues unsure (a σ = 1 ICT head with 40 specks of 3 mm strewn
 //! within 1.6 times its box fitted at 1.31 mm against 1.28, but only after laying the
 //! prototype over it 21 ways, 19.5 s against 1.5), so a target is fitted without them.
 
 use std::path::Path;
 
-use super::{MeshError, MeshTopology, TriMesh};
+use super::{MeshError, MeshTopology, PointGrid, TriMesh};
 
-/// An edge-connected piece with under this share of the largest piece's area is
-/// stray. An eyeball is about 2% of an ICT head's area; a scalp or a face split off
-/// by a crack is far more.
+/// An edge-connected piece with under this share of the largest piece's area, apart
+/// from the large pieces ([`STRAY_PIECE_APART`]), is stray. An eyeball is about 2% of an
+/// ICT head's area (inside its socket it is near the lids, so it stays); a scalp or a
+/// face split off by a crack is far more.
 pub const STRAY_PIECE_SHARE: f64 = 0.05;
+
+/// A small piece within this share of the mesh's box diagonal of a large piece (8 mm on
+/// an ICT head) is part of the head, not debris.
+pub const STRAY_PIECE_APART: f64 = 0.02;
 
 /// What [`without_stray_pieces`] dropped.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -44,7 +49,36 @@ pub fn without_stray_pieces(
         piece_area[p as usize] += area[t];
     }
     let largest = piece_area.iter().copied().fold(0.0, f64::max);
-    let stray = |t: usize| piece_area[piece[t] as usize] < STRAY_PIECE_SHARE * largest;
+    let small = |t: usize| piece_area[piece[t] as usize] < STRAY_PIECE_SHARE * largest;
+    // A small piece is stray only where it lies apart from the large ones: an island
+    // of skin that a scan's holes cut off is the head's surface (the test set's noise
+    // head has one of 11 triangles, and left out it fitted 0.011 mm worse).
+    let mut on_large = vec![false; mesh.vertex_count()];
+    for (t, tri) in mesh.triangles.iter().enumerate() {
+        if !small(t) {
+            tri.iter().for_each(|&v| on_large[v as usize] = true);
+        }
+    }
+    let apart = STRAY_PIECE_APART * mesh.bbox().diagonal();
+    let large = PointGrid::new(
+        (mesh.positions.iter().zip(&on_large))
+            .filter(|(_, l)| **l)
+            .map(|(p, _)| *p)
+            .collect(),
+        apart.max(f64::MIN_POSITIVE),
+    );
+    let mut near = vec![false; mesh.triangle_count()];
+    for (t, tri) in mesh.triangles.iter().enumerate() {
+        if small(t) && !near[piece[t] as usize] {
+            let close = tri.iter().any(|&v| {
+                large
+                    .nearest_index_within(mesh.positions[v as usize], apart)
+                    .is_some()
+            });
+            near[piece[t] as usize] |= close;
+        }
+    }
+    let stray = |t: usize| small(t) && !near[piece[t] as usize];
     let dropped: Vec<usize> = (0..mesh.triangle_count()).filter(|&t| stray(t)).collect();
     if dropped.is_empty() {
         return Ok(None);
@@ -110,6 +144,21 @@ mod tests {
             triangles.push([n, n + 1, n + 2]);
         }
         let specks = TriMesh::new(positions.clone(), triangles.clone());
+        // A speck on the head's surface (an island a hole cut off) is the head's.
+        let mut island = specks.clone();
+        let o = head.positions[head.triangles[0][0] as usize];
+        let n = island.positions.len() as u32;
+        island.positions.extend([
+            o + DVec3::Z * 0.01,
+            o + DVec3::new(0.1, 0.0, 0.01),
+            o + DVec3::new(0.0, 0.1, 0.01),
+        ]);
+        island.triangles.push([n, n + 1, n + 2]);
+        let (kept, what) = without_stray_pieces(&island, Path::new("i"))
+            .unwrap()
+            .unwrap();
+        assert_eq!(what.pieces, 10, "the far specks go, the island stays");
+        assert_eq!(kept.triangle_count(), head.triangle_count() + 1);
         let (clean, what) = without_stray_pieces(&specks, Path::new("s"))
             .unwrap()
             .unwrap();
