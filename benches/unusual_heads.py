@@ -4,7 +4,8 @@
 wide identities with a smile or the jaw open, the jaw fully open, six strong expressions,
 0.8 mm of noise with 25 holes of 8 mm, the crown not captured (the top 8% of the height
 gone), tilted by 25 degrees, in inches and moved, without the neck (cut 30% up the
-height), and a wide head's front half. Every case is fitted with `facemorph fit`
+height), a wide head's front half, and a head without 40% of its width on one side
+(session 18). Every case is fitted with `facemorph fit`
 defaults and no flags, scored like the held-out sets (ICT's face part and the whole
 head, mm), beside the prototype as overlaid and the peer (trimesh's nricp_amberg).
 
@@ -24,7 +25,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import heldout as H  # noqa: E402
 
 KINDS = ["wide_smile", "wide_jaw", "jaw_1.0", "expression_strong", "heavy_noise", "crown_missing", "tilted_25",
-         "inches_moved", "no_neck", "wide_front_half"]
+         "inches_moved", "no_neck", "wide_front_half", "side_missing"]
 SMILE = {"mouthSmile_L": 0.7, "mouthSmile_R": 0.7, "cheekSquint_L": 0.3, "cheekSquint_R": 0.3}
 
 
@@ -64,6 +65,8 @@ def make_case(np, rng, base, faces, ident, expr, names, kind):
         keep = (v[faces][:, :, 1] > lo[1] + 0.30 * (hi[1] - lo[1])).all(axis=1)
     elif kind == "wide_front_half":
         keep = (v[faces][:, :, 2] > 0.5 * (lo[2] + hi[2])).all(axis=1)
+    elif kind == "side_missing":
+        keep = (v[faces][:, :, 0] > lo[0] + 0.4 * (hi[0] - lo[0])).all(axis=1)
     if keep is not None:
         tv, tf = H.compact(np, tv, faces[keep])
     return tv, tf, truth, 10.0 / scale

@@ -136,3 +136,24 @@ fn best_two(found: &FoundAxes) -> (f64, f64) {
     m.sort_by(f64::total_cmp);
     (m[0], m[1])
 }
+
+#[test]
+fn a_head_that_lacks_one_side_is_fitted_the_right_way_round() {
+    // 40% of its width gone on one side: not mirror-symmetric about its midplane, so the
+    // front cue is wrong, every way up with that front fits badly, and the other fronts
+    // are tried too.
+    for c in CONVENTIONS {
+        let mesh = cut(|p, lo, hi| p.x > lo.x + 0.4 * (hi.x - lo.x), c);
+        let found = chosen(&mesh);
+        assert_eq!(found.convention(), c, "{}", found.how);
+        // Taken over the cues' answer (the first trial) by the margin, after every front.
+        let (best, cues) = (best_two(&found).0, found.trials[0]);
+        assert_ne!(cues.front, c.front, "the cues alone get the front wrong");
+        assert!(
+            best < 0.5 * cues.misfit,
+            "misfits {best} and {}",
+            cues.misfit
+        );
+        assert!(found.trials.len() > 12, "{} ways tried", found.trials.len());
+    }
+}

@@ -134,7 +134,7 @@ fn slice_center(vs: &[(u32, DVec3)], y: f64, half: f64) -> (f64, f64) {
 /// # Errors
 /// [`DetectError`] when the mesh does not look like a head in the frame.
 pub fn detect_head_points(mesh: &TriMesh) -> Result<HeadPoints, DetectError> {
-    detect(mesh, None, NOSE_MIN)
+    detect(mesh, None, NOSE_MIN, false)
 }
 
 /// As [`detect_head_points`], for a scan that may cover only part of the head: where a
@@ -157,7 +157,7 @@ pub fn detect_head_points_partial(
     } else {
         NOSE_MIN
     };
-    detect(mesh, Some(fallback), min_nose)
+    detect(mesh, Some(fallback), min_nose, lined_up)
 }
 
 /// How far the nose tip must stick out past the cheeks (skull breadths) for a mesh to
@@ -176,6 +176,7 @@ fn detect(
     mesh: &TriMesh,
     fallback: Option<&HeadPoints>,
     min_nose: f64,
+    lined_up: bool,
 ) -> Result<HeadPoints, DetectError> {
     let vs = used_vertices(mesh);
     let bbox = mesh.bbox();
@@ -196,6 +197,9 @@ fn detect(
     }
     // The head's vertical axis, from the skull's extent half a breadth below the top.
     let (x_mid, z_mid) = slice_center(&vs, top.y - 0.45 * b, 0.1 * b);
+    // Laid over the prototype, the head's midplane is the prototype's, x = 0; the
+    // slice's centre is off it on a scan that lacks one side.
+    let x_mid = if lined_up { 0.0 } else { x_mid };
     let (nose_i, nose) = pick(
         "nose tip",
         &|p| p.y < top.y - 0.45 * b && p.y > top.y - 1.25 * b && (p.x - x_mid).abs() < 0.2 * b,

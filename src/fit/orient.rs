@@ -9,7 +9,8 @@ use std::path::Path;
 use super::overlay::placement_misfit;
 use super::{FitError, PreparedPrototype};
 use crate::mesh::{
-    AxesCandidates, AxesTrial, FoundAxes, HeadFrame, MeshError, TriMesh, every_way_up,
+    AxesCandidates, AxesTrial, Axis, FoundAxes, HeadFrame, MeshError, TriMesh, every_way_up,
+    resolve_axes,
 };
 
 /// How much lower (a share) the best convention's misfit must be than the next one's,
@@ -89,6 +90,33 @@ pub fn choose_axes(
             .collect::<Result<_, _>>()?;
         pick = choice(&tried, has_found);
         why = format!("{why}, and no way up the cues left fitted clearly best");
+    }
+    // Where every way up, each with the front the cues find for it, still fits badly,
+    // the front cue may be wrong too (a scan that lacks one side is not mirror-
+    // symmetric about its midplane): every front across each up is tried.
+    if tried[pick.best].1 > POOR_MISFIT {
+        let mut more = Vec::new();
+        for u in Axis::ALL.into_iter().filter(|&u| up.is_none_or(|g| g == u)) {
+            for f in Axis::ALL
+                .into_iter()
+                .filter(|&f| front.is_none_or(|g| g == f))
+            {
+                let Ok(axes) = resolve_axes(target, Some(u), Some(f), source) else {
+                    continue;
+                };
+                if !tried.iter().any(|t| t.0.convention() == axes.convention()) {
+                    more.push(axes);
+                }
+            }
+        }
+        if !more.is_empty() {
+            for axes in more {
+                let m = misfit(&axes, true)?;
+                tried.push((axes, m));
+            }
+            pick = choice(&tried, has_found);
+            why = format!("{why}, and every front was tried too, since each way fitted badly");
+        }
     }
     let trials: Vec<AxesTrial> = (tried.iter())
         .map(|(a, m)| AxesTrial {

@@ -104,8 +104,11 @@ fn band_sample(proto: &TriMesh, points: &HeadPoints) -> Vec<DVec3> {
 /// How much of a head a scan may cover, as the share of the head's height its own
 /// height is: the frame sizes every mesh by its height, so a face-only scan comes in too
 /// large by the inverse. The matching stage is tried again with the prototype enlarged
-/// by each inverse, its nose tip on the scan's front-most point.
-const PARTIAL_HEIGHTS: [f64; 3] = [0.8, 0.62, 0.5];
+/// by each inverse, its nose tip on the scan's front-most point. The whole height (1.0)
+/// is for a scan that lacks one side: sized right, but its box's centre, where the
+/// frame puts it, is off the midplane (40% of the width gone: no pose found from there,
+/// 3.37 mm face from the nose-tip start).
+const PARTIAL_HEIGHTS: [f64; 4] = [1.0, 0.8, 0.62, 0.5];
 
 /// How far (skull breadths) the extra starts look for a match, and the misfit counts a
 /// distance: a match farther than this weighs under 4% of a close one.
