@@ -219,6 +219,21 @@ def point_errors(np, trimesh, fit_dir, case_dir, mm_per_unit):
     return {k: float(np.mean(v)) if v else None for k, v in groups.items()}
 
 
+def in_venv(script):
+    """Re-runs `script` (a bench's __file__) with its arguments under the peer's venv,
+    unless this is that run already."""
+    if os.environ.get("HELDOUT_INNER") != "1":
+        py = ensure_venv()
+        os.execve(py, [py, os.path.abspath(script)] + sys.argv[1:], dict(os.environ, HELDOUT_INNER="1"))
+
+
+def release_build():
+    """Builds facemorph in release; its binary and that binary's build id."""
+    subprocess.check_call(["cargo", "build", "--release", "--quiet"], cwd=ROOT)
+    fm = os.path.join(ROOT, "target", "release", "facemorph")
+    return fm, build_id(fm)
+
+
 def build_id(fm):
     """The facemorph binary's SHA-256: a fit stamped with another was made by another build."""
     import hashlib
@@ -317,16 +332,11 @@ def main():
                     help="instead: fit the set's identity_a decimated to 6k and subdivided 1-3 times (to 1.4M "
                          "triangles) and print how far apart the fits of one surface land")
     a = ap.parse_args()
-    py = os.path.join(VENV, "bin", "python")
-    if os.environ.get("HELDOUT_INNER") != "1":
-        py = ensure_venv()
-        os.execve(py, [py, os.path.abspath(__file__)] + sys.argv[1:], dict(os.environ, HELDOUT_INNER="1"))
+    in_venv(__file__)
     import numpy as np
     import trimesh
 
-    subprocess.check_call(["cargo", "build", "--release", "--quiet"], cwd=ROOT)
-    fm = os.path.join(ROOT, "target", "release", "facemorph")
-    build = build_id(fm)
+    fm, build = release_build()
     base = os.path.join(os.path.abspath(a.out), a.set)
     cases_dir = os.path.join(base, "cases")
     os.makedirs(cases_dir, exist_ok=True)

@@ -12,7 +12,6 @@ peer's venv (heldout.py makes it); never run in CI.
 import argparse
 import json
 import os
-import subprocess
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -42,14 +41,10 @@ def main():
     ap.add_argument("--only", default="", help="comma-separated kinds")
     ap.add_argument("--out", default=os.path.join(H.ROOT, "target", "heldout"))
     a = ap.parse_args()
-    if os.environ.get("HELDOUT_INNER") != "1":
-        py = H.ensure_venv()
-        os.execve(py, [py, os.path.abspath(__file__)] + sys.argv[1:], dict(os.environ, HELDOUT_INNER="1"))
+    H.in_venv(__file__)
     import numpy as np
 
-    subprocess.check_call(["cargo", "build", "--release", "--quiet"], cwd=H.ROOT)
-    fm = os.path.join(H.ROOT, "target", "release", "facemorph")
-    build = H.build_id(fm)
+    fm, build = H.release_build()
     base = os.path.join(os.path.abspath(a.out), a.set)
     rig = os.path.join(base, "ict.rig.json")
     upright = {}

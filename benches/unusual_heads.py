@@ -79,15 +79,11 @@ def main():
     ap.add_argument("--flags", default="", help="extra flags for facemorph fit")
     ap.add_argument("--no-peer", action="store_true")
     a = ap.parse_args()
-    if os.environ.get("HELDOUT_INNER") != "1":
-        py = H.ensure_venv()
-        os.execve(py, [py, os.path.abspath(__file__)] + sys.argv[1:], dict(os.environ, HELDOUT_INNER="1"))
+    H.in_venv(__file__)
     import numpy as np
     import trimesh
 
-    subprocess.check_call(["cargo", "build", "--release", "--quiet"], cwd=H.ROOT)
-    fm = os.path.join(H.ROOT, "target", "release", "facemorph")
-    build = H.build_id(fm)
+    fm, build = H.release_build()
     out = os.path.join(os.path.abspath(a.out), str(a.seed))
     os.makedirs(out, exist_ok=True)
     rig = os.path.join(out, "ict.rig.json")

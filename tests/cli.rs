@@ -17,6 +17,20 @@ fn facemorph(args: &[&str], dir: &std::path::Path) -> (i32, String, String) {
     )
 }
 
+/// `fit`'s options for a quick fit: the CPU evaluator, no dense stage, a tiny GA.
+const QUICK_FIT: [&str; 10] = [
+    "--backend",
+    "cpu",
+    "--dense",
+    "none",
+    "--population",
+    "8",
+    "--generations",
+    "2",
+    "--polish",
+    "1",
+];
+
 /// The JSON file at `path`, parsed.
 fn read_json(path: &std::path::Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
@@ -1231,23 +1245,7 @@ fn a_face_scan_fits_without_flags_where_inspect_names_the_way() {
         err.contains("--up and --front") && err.contains("`facemorph fit` decides"),
         "{err}"
     );
-    let fit = [
-        "fit",
-        "--target",
-        "f.obj",
-        "--out",
-        "o",
-        "--backend",
-        "cpu",
-        "--dense",
-        "none",
-        "--population",
-        "8",
-        "--generations",
-        "2",
-        "--polish",
-        "1",
-    ];
+    let fit = [&["fit", "--target", "f.obj", "--out", "o"][..], &QUICK_FIT].concat();
     let (code, _, err) = facemorph(&fit, dir.path());
     assert_eq!(code, 0, "{err}");
     assert!(
@@ -1290,24 +1288,9 @@ fn a_head_turned_any_way_in_its_file_fits_as_it_does_upright() {
     let fit = |target: &str, mesh: &facemorph::mesh::TriMesh| {
         facemorph::mesh::write_obj(&dir.path().join(format!("{target}.obj")), mesh, &[target])
             .unwrap();
-        let args = [
-            "fit",
-            "--target",
-            &format!("{target}.obj"),
-            "--out",
-            target,
-            "--backend",
-            "cpu",
-            "--dense",
-            "none",
-            "--population",
-            "8",
-            "--generations",
-            "2",
-            "--polish",
-            "1",
-            "--expressions",
-        ];
+        let file = format!("{target}.obj");
+        let head = ["fit", "--target", &file, "--out", target];
+        let args = [&head[..], &QUICK_FIT, &["--expressions"]].concat();
         let (code, _, err) = facemorph(&args, dir.path());
         assert_eq!(code, 0, "{err}");
         err
@@ -1395,24 +1378,14 @@ fn stray_pieces_of_a_target_are_left_out_and_the_fit_is_the_clean_targets() {
     facemorph::mesh::write_obj(&dir.path().join("clean.obj"), &t.mesh, &["clean"]).unwrap();
     facemorph::mesh::write_obj(&dir.path().join("dusty.obj"), &dusty, &["dusty"]).unwrap();
     let fit = |target: &str, extra: &[&str]| {
-        let mut args = vec![
+        let head = [
             "fit",
             "--target",
             target,
             "--out",
             &target[..target.len() - 4],
-            "--backend",
-            "cpu",
-            "--dense",
-            "none",
-            "--population",
-            "8",
-            "--generations",
-            "2",
-            "--polish",
-            "1",
         ];
-        args.extend_from_slice(extra);
+        let args = [&head[..], &QUICK_FIT, extra].concat();
         let (code, _, err) = facemorph(&args, dir.path());
         assert_eq!(code, 0, "{err}");
         err
@@ -1440,23 +1413,11 @@ fn stray_pieces_of_a_target_are_left_out_and_the_fit_is_the_clean_targets() {
     );
     let (code, _, err) = facemorph(
         &[
-            "fit",
-            "--target",
-            "dusty.obj",
-            "--out",
-            "kept",
-            "--backend",
-            "cpu",
-            "--dense",
-            "none",
-            "--population",
-            "8",
-            "--generations",
-            "2",
-            "--polish",
-            "1",
-            "--keep-stray-pieces",
-        ],
+            &["fit", "--target", "dusty.obj", "--out", "kept"][..],
+            &QUICK_FIT,
+            &["--keep-stray-pieces"],
+        ]
+        .concat(),
         dir.path(),
     );
     assert!(!err.contains("stray pieces left out"), "{err}");
