@@ -58,7 +58,7 @@ fn inspect(a: &InspectArgs) -> Result<()> {
         r => r?,
     };
     let conv = axes.convention();
-    let frame = HeadFrame::fit_turned(&mesh, axes.turn_rotation(), conv, &a.mesh)?;
+    let frame = HeadFrame::fit_turned(&mesh, axes.turn, conv, &a.mesh)?;
     let b = mesh.bbox();
     let mut loops: Vec<usize> = topo.boundary_loops.iter().map(Vec::len).collect();
     let mut dihedral = topo.dihedral_angles(&mesh);
@@ -76,6 +76,8 @@ fn inspect(a: &InspectArgs) -> Result<()> {
         )
     });
     loops.sort_unstable_by(|x, y| y.cmp(x));
+    let stray = crate::mesh::without_stray_pieces(&mesh, &a.mesh)?.map(|(_, s)| s);
+    let inward = mesh.faces_inward();
     if a.json {
         let v = serde_json::json!({
             "mesh": a.mesh,
@@ -83,10 +85,10 @@ fn inspect(a: &InspectArgs) -> Result<()> {
             "triangles": mesh.triangle_count(),
             "edges": topo.edges.len(),
             "components": topo.components,
-            "stray_pieces": crate::mesh::without_stray_pieces(&mesh, &a.mesh)?.map(|(_, s)| s),
+            "stray_pieces": stray,
             "boundary_loops": loops,
             "euler_characteristic": topo.euler_characteristic(&mesh),
-            "faces_inward": mesh.faces_inward(),
+            "faces_inward": inward,
             "dihedral_deg": {"median": pct(50), "p95": pct(95), "max": sharpest.map(|s| s.0)},
             "bbox": {"min": b.min.to_array(), "max": b.max.to_array(), "size": b.size().to_array()},
             "load": {
@@ -120,7 +122,6 @@ fn inspect(a: &InspectArgs) -> Result<()> {
         report.repeated_triangles
     );
     println!("edges        {}", topo.edges.len());
-    let stray = crate::mesh::without_stray_pieces(&mesh, &a.mesh)?.map(|(_, s)| s);
     match stray {
         Some(s) => println!(
             "components   {} ({} stray: under {}% of the largest's area and apart from it, {} triangles; `fit` leaves them out)",
@@ -142,7 +143,7 @@ fn inspect(a: &InspectArgs) -> Result<()> {
         );
     }
     println!("euler        {}", topo.euler_characteristic(&mesh));
-    if mesh.faces_inward() {
+    if inward {
         println!(
             "facing       inward: the triangles are wound the other way round (a fit takes them reversed)"
         );
@@ -368,10 +369,7 @@ fn render(a: &RenderArgs) -> Result<()> {
             .with_context(|| format!("reading mesh {}", path.display()))?;
         // Each mesh in its own axes (given, or found from its shape).
         let turn = Similarity {
-            rotation: {
-                let axes = convention(&a.frame, &mesh, path)?;
-                axes.convention().rotation() * axes.turn_rotation()
-            },
+            rotation: convention(&a.frame, &mesh, path)?.rotation(),
             ..Similarity::IDENTITY
         };
         let framed = mesh.transformed(&turn);

@@ -220,12 +220,6 @@ pub(super) fn load_target(path: &Path, keep_stray: bool) -> Result<(TriMesh, Opt
             report.repeated_triangles
         );
     }
-    if target.faces_inward() {
-        eprintln!(
-            "{}: its triangles face into the surface (wound the other way round); the fit takes them reversed",
-            path.display()
-        );
-    }
     Ok((target, stray))
 }
 
@@ -287,8 +281,7 @@ pub(super) fn write_figures(
         rotation,
         ..Similarity::IDENTITY
     };
-    let to_target =
-        turn(params.target_convention.rotation() * UprightTurn::rotation_of(params.target_turn));
+    let to_target = turn(params.target_convention.rotation_after(params.target_turn));
     let to_proto = turn(proto.rig.to_frame_rotation());
     let target_framed = target.transformed(&to_target);
     let morphed_framed = result.morphed.transformed(&to_target);
@@ -413,6 +406,12 @@ pub(super) fn write_fit(
     names: FitNames,
     start: Option<std::time::Instant>,
 ) -> Result<FitReport> {
+    if result.target_inside_out {
+        eprintln!(
+            "{}: its triangles face into the surface (wound the other way round); the fit took them reversed",
+            names.target
+        );
+    }
     let mut rep = FitReport::new(result, params, names.prototype, &names.target);
     rep.target_axes = names.axes;
     rep.target_stray_pieces = names.stray;

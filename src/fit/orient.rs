@@ -9,8 +9,7 @@ use std::path::Path;
 use super::overlay::placement_misfit;
 use super::{FitError, PreparedPrototype};
 use crate::mesh::{
-    AxesCandidates, AxesTrial, Axis, FoundAxes, HeadFrame, MeshError, TriMesh, every_way_up,
-    resolve_axes,
+    AxesCandidates, AxesTrial, FoundAxes, HeadFrame, MeshError, TriMesh, every_way, every_way_up,
 };
 
 /// How much lower (a share) the best convention's misfit must be than the next one's,
@@ -95,20 +94,9 @@ pub fn choose_axes(
     // the front cue may be wrong too (a scan that lacks one side is not mirror-
     // symmetric about its midplane): every front across each up is tried.
     if tried[pick.best].1 > POOR_MISFIT {
-        let mut more = Vec::new();
-        for u in Axis::ALL.into_iter().filter(|&u| up.is_none_or(|g| g == u)) {
-            for f in Axis::ALL
-                .into_iter()
-                .filter(|&f| front.is_none_or(|g| g == f))
-            {
-                let Ok(axes) = resolve_axes(target, Some(u), Some(f), source) else {
-                    continue;
-                };
-                if !tried.iter().any(|t| t.0.convention() == axes.convention()) {
-                    more.push(axes);
-                }
-            }
-        }
+        let more: Vec<FoundAxes> = (every_way(up, front).into_iter())
+            .filter(|axes| !tried.iter().any(|t| t.0.convention() == axes.convention()))
+            .collect();
         if !more.is_empty() {
             for axes in more {
                 let m = misfit(&axes, true)?;

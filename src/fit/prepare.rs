@@ -9,7 +9,7 @@ use super::overlay::align_to_prototype;
 use super::{FitError, FitParams};
 use crate::dense::SurfaceMatcher;
 use crate::detect::{HeadPoints, detect_head_points, detect_head_points_partial};
-use crate::mesh::{HeadFrame, MeshTopology, TriMesh, UprightTurn};
+use crate::mesh::{HeadFrame, MeshTopology, TriMesh};
 use crate::rbf::{MorphOperator, RbfNetwork, RbfOptions};
 use crate::rig::Prototype;
 use crate::sampling::{RangeImage, SamplingSetup};
@@ -39,7 +39,7 @@ impl PreparedPrototype {
     pub fn new(prototype: &Prototype, rbf: RbfOptions) -> Result<PreparedPrototype, FitError> {
         let frame = HeadFrame::fit_turned(
             &prototype.mesh,
-            UprightTurn::rotation_of(prototype.rig.frame_turn),
+            prototype.rig.frame_turn,
             prototype.rig.frame,
             Path::new("prototype"),
         )?;
@@ -151,7 +151,7 @@ impl PreparedTarget {
         };
         let mut frame = HeadFrame::fit_turned(
             target,
-            UprightTurn::rotation_of(params.target_turn),
+            params.target_turn,
             params.target_convention,
             Path::new("target"),
         )?;

@@ -49,10 +49,10 @@ impl FoundAxes {
         }
     }
 
-    /// The turn applied before the convention (the identity for a mesh upright in its
-    /// file).
-    pub fn turn_rotation(&self) -> glam::DMat3 {
-        super::UprightTurn::rotation_of(self.turn)
+    /// The rotation taking the mesh's coordinates to the frame's axes: the turn, where
+    /// there is one, then the convention.
+    pub fn rotation(&self) -> glam::DMat3 {
+        self.convention().rotation_after(self.turn)
     }
 }
 
@@ -201,15 +201,38 @@ pub fn every_way_up(
         match resolve_axes(mesh, Some(u), front, source) {
             Ok(found) => all.push(found),
             Err(MeshError::AxesUnclear { .. }) if front.is_none() => {
-                let fronts = (Axis::ALL.into_iter())
-                    .filter(|&f| index_of(f) != index_of(u))
-                    .filter_map(|f| resolve_axes(mesh, Some(u), Some(f), source).ok());
-                all.extend(fronts);
+                all.extend(every_way(Some(u), None));
             }
             Err(_) => {}
         }
     }
     all
+}
+
+/// Every convention the flags allow (`up` and `front` where given), as given ones, with
+/// no cue asked.
+pub fn every_way(up: Option<Axis>, front: Option<Axis>) -> Vec<FoundAxes> {
+    (Axis::ALL.into_iter().filter(|&u| up.is_none_or(|g| g == u)))
+        .flat_map(|u| {
+            (Axis::ALL
+                .into_iter()
+                .filter(|&f| front.is_none_or(|g| g == f)))
+            .filter_map(move |f| given(u, f).ok())
+        })
+        .collect()
+}
+
+/// Both axes as given.
+fn given(up: Axis, front: Axis) -> Result<FoundAxes, MeshError> {
+    AxisConvention::new(up, front)?;
+    Ok(FoundAxes {
+        up,
+        front,
+        how: "given".into(),
+        evidence: None,
+        trials: Vec::new(),
+        turn: None,
+    })
 }
 
 /// The axis pointing the other way.
@@ -231,15 +254,7 @@ pub fn resolve_axes(
     source: &Path,
 ) -> Result<FoundAxes, MeshError> {
     if let (Some(up), Some(front)) = (up, front) {
-        AxisConvention::new(up, front)?;
-        return Ok(FoundAxes {
-            up,
-            front,
-            how: "given".into(),
-            evidence: None,
-            trials: Vec::new(),
-            turn: None,
-        });
+        return given(up, front);
     }
     let (found, evidence) = detect_axes(mesh, up, front, source)?;
     let how = match (up, front) {

@@ -122,6 +122,13 @@ impl AxisConvention {
         let (u, f) = (self.up.vector(), self.front.vector());
         DMat3::from_cols(u.cross(f), u, f).transpose()
     }
+
+    /// The rotation taking a mesh first turned by `turn` (stood upright,
+    /// [`super::upright_turn`]), whose convention this is once turned, to the frame's
+    /// axes: the turn, then [`AxisConvention::rotation`].
+    pub fn rotation_after(&self, turn: Option<super::UprightTurn>) -> DMat3 {
+        turn.map_or(self.rotation(), |t| self.rotation() * t.rotation)
+    }
 }
 
 /// p ↦ scale · rotation · p + translation, with positive scale.
@@ -272,7 +279,7 @@ impl HeadFrame {
         convention: AxisConvention,
         source: &Path,
     ) -> Result<Self, MeshError> {
-        Self::fit_turned(mesh, DMat3::IDENTITY, convention, source)
+        Self::fit_turned(mesh, None, convention, source)
     }
 
     /// As [`HeadFrame::fit`], for a mesh first turned by `turn` (a rotation: a head
@@ -283,12 +290,12 @@ impl HeadFrame {
     /// As [`HeadFrame::fit`].
     pub fn fit_turned(
         mesh: &TriMesh,
-        turn: DMat3,
+        turn: Option<super::UprightTurn>,
         convention: AxisConvention,
         source: &Path,
     ) -> Result<Self, MeshError> {
         let rot = Similarity {
-            rotation: convention.rotation() * turn,
+            rotation: convention.rotation_after(turn),
             ..Similarity::IDENTITY
         };
         let rotated = mesh.transformed(&rot);

@@ -13,8 +13,8 @@ mod trimesh;
 mod upright;
 
 pub use axes::{
-    AxesCandidates, AxesEvidence, AxesTrial, FoundAxes, axes_candidates, detect_axes, every_way_up,
-    resolve_axes,
+    AxesCandidates, AxesEvidence, AxesTrial, FoundAxes, axes_candidates, detect_axes, every_way,
+    every_way_up, resolve_axes,
 };
 pub use error::MeshError;
 pub use frame::{Axis, AxisConvention, HeadFrame, REFERENCE_HEIGHT, Similarity};

@@ -93,20 +93,13 @@ pub fn without_stray_pieces(
         .collect();
     // The vertices the kept triangles use, in order: a stray piece's vertices would
     // still count where the cues look at every vertex (the mirror test).
+    let mut used = vec![false; mesh.vertex_count()];
+    kept.iter().flatten().for_each(|&v| used[v as usize] = true);
     let mut new_index = vec![u32::MAX; mesh.vertex_count()];
     let mut positions = Vec::new();
-    for tri in &kept {
-        for &v in tri {
-            if new_index[v as usize] == u32::MAX {
-                new_index[v as usize] = 0;
-            }
-        }
-    }
-    for (v, slot) in new_index.iter_mut().enumerate() {
-        if *slot == 0 {
-            *slot = positions.len() as u32;
-            positions.push(mesh.positions[v]);
-        }
+    for v in (0..mesh.vertex_count()).filter(|&v| used[v]) {
+        new_index[v] = positions.len() as u32;
+        positions.push(mesh.positions[v]);
     }
     let kept = kept
         .iter()

@@ -33,13 +33,6 @@ pub struct UprightTurn {
     pub off_axes_deg: f64,
 }
 
-impl UprightTurn {
-    /// The rotation of `turn`, the identity where there is none.
-    pub fn rotation_of(turn: Option<UprightTurn>) -> DMat3 {
-        turn.map_or(DMat3::IDENTITY, |t| t.rotation)
-    }
-}
-
 /// The turn that stands `mesh` upright in its file's axes, or `None` where its own axes
 /// are within [`UPRIGHT_ABOVE_DEG`] of them already (or it has no area).
 pub fn upright_turn(mesh: &TriMesh) -> Option<UprightTurn> {

@@ -226,7 +226,7 @@ impl Rig {
     /// The rotation that takes the mesh's coordinates to the head frame's axes (+Y up,
     /// +Z front): `frame_turn`, then `frame`.
     pub fn to_frame_rotation(&self) -> DMat3 {
-        self.frame.rotation() * UprightTurn::rotation_of(self.frame_turn)
+        self.frame.rotation_after(self.frame_turn)
     }
 
     /// The head's up direction in the mesh's coordinates.

@@ -161,7 +161,7 @@ pub fn rig_from_landmarks(
         }
     }
     let rot = Similarity {
-        rotation: options.convention.rotation() * UprightTurn::rotation_of(options.turn),
+        rotation: options.convention.rotation_after(options.turn),
         ..Similarity::IDENTITY
     };
     let framed = mesh.transformed(&rot);
