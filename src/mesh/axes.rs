@@ -649,9 +649,15 @@ pub(super) struct Mirror {
 
 impl Mirror {
     pub(super) fn new(samples: &Samples, mesh: &TriMesh, scale: f64) -> Mirror {
-        let every = |k: usize| (mesh.positions.len() / k).max(1);
+        // Only the surface's own vertices: a file's unreferenced ones are no part of it.
+        let referenced = mesh.referenced_vertices();
+        let normals = mesh.vertex_normals();
+        let used: Vec<usize> = (0..mesh.vertex_count())
+            .filter(|&v| referenced[v])
+            .collect();
+        let every = |k: usize| (used.len() / k).max(1);
         let taken = |of: &[DVec3], k: usize| -> Vec<DVec3> {
-            of.iter().step_by(every(k)).copied().collect()
+            used.iter().step_by(every(k)).map(|&v| of[v]).collect()
         };
         let cap = scale / 20.0;
         // The reflected samples are measured against a denser set than their own:
@@ -662,7 +668,7 @@ impl Mirror {
         Mirror {
             sub: taken(&mesh.positions, 2000),
             grid: PointGrid::new(taken(&mesh.positions, 20000), cap),
-            normals: taken(&mesh.vertex_normals(), 20000),
+            normals: taken(&normals, 20000),
             centre: (samples.points.iter().zip(&samples.weights))
                 .map(|(p, w)| *p * *w)
                 .sum::<DVec3>()
@@ -785,6 +791,31 @@ mod tests {
             "symmetry ratio {}",
             ev.symmetry_ratio
         );
+    }
+
+    #[test]
+    fn a_files_unreferenced_vertices_do_not_count_for_the_symmetry() {
+        // A file may carry vertices no triangle uses (here 3000 of them, all off the
+        // head's left): they are no part of the surface, so the mirror test must not
+        // see them. The head's left is stretched 2% in height so that it is not exactly
+        // symmetric (a median of exact zeros would hide any change).
+        let mut head = head_in(AxisConvention::new(Axis::PosY, Axis::PosZ).unwrap(), 10.0);
+        for p in &mut head.positions {
+            if p.x > 0.0 {
+                p.y *= 1.02;
+            }
+        }
+        let mut padded = head.clone();
+        padded.positions.extend(
+            (0..3000).map(|i| DVec3::new(150.0 + f64::from(i % 30), f64::from(i / 30), 0.0)),
+        );
+        let asymmetry = |m: &TriMesh| {
+            let longest = m.bbox().size().max_element();
+            Mirror::new(&Samples::new(m), m, longest).asymmetry(DVec3::X)
+        };
+        let (plain, with) = (asymmetry(&head), asymmetry(&padded));
+        assert!(plain > 0.0);
+        assert_eq!(with, plain);
     }
 
     /// The built-in head (+Y up, +Z front) keeping only its triangles wholly in front
