@@ -170,13 +170,15 @@ def make_cases(np, trimesh, out, seed):
 
 # --- fitting and scoring -----------------------------------------------------------
 
-def score(fm, rig, morphed, case_dir, mm_per_unit):
+def score(fm, rig, morphed, case_dir, mm_per_unit, quiet=False):
+    """ICT's face part and the whole head (mm) of `morphed`; `quiet` keeps score's message
+    to itself where the mesh may not be one (the peer's output, collapsed in inches)."""
     s = json.loads(subprocess.check_output([
         fm, "score", "--json", "--prototype", rig, "--morphed", morphed,
         "--target", os.path.join(case_dir, "target.obj"),
         "--correspondence", os.path.join(SHARED, "prototype_5k_correspondence.csv"),
         "--truth-mesh", os.path.join(case_dir, "truth.obj"), "--face-part-vertices", str(FACE_PART),
-        "--mm-per-unit", str(mm_per_unit)]))
+        "--mm-per-unit", str(mm_per_unit)], stderr=subprocess.DEVNULL if quiet else None))
     return {"face": s["face_part_mean_mm"], "face_p95": s["face_part_p95_mm"], "whole": s["all_mean_mm"],
             "whole_p95": s["all_p95_mm"], "landmarks": s["landmark_mean_mm"], "surface": s["surface_mean_mm"]}
 
@@ -374,7 +376,7 @@ def main():
             row["peer_seconds"] = p["seconds"]
             if p["ok"]:
                 try:
-                    row["peer"] = score(fm, rig, peer_obj, cd, mm)
+                    row["peer"] = score(fm, rig, peer_obj, cd, mm, quiet=True)
                 except subprocess.CalledProcessError:
                     row["peer_error"] = "its output is not a mesh (vertices collapsed)"
             else:

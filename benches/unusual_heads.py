@@ -119,7 +119,7 @@ def main():
             else:
                 p = H.run_peer(np, trimesh, d, os.path.join(d, "peer.obj"))
                 try:
-                    s = H.score(fm, rig, os.path.join(d, "peer.obj"), d, mm) if p["ok"] else None
+                    s = H.score(fm, rig, os.path.join(d, "peer.obj"), d, mm, quiet=True) if p["ok"] else None
                 except subprocess.CalledProcessError:  # its output is not a mesh (vertices collapsed)
                     s = None
                 cells += ["%.2f" % s["face"], "%.2f" % s["whole"]] if s else ["fails", "fails"]

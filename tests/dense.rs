@@ -3,7 +3,8 @@
 //! prototype on a warped, remeshed target and on the same target with holes, a
 //! front-half target leaves the uncovered back following the prototype's shape
 //! smoothly, a face-only target is laid at its size, a widened mouth's rim is followed out to its corners, a part of the target
-//! out of reach makes the stage run again pulled by it, and the rig follows the final mesh.
+//! out of reach makes the stage run again pulled by it, a speckled target is matched
+//! smoothed and fits closer for it, and the rig follows the final mesh.
 
 use facemorph::dense::{DenseParams, SurfaceMatcher, register_nicp};
 use facemorph::eval::Backend;
@@ -530,4 +531,86 @@ fn a_target_wound_inward_fits_as_the_same_target_wound_outward() {
         .map(|(a, b)| a.distance(*b))
         .fold(0.0, f64::max);
     assert!(gap < 1e-9, "{gap}");
+}
+
+/// `mesh` with every triangle split into four at its edges' midpoints: the same surface,
+/// with edges half as long.
+fn subdivided(mesh: &TriMesh) -> TriMesh {
+    let mut positions = mesh.positions.clone();
+    let mut midpoints = std::collections::HashMap::new();
+    let mut mid = |a: u32, b: u32| {
+        *midpoints.entry((a.min(b), a.max(b))).or_insert_with(|| {
+            positions.push(0.5 * (mesh.positions[a as usize] + mesh.positions[b as usize]));
+            positions.len() as u32 - 1
+        })
+    };
+    let triangles = (mesh.triangles.iter())
+        .flat_map(|&[a, b, c]| {
+            let (ab, bc, ca) = (mid(a, b), mid(b, c), mid(c, a));
+            [[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]
+        })
+        .collect();
+    TriMesh::new(positions, triangles)
+}
+
+#[test]
+fn a_speckled_target_is_matched_smoothed_and_fits_closer_than_as_it_is() {
+    use facemorph::dense::SmoothTarget;
+    use rand::{Rng, SeedableRng};
+    // A scan, denser than the built-in target, and its speckle: every vertex moved along
+    // each axis by up to 0.23 of the mean edge (σ 0.13 of it, as 0.4 mm is of the
+    // held-out noise heads' 3 mm edges).
+    let (p, t) = case();
+    let dense = subdivided(&t.mesh);
+    let edge = {
+        let m = &dense;
+        let sides = m
+            .triangles
+            .iter()
+            .flat_map(|&[a, b, c]| [(a, b), (b, c), (c, a)]);
+        let lengths: Vec<f64> = sides
+            .map(|(a, b)| m.positions[a as usize].distance(m.positions[b as usize]))
+            .collect();
+        lengths.iter().sum::<f64>() / lengths.len() as f64
+    };
+    let mut rng = rand::rngs::StdRng::seed_from_u64(19);
+    let mut noisy = dense.clone();
+    for q in &mut noisy.positions {
+        *q += DVec3::from_array([0; 3].map(|_| rng.random_range(-0.23..0.23) * edge));
+    }
+    let params = |smooth_target| {
+        let mut s = searching(8);
+        s.dense_params = DenseParams {
+            smooth_target,
+            ..s.dense_params
+        };
+        s
+    };
+    let fit_with =
+        |mesh: &TriMesh, s| fit(p, mesh, &params(s), &Backend::Cpu, &mut |_| {}).unwrap();
+    let clean = fit_with(&dense, SmoothTarget::Auto);
+    let auto = fit_with(&noisy, SmoothTarget::Auto);
+    let kept = fit_with(&noisy, SmoothTarget::Never);
+    let (r_clean, r_noisy) = (
+        clean.target_roughness.unwrap(),
+        auto.target_roughness.unwrap(),
+    );
+    assert!(
+        r_clean < facemorph::mesh::ROUGH_ABOVE && r_noisy > facemorph::mesh::ROUGH_ABOVE,
+        "roughness clean {r_clean}, speckled {r_noisy}"
+    );
+    assert!(!clean.target_smoothed && auto.target_smoothed && !kept.target_smoothed);
+    let face = p.rig.region_mask("face").unwrap();
+    let s = |r: &FitResult, mesh: &TriMesh| {
+        score(&r.morphed.positions, &t.ground_truth, &face, None, mesh).face_mean
+    };
+    let (c, a, k) = (s(&clean, &dense), s(&auto, &noisy), s(&kept, &noisy));
+    eprintln!(
+        "edges {edge:.3} cm; face: clean {c:.4} cm, speckled and smoothed {a:.4}, speckled as it is {k:.4}"
+    );
+    // It takes off at least a quarter of what the speckle costs (0.45 when written).
+    assert!(
+        a < k - 0.25 * (k - c),
+        "smoothed {a} against as it is {k}, clean {c}"
+    );
 }

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
-use crate::dense::{DenseParams, ReachPulls};
+use crate::dense::{DenseParams, ReachPulls, SmoothTarget};
 use crate::fit::FitParams;
 use crate::ga::GaParams;
 use crate::rbf::RbfOptions;
@@ -495,6 +495,12 @@ pub struct SearchArgs {
     /// Dense stage: when the reach pulls are used
     #[arg(long, value_enum, default_value_t = DenseParams::default().reach_pulls)]
     pub reach_pulls: ReachPulls,
+    /// Dense stage: when it matches the prototype to the target smoothed (a few rounds
+    /// of Taubin smoothing, the rims kept), so that the fit does not follow a scan's
+    /// speckle; auto: where the target is rough for its shape (`facemorph inspect`
+    /// prints its roughness; above 8)
+    #[arg(long, value_enum, default_value_t = DenseParams::default().smooth_target)]
+    pub smooth_target: SmoothTarget,
     /// `paper`: the paper's method as published, overriding the options it fixes:
     /// RBF of positions (--rbf positions), no anchor (--anchor 0), no polish
     /// (--polish 0), start from the detected pairs (--start detected), roulette

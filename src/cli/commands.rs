@@ -78,6 +78,7 @@ fn inspect(a: &InspectArgs) -> Result<()> {
     loops.sort_unstable_by(|x, y| y.cmp(x));
     let stray = crate::mesh::without_stray_pieces(&mesh, &a.mesh)?.map(|(_, s)| s);
     let inward = mesh.faces_inward();
+    let rough = crate::mesh::roughness(&mesh, &topo);
     if a.json {
         let v = serde_json::json!({
             "mesh": a.mesh,
@@ -89,6 +90,7 @@ fn inspect(a: &InspectArgs) -> Result<()> {
             "boundary_loops": loops,
             "euler_characteristic": topo.euler_characteristic(&mesh),
             "faces_inward": inward,
+            "roughness": rough,
             "dihedral_deg": {"median": pct(50), "p95": pct(95), "max": sharpest.map(|s| s.0)},
             "bbox": {"min": b.min.to_array(), "max": b.max.to_array(), "size": b.size().to_array()},
             "load": {
@@ -147,6 +149,16 @@ fn inspect(a: &InspectArgs) -> Result<()> {
         println!(
             "facing       inward: the triangles are wound the other way round (a fit takes them reversed)"
         );
+    }
+    if let Some(r) = rough {
+        let above = crate::mesh::ROUGH_ABOVE;
+        if r > above {
+            println!(
+                "roughness    {r:.1}: speckled for its shape (above {above}; a fit matches it smoothed)"
+            );
+        } else {
+            println!("roughness    {r:.1} (a fit smooths a target above {above})");
+        }
     }
     if let Some((a, at)) = sharpest {
         println!(

@@ -168,6 +168,7 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
             shape_fade: s.shape_fade,
             reach_weight: s.reach_weight,
             reach_pulls: s.reach_pulls,
+            smooth_target: s.smooth_target,
             ..d.dense_params
         },
         ..d
@@ -410,6 +411,16 @@ pub(super) fn write_fit(
         eprintln!(
             "{}: its triangles face into the surface (wound the other way round); the fit took them reversed",
             names.target
+        );
+    }
+    if result.target_smoothed
+        && let Some(r) = result.target_roughness
+        && r > crate::mesh::ROUGH_ABOVE
+    {
+        eprintln!(
+            "{}: rough for its shape (roughness {r:.1}, above {}): the dense stage matched it smoothed (--smooth-target never takes it as it is)",
+            names.target,
+            crate::mesh::ROUGH_ABOVE
         );
     }
     let mut rep = FitReport::new(result, params, names.prototype, &names.target);

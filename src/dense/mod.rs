@@ -15,7 +15,8 @@ mod unreached;
 pub use field::DisplacementField;
 pub use matching::{Match, SurfaceMatcher};
 pub use nicp::{
-    DenseError, DenseParams, DenseResult, ReachPulls, StepStats, out_of_reach_pull, register_nicp,
+    DenseError, DenseParams, DenseResult, ReachPulls, SmoothTarget, StepStats, out_of_reach_pull,
+    register_nicp,
 };
 pub use system::{Pull, SolveState, StiffnessSystem};
 pub use unreached::UNREACHED_TOLERANCE;

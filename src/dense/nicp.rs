@@ -92,6 +92,37 @@ pub struct DenseParams {
     /// again with them where that run reaches too little of the target.
     #[serde(default)]
     pub reach_pulls: ReachPulls,
+    /// When the matches are taken on the target smoothed ([`crate::mesh::taubin_smoothed`]).
+    #[serde(default)]
+    pub smooth_target: SmoothTarget,
+}
+
+/// When the dense stage matches the template to the target's surface smoothed, so that
+/// it does not follow a scan's speckle along the normals.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum SmoothTarget {
+    /// Where the target is rough for its shape (`crate::mesh::ROUGH_ABOVE`): on the 16
+    /// held-out tune draws' heads with 0.4 mm of noise the face error's mean went from
+    /// 1.491 to 1.441 mm, 15 better; clean heads are left as they are (smoothed too,
+    /// a 6k remesh lost 0.03–0.05 mm, docs/dense-stage.md, "Session 19")
+    #[default]
+    Auto,
+    /// Always
+    Always,
+    /// Never: the target's surface as it is
+    Never,
+}
+
+impl SmoothTarget {
+    /// Whether a target of this [`crate::mesh::roughness`] is smoothed.
+    pub fn applies(self, roughness: Option<f64>) -> bool {
+        match self {
+            SmoothTarget::Auto => roughness.is_some_and(|r| r > crate::mesh::ROUGH_ABOVE),
+            SmoothTarget::Always => true,
+            SmoothTarget::Never => false,
+        }
+    }
 }
 
 /// When the dense stage pulls towards the parts of the target it does not reach
@@ -161,6 +192,7 @@ impl Default for DenseParams {
             shape_fade: 0.6,
             reach_weight: 10.0,
             reach_pulls: ReachPulls::Auto,
+            smooth_target: SmoothTarget::Auto,
         }
     }
 }

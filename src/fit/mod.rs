@@ -506,6 +506,10 @@ pub struct FitResult {
     pub target_frame: crate::mesh::HeadFrame,
     /// The target's triangles faced into its surface and were fitted reversed.
     pub target_inside_out: bool,
+    /// How rough the target is for its shape, and whether the dense stage matched it
+    /// smoothed ([`crate::dense::SmoothTarget`]).
+    pub target_roughness: Option<f64>,
+    pub target_smoothed: bool,
     pub target_points: crate::detect::HeadPoints,
     /// The detectors' points on the prototype, its own coordinates: the RBF centres of
     /// the detected feature points (between vertices), where their target points belong.
@@ -943,6 +947,8 @@ pub fn fit_prepared(
         error_e,
         target_frame: tgt.frame,
         target_inside_out: tgt.inside_out,
+        target_roughness: tgt.roughness,
+        target_smoothed: tgt.smoothed,
         target_points: tgt.points,
         prototype_detected: {
             let back = proto.frame.to_frame.inverse();

@@ -107,6 +107,10 @@ pub struct FitReport {
     /// The target's triangles faced into its surface (wound the other way round), so
     /// the fit used them reversed.
     pub target_inside_out: bool,
+    /// How rough the target is for its shape (`facemorph inspect` prints it; a fit
+    /// smooths a target above 8 for the dense stage's matches), and whether it did.
+    pub target_roughness: Option<f64>,
+    pub target_smoothed: bool,
     /// Detected points on the target, its own coordinates.
     pub detected: BTreeMap<String, [f64; 3]>,
     /// The same detectors' points on the prototype, its own coordinates (where each
@@ -190,6 +194,8 @@ impl FitReport {
             evaluator: result.evaluator.clone(),
             target_frame: result.target_frame,
             target_inside_out: result.target_inside_out,
+            target_roughness: result.target_roughness,
+            target_smoothed: result.target_smoothed,
             detected,
             skull_breadth_frame_units: p.breadth,
             start: result.start,

@@ -9,7 +9,7 @@ use super::overlay::align_to_prototype;
 use super::{FitError, FitParams};
 use crate::dense::SurfaceMatcher;
 use crate::detect::{HeadPoints, detect_head_points, detect_head_points_partial};
-use crate::mesh::{HeadFrame, MeshTopology, TriMesh};
+use crate::mesh::{HeadFrame, MeshTopology, SMOOTHING_ROUNDS, TriMesh, roughness, taubin_smoothed};
 use crate::rbf::{MorphOperator, RbfNetwork, RbfOptions};
 use crate::rig::Prototype;
 use crate::sampling::{RangeImage, SamplingSetup};
@@ -120,6 +120,10 @@ pub struct PreparedTarget {
     pub matcher: Arc<SurfaceMatcher>,
     /// The target's triangles faced into its surface, so `framed` has them reversed.
     pub inside_out: bool,
+    /// How rough the target is for its shape ([`crate::mesh::roughness`]; `None`
+    /// without an interior vertex), and whether the dense stage matches it smoothed.
+    pub roughness: Option<f64>,
+    pub smoothed: bool,
 }
 
 impl PreparedTarget {
@@ -192,10 +196,21 @@ impl PreparedTarget {
             720,
             400,
         );
-        let matcher = Arc::new(SurfaceMatcher::new(&framed)?);
+        // A speckled scan is matched smoothed (`SmoothTarget`); the GA's error and the
+        // detector see it as it is, since they sample it across many triangles.
+        let topology = MeshTopology::build(&framed, Path::new("target"))?;
+        let roughness = roughness(&framed, &topology);
+        let smoothed = params.dense_params.smooth_target.applies(roughness);
+        let matcher = if smoothed {
+            SurfaceMatcher::new(&taubin_smoothed(&framed, &topology, SMOOTHING_ROUNDS))?
+        } else {
+            SurfaceMatcher::new(&framed)?
+        };
         Ok(PreparedTarget {
             inside_out,
-            matcher,
+            roughness,
+            smoothed,
+            matcher: Arc::new(matcher),
             frame,
             framed,
             points,
