@@ -4,12 +4,12 @@
 
 use glam::DVec3;
 
-use crate::mesh::PointGrid;
+use crate::mesh::PointIndex;
 
 /// Vertex displacements blended by compactly supported weights (1 − r²/h²)⁴.
 #[derive(Debug, Clone)]
 pub struct DisplacementField {
-    grid: PointGrid,
+    grid: PointIndex,
     displacement: Vec<DVec3>,
     radius: f64,
 }
@@ -19,7 +19,7 @@ impl DisplacementField {
     /// over `radius` (grown per query until some vertex is inside it).
     pub fn new(rest: &[DVec3], moved: &[DVec3], radius: f64) -> DisplacementField {
         DisplacementField {
-            grid: PointGrid::new(rest.to_vec(), radius),
+            grid: PointIndex::new(rest.to_vec(), radius),
             displacement: moved.iter().zip(rest).map(|(m, r)| *m - *r).collect(),
             radius,
         }

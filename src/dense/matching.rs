@@ -11,7 +11,7 @@ use parry3d_f64::query::PointQueryWithLocation;
 use parry3d_f64::shape::{TriMesh as PTriMesh, TrianglePointLocation};
 
 use super::rims::RimLoop;
-use crate::mesh::{MeshError, MeshTopology, NO_TRIANGLE, PointGrid, TriMesh};
+use crate::mesh::{MeshError, MeshTopology, NO_TRIANGLE, PointIndex, TriMesh};
 
 /// A trusted match of one prototype vertex.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -48,7 +48,7 @@ pub struct SurfaceMatcher {
     /// prototype's eye or mouth rim belongs on a rim of its own size, not on a scan's
     /// small hole.
     rim_span: Vec<f64>,
-    rim_grid: Option<PointGrid>,
+    rim_grid: Option<PointIndex>,
     rim_owner: Vec<u32>,
     /// The target's boundary loops, whose corners the prototype's rims' corners take.
     rim_loops: Vec<RimLoop>,
@@ -197,7 +197,7 @@ impl SurfaceMatcher {
             // cells. Cells of a hundredth made it visit 4913, and the rims' queries
             // were a tenth of a fit's time.
             let cell = target.bbox().diagonal() / 16.0;
-            PointGrid::new(rim_points, cell.max(1e-12))
+            PointIndex::new(rim_points, cell.max(1e-12))
         });
         let rim_loops = (topology.boundary_loops.iter())
             .filter_map(|l| RimLoop::new(l.iter().map(|&v| target.positions[v as usize]).collect()))

@@ -547,7 +547,7 @@ fn backward_matches(
     max_distance: f64,
     max_angle: f64,
 ) -> Vec<(usize, DVec3)> {
-    let grid = crate::mesh::PointGrid::new(template.to_vec(), max_distance.max(1e-12));
+    let grid = crate::mesh::PointIndex::new(template.to_vec(), max_distance.max(1e-12));
     let cos = max_angle.cos();
     samples
         .par_iter()

@@ -8,7 +8,7 @@ use glam::{DMat3, DVec3};
 use rayon::prelude::*;
 
 use crate::detect::HeadPoints;
-use crate::mesh::{PointGrid, Similarity, TriMesh};
+use crate::mesh::{PointIndex, Similarity, TriMesh};
 
 /// Most rounds of the matching stage; it usually reaches its cycle in tens.
 const MATCH_ROUNDS: usize = 200;
@@ -203,7 +203,7 @@ fn misfit(s: &Similarity, scan: &[DVec3], prototype: &SurfaceSamples, b: f64) ->
 struct SurfaceSamples {
     points: Vec<DVec3>,
     normals: Vec<DVec3>,
-    grid: PointGrid,
+    grid: PointIndex,
     median_edge: f64,
 }
 
@@ -228,7 +228,7 @@ impl SurfaceSamples {
         // whatever the mesh (a coarse box once took minutes).
         let cell = cell.max(SETTLE_RADIUS_EDGES * median_edge);
         SurfaceSamples {
-            grid: PointGrid::new(points.clone(), cell),
+            grid: PointIndex::new(points.clone(), cell),
             points,
             normals,
             median_edge,

@@ -9,7 +9,7 @@ use std::path::Path;
 use glam::DVec3;
 use serde::Serialize;
 
-use super::{Axis, AxisConvention, MeshError, MeshTopology, PointGrid, TriMesh};
+use super::{Axis, AxisConvention, MeshError, MeshTopology, PointIndex, TriMesh};
 
 /// The convention a mesh is taken in, and how it was found.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -636,7 +636,7 @@ impl Samples {
 /// for both candidate axes.
 pub(super) struct Mirror {
     sub: Vec<DVec3>,
-    grid: PointGrid,
+    grid: PointIndex,
     normals: Vec<DVec3>,
     /// The surface's area-weighted centroid, which a symmetric head's midplane passes
     /// through whatever its tessellation (the middle of the vertices' range was 3.4 mm
@@ -667,7 +667,7 @@ impl Mirror {
         // 0.64 units from symmetric against the depth's 0.71, too close to tell apart.
         Mirror {
             sub: taken(&mesh.positions, 2000),
-            grid: PointGrid::new(taken(&mesh.positions, 20000), cap),
+            grid: PointIndex::new(taken(&mesh.positions, 20000), cap),
             normals: taken(&normals, 20000),
             centre: (samples.points.iter().zip(&samples.weights))
                 .map(|(p, w)| *p * *w)

@@ -19,7 +19,7 @@ pub use axes::{
 };
 pub use error::MeshError;
 pub use frame::{Axis, AxisConvention, HeadFrame, REFERENCE_HEIGHT, Similarity};
-pub use nearest::PointGrid;
+pub use nearest::PointIndex;
 pub use obj::{LoadOptions, LoadReport, load_obj, parse_obj, write_obj, write_obj_to};
 pub use pieces::{STRAY_PIECE_SHARE, StrayPieces, without_stray_pieces};
 pub use raycast::{RayHit, cast_ray};

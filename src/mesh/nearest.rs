@@ -1,109 +1,93 @@
-//! Nearest-point queries against a fixed point set (a uniform hash grid): what ICP-style
-//! alignment needs many times per fit, where a search over all triangles per query
-//! would dominate.
+//! Point queries against a fixed point set: what ICP-style alignment needs many times
+//! per fit, where a search over all triangles per query would dominate. The nearest
+//! point comes from kiddo's k-d tree; the points within a small radius from a uniform
+//! hash grid, a few cells about the query.
+
+use std::sync::OnceLock;
 
 use glam::DVec3;
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rustc_hash::FxHashMap;
 
-/// Shells of cells a nearest-point search looks through before it looks at every point
-/// instead (shell 16 alone is 6500 cells).
-const LINEAR_AFTER_SHELLS: i64 = 16;
-
-/// Points bucketed in cubic cells of side `cell`.
-#[derive(Debug, Clone)]
-pub struct PointGrid {
+/// Points bucketed in cubic cells of side `cell`, and a k-d tree of them for the
+/// nearest. The nearest was once searched in the grid too, shell by shell of cells: a
+/// query with nothing near (a head laid over the prototype the wrong way, most of the
+/// scan far from it) looked in hundreds to thousands of cells, and a one-sided scan's
+/// fit, whose 24 trial ways are mostly wrong, spent 88% of its 25 s there (7.9 s with
+/// the tree, the same fit to the bit; an ICT head's fit as fast as before).
+#[derive(Debug)]
+pub struct PointIndex {
     points: Vec<DVec3>,
     cell: f64,
     /// Cell keys are small integer triples queried millions of times a fit: a fast
     /// non-cryptographic hash (SipHash was 6% of a fit's profile).
     cells: FxHashMap<(i64, i64, i64), Vec<u32>>,
+    /// Built at the first nearest query: some sets are only asked for radii.
+    tree: OnceLock<Option<ImmutableKdTree<f64, 3>>>,
 }
 
-impl PointGrid {
+impl Clone for PointIndex {
+    /// The copy builds its own tree, if it needs one.
+    fn clone(&self) -> PointIndex {
+        PointIndex {
+            points: self.points.clone(),
+            cell: self.cell,
+            cells: self.cells.clone(),
+            tree: OnceLock::new(),
+        }
+    }
+}
+
+impl PointIndex {
     /// Buckets `points` in cells of side `cell` (> 0).
-    pub fn new(points: Vec<DVec3>, cell: f64) -> PointGrid {
+    pub fn new(points: Vec<DVec3>, cell: f64) -> PointIndex {
         let mut cells: FxHashMap<(i64, i64, i64), Vec<u32>> = FxHashMap::default();
         for (i, p) in points.iter().enumerate() {
             cells.entry(key(*p, cell)).or_default().push(i as u32);
         }
-        PointGrid {
+        PointIndex {
             points,
             cell,
             cells,
+            tree: OnceLock::new(),
         }
     }
 
-    /// The nearest point to `q`, searching shells of cells outwards; `None` when empty.
+    /// The nearest point to `q`; `None` when there are none.
     pub fn nearest(&self, q: DVec3) -> Option<DVec3> {
         self.nearest_index(q).map(|i| self.points[i])
     }
 
-    /// The index (in the order given to [`PointGrid::new`]) of the nearest point to `q`.
+    /// The index (in the order given to [`PointIndex::new`]) of the nearest point to `q`.
     pub fn nearest_index(&self, q: DVec3) -> Option<usize> {
         self.nearest_index_within(q, f64::INFINITY)
     }
 
-    /// As [`PointGrid::nearest_index`], but `None` unless a point lies within `radius`
-    /// of `q`: the search stops there, where one far from every point would otherwise
-    /// search shells of cells out to the farthest.
+    /// As [`PointIndex::nearest_index`], but `None` unless a point lies within `radius`
+    /// of `q`.
     pub fn nearest_index_within(&self, q: DVec3, radius: f64) -> Option<usize> {
-        if self.points.is_empty() {
-            return None;
-        }
-        let shells = if radius.is_finite() {
-            (radius / self.cell).ceil() as i64 + 1
-        } else {
-            4096
+        self.nearest_in_tree(q, radius).map(|(_, i)| i)
+    }
+
+    /// The nearest point to `q` within `radius` and its squared distance, from the k-d
+    /// tree (by looking at every point where the tree cannot be built).
+    fn nearest_in_tree(&self, q: DVec3, radius: f64) -> Option<(f64, usize)> {
+        let tree = self.tree.get_or_init(|| {
+            let points: Vec<[f64; 3]> = self.points.iter().map(|p| p.to_array()).collect();
+            ImmutableKdTree::new_from_slice(&points).ok()
+        });
+        let Some(tree) = tree else {
+            return (self.points.iter().enumerate())
+                .map(|(i, p)| (p.distance_squared(q), i))
+                .min_by(|a, b| a.0.total_cmp(&b.0));
         };
-        let (ci, cj, ck) = key(q, self.cell);
-        let mut best: Option<(f64, usize)> = None;
-        for r in 0i64.. {
-            // Every point in shell r is at least (r − 1)·cell away.
-            if let Some((d, _)) = best
-                && d < ((r - 1).max(0) as f64 * self.cell).powi(2)
-            {
-                break;
-            }
-            if r > shells {
-                break;
-            }
-            // A query far from every point (a pose run away while laying a head over the
-            // prototype the wrong way up) would search ever larger shells, (2r + 1)³
-            // cells each: past a few, all points at once are cheaper, and nearest alike.
-            if r > LINEAR_AFTER_SHELLS {
-                best = self.nearest_by_scan(q);
-                break;
-            }
-            for i in -r..=r {
-                for j in -r..=r {
-                    for k in -r..=r {
-                        if i.abs().max(j.abs()).max(k.abs()) != r {
-                            continue;
-                        }
-                        if let Some(ids) = self.cells.get(&(ci + i, cj + j, ck + k)) {
-                            for &id in ids {
-                                let p = self.points[id as usize];
-                                let d = p.distance_squared(q);
-                                if best.is_none_or(|b| d < b.0) {
-                                    best = Some((d, id as usize));
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-        }
-        best.filter(|b| b.0 <= radius * radius).map(|b| b.1)
+        let n = (tree.query(&q.to_array()))
+            .nearest_one::<SquaredEuclidean<f64>>()
+            .execute();
+        (n.distance <= radius * radius).then_some((n.distance, n.item as usize))
     }
 
-    /// The nearest point to `q` and its squared distance, by looking at every point.
-    fn nearest_by_scan(&self, q: DVec3) -> Option<(f64, usize)> {
-        (self.points.iter().enumerate())
-            .map(|(i, p)| (p.distance_squared(q), i))
-            .min_by(|a, b| a.0.total_cmp(&b.0))
-    }
-
-    /// The point at `index`, as given to [`PointGrid::new`].
+    /// The point at `index`, as given to [`PointIndex::new`].
     pub fn point(&self, index: usize) -> DVec3 {
         self.points[index]
     }
@@ -152,7 +136,7 @@ mod tests {
                 DVec3::new(t.sin() * 5.0, (t * 1.3).cos() * 3.0, (t * 0.7).sin() * 4.0)
             })
             .collect();
-        let grid = PointGrid::new(pts.clone(), 0.5);
+        let grid = PointIndex::new(pts.clone(), 0.5);
         for q in [
             DVec3::ZERO,
             DVec3::new(9.0, -7.0, 2.0),
@@ -169,15 +153,15 @@ mod tests {
 
     #[test]
     fn a_query_far_from_every_point_finds_the_nearest_at_once() {
-        // 10⁴ cells away: shell by shell that was 10¹² cell lookups; the scan past
-        // LINEAR_AFTER_SHELLS shells answers in microseconds, the same point.
+        // 10⁴ cells away: shell by shell in the grid that was 10¹² cell lookups; the
+        // tree answers in microseconds, the same point.
         let pts: Vec<DVec3> = (0..400)
             .map(|i| {
                 let t = i as f64 * 0.53;
                 DVec3::new(t.cos() * 3.0, (t * 0.8).sin() * 2.0, (t * 1.9).cos() * 1.5)
             })
             .collect();
-        let grid = PointGrid::new(pts.clone(), 0.01);
+        let grid = PointIndex::new(pts.clone(), 0.01);
         let start = std::time::Instant::now();
         for q in [DVec3::new(100.0, 0.0, 0.0), DVec3::new(-3.0, 70.0, -55.0)] {
             let brute = (0..pts.len())
@@ -197,7 +181,7 @@ mod tests {
                 DVec3::new(t.sin() * 2.0, (t * 1.1).cos() * 2.0, (t * 0.5).sin() * 2.0)
             })
             .collect();
-        let grid = PointGrid::new(pts.clone(), 0.3);
+        let grid = PointIndex::new(pts.clone(), 0.3);
         for q in [
             DVec3::ZERO,
             DVec3::new(2.5, 0.0, 0.0),
@@ -220,7 +204,7 @@ mod tests {
                 DVec3::new(t.cos() * 4.0, (t * 0.9).sin() * 3.0, (t * 1.7).cos() * 2.0)
             })
             .collect();
-        let grid = PointGrid::new(pts.clone(), 0.4);
+        let grid = PointIndex::new(pts.clone(), 0.4);
         for (q, radius) in [(DVec3::ZERO, 1.3), (DVec3::new(2.0, -1.0, 0.5), 0.35)] {
             let mut found = Vec::new();
             grid.for_each_within(q, radius, |i, d| {

@@ -6,7 +6,7 @@
 
 use std::path::Path;
 
-use super::{MeshError, MeshTopology, PointGrid, TriMesh};
+use super::{MeshError, MeshTopology, PointIndex, TriMesh};
 
 /// An edge-connected piece with under this share of the largest piece's area, apart
 /// from the large pieces ([`STRAY_PIECE_APART`]), is stray. An eyeball is about 2% of an
@@ -60,7 +60,7 @@ pub fn without_stray_pieces(
         }
     }
     let apart = STRAY_PIECE_APART * mesh.bbox().diagonal();
-    let large = PointGrid::new(
+    let large = PointIndex::new(
         (mesh.positions.iter().zip(&on_large))
             .filter(|(_, l)| **l)
             .map(|(p, _)| *p)
