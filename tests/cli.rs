@@ -1411,6 +1411,35 @@ fn stray_pieces_of_a_target_are_left_out_and_the_fit_is_the_clean_targets() {
         "{}",
         report["target_stray_pieces"]
     );
+    // `score` leaves them out too: the dusty fit reaches as much of the dusty file as
+    // the clean fit of the clean one; kept, the specks count as out of reach.
+    let reach = |target: &str, morphed: &str, extra: &[&str]| {
+        let args = [
+            &["score", "--json", "--target", target, "--morphed", morphed][..],
+            &["--ground-truth", "clean/morphed.obj"],
+            extra,
+        ]
+        .concat();
+        let (code, out, err) = facemorph(&args, dir.path());
+        assert_eq!(code, 0, "{err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        (
+            v["reach_within_3mm"].as_f64().unwrap(),
+            v["target_stray_pieces"].clone(),
+        )
+    };
+    let (clean_reach, none) = reach("clean.obj", "clean/morphed.obj", &[]);
+    let (dusty_reach, pieces) = reach("dusty.obj", "dusty/morphed.obj", &[]);
+    let (kept_reach, _) = reach("dusty.obj", "dusty/morphed.obj", &["--keep-stray-pieces"]);
+    assert!(none.is_null() && pieces["pieces"] == 30, "{pieces}");
+    assert!(
+        (dusty_reach - clean_reach).abs() < 1e-9,
+        "{dusty_reach} against {clean_reach}"
+    );
+    assert!(
+        kept_reach < dusty_reach,
+        "{kept_reach} against {dusty_reach}"
+    );
     let (code, _, err) = facemorph(
         &[
             &["fit", "--target", "dusty.obj", "--out", "kept"][..],

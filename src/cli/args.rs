@@ -347,6 +347,10 @@ pub struct ScoreArgs {
     /// Multiply distances by this to get millimetres (10 for centimetres).
     #[arg(long, default_value_t = 10.0)]
     pub mm_per_unit: f64,
+    /// Keep the target's stray pieces (specks of debris apart from the head) in the
+    /// surface and reach figures; by default they are left out, as `fit` leaves them.
+    #[arg(long)]
+    pub keep_stray_pieces: bool,
     /// Print JSON.
     #[arg(long)]
     pub json: bool,

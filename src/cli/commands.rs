@@ -662,8 +662,8 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
     let (proto, _) = load_prototype(a.prototype.as_deref())?;
     let (morphed, _) = load_obj(&a.morphed, &LoadOptions { weld: false })
         .with_context(|| format!("reading {}", a.morphed.display()))?;
-    let (target, _) = load_obj(&a.target, &LoadOptions::default())
-        .with_context(|| format!("reading {}", a.target.display()))?;
+    // The surface the fit saw: without stray pieces, unless kept.
+    let (target, stray) = load_target(&a.target, a.keep_stray_pieces)?;
     let n = proto.mesh.vertex_count();
     if morphed.vertex_count() != n {
         bail!(
@@ -691,6 +691,12 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
                 Some(p) => {
                     load_obj(p, &LoadOptions { weld: false })
                         .with_context(|| format!("reading {}", p.display()))?
+                        .0
+                }
+                // The correspondence indexes the file's own triangles.
+                None if stray.is_some() => {
+                    load_obj(&a.target, &LoadOptions::default())
+                        .with_context(|| format!("reading {}", a.target.display()))?
                         .0
                 }
                 None => target.clone(),
@@ -735,6 +741,7 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
                 "face_part_mean_mm": part.map(|p| mm(p.face_mean)), "face_part_p95_mm": part.map(|p| mm(p.face_p95)),
                 "region_mean_mm": regions.iter().map(|(n, e)| (n.clone(), serde_json::json!(mm(*e)))).collect::<serde_json::Map<_, _>>(),
                 "reach_within_3mm": reach.within, "reach_p99_mm": mm(reach.p99),
+                "target_stray_pieces": stray,
             })
         );
     } else {
