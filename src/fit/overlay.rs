@@ -63,7 +63,7 @@ pub(super) fn align_to_prototype(
 ) -> Similarity {
     let b = points.breadth;
     let sample = band_sample(proto, points);
-    let surface = SurfaceSamples::new(target, 0.05 * b);
+    let surface = SurfaceSamples::new(target);
     let s = match_stage(Similarity::IDENTITY, &sample, &surface, b, f64::INFINITY);
     let (s, _) = larger_head_if_better(s, target, proto, points, &sample, &surface, true);
     settle_stage(s, &sample, &surface, b)
@@ -84,7 +84,7 @@ pub(super) fn placement_misfit(
 ) -> f64 {
     let b = points.breadth;
     let sample = band_sample(proto, points);
-    let surface = SurfaceSamples::new(target, 0.05 * b);
+    let surface = SurfaceSamples::new(target);
     let s = match_stage(Similarity::IDENTITY, &sample, &surface, b, f64::INFINITY);
     larger_head_if_better(s, target, proto, points, &sample, &surface, partial_starts).1
 }
@@ -143,7 +143,7 @@ fn larger_head_if_better(
     partial_starts: bool,
 ) -> (Similarity, f64) {
     let b = points.breadth;
-    let prototype = SurfaceSamples::new(proto, 0.05 * b);
+    let prototype = SurfaceSamples::new(proto);
     let step = (target.positions.len() / SAMPLES).max(1);
     let scan: Vec<DVec3> = target.positions.iter().copied().step_by(step).collect();
     let first_misfit = misfit(&first, &scan, &prototype, b);
@@ -208,7 +208,7 @@ struct SurfaceSamples {
 }
 
 impl SurfaceSamples {
-    fn new(target: &TriMesh, cell: f64) -> SurfaceSamples {
+    fn new(target: &TriMesh) -> SurfaceSamples {
         let mut points = target.positions.clone();
         let mut normals = target.vertex_normals();
         let mut edges = Vec::with_capacity(3 * target.triangle_count());
@@ -224,9 +224,13 @@ impl SurfaceSamples {
             let mid = edges.len() / 2;
             *edges.select_nth_unstable_by(mid, f64::total_cmp).1
         };
-        // Cells no smaller than the settling radius keep its queries to 27 cells
-        // whatever the mesh (a coarse box once took minutes).
-        let cell = cell.max(SETTLE_RADIUS_EDGES * median_edge);
+        // Cells of the settling radius keep its queries to 27 cells whatever the mesh
+        // (a coarse box once took minutes) and to the few points near (cells of a
+        // twentieth of a breadth, kept while the grid also searched for the nearest
+        // point, held thousands on a 1.4M-triangle scan: its fit spent 48% of 22 s in
+        // these queries, and takes 14 s now). The nearest point comes from the tree,
+        // whatever the cell.
+        let cell = (SETTLE_RADIUS_EDGES * median_edge).max(1e-12);
         SurfaceSamples {
             grid: PointIndex::new(points.clone(), cell),
             points,
@@ -509,7 +513,7 @@ mod tests {
 
     #[test]
     fn the_smooth_surface_of_a_plane_is_the_plane() {
-        let s = SurfaceSamples::new(&plane(10), 1.0);
+        let s = SurfaceSamples::new(&plane(10));
         assert!((s.median_edge - 1.0).abs() < 1e-12);
         for x in [DVec3::new(5.3, 4.1, 0.7), DVec3::new(2.0, 7.5, -0.2)] {
             let (w, f, n) = s.imls(x, 2.0).unwrap();
