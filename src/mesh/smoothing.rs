@@ -3,6 +3,8 @@
 //! costs the dense stage's point-to-plane pulls 0.07–0.11 mm of face error, because the
 //! template follows the noise along the normals (docs/dense-stage.md, "Session 10").
 
+use glam::DVec3;
+
 use super::{MeshTopology, TriMesh};
 
 /// A surface is noisy where its roughness ([`roughness`]) is above this. On the held-out
@@ -35,6 +37,11 @@ fn neighbours(mesh: &TriMesh, topology: &MeshTopology) -> (Vec<Vec<u32>>, Vec<bo
     (around, rim)
 }
 
+/// The mean of the points at `around` (not empty).
+fn mean_of(around: &[u32], p: &[DVec3]) -> DVec3 {
+    around.iter().map(|&u| p[u as usize]).sum::<DVec3>() / around.len() as f64
+}
+
 /// How curved the surface looks at the scale of its own edges, for its size: the median
 /// over the vertices off the boundary of |the umbrella vector (the neighbours' mean
 /// less the vertex) along the vertex normal| over the square of the vertex's mean edge,
@@ -50,11 +57,7 @@ pub fn roughness(mesh: &TriMesh, topology: &MeshTopology) -> Option<f64> {
         .filter(|&v| !rim[v] && around[v].len() >= 3)
         .filter_map(|v| {
             let n = around[v].len() as f64;
-            let mean = around[v]
-                .iter()
-                .map(|&u| p[u as usize])
-                .sum::<glam::DVec3>()
-                / n;
+            let mean = mean_of(&around[v], p);
             let edge = around[v]
                 .iter()
                 .map(|&u| (p[u as usize] - p[v]).length())
@@ -83,13 +86,7 @@ pub fn taubin_smoothed(mesh: &TriMesh, topology: &MeshTopology, rounds: usize) -
                 *out = if rim[v] || around[v].is_empty() {
                     p[v]
                 } else {
-                    let n = around[v].len() as f64;
-                    let mean = around[v]
-                        .iter()
-                        .map(|&u| p[u as usize])
-                        .sum::<glam::DVec3>()
-                        / n;
-                    p[v] + factor * (mean - p[v])
+                    p[v] + factor * (mean_of(&around[v], &p) - p[v])
                 };
             }
             std::mem::swap(&mut p, &mut next);
