@@ -624,6 +624,11 @@ fn batch_fits_a_manifest_resumes_and_shards() {
     // The summary's reach is the report's, so a batch's missed parts show in one file.
     assert_eq!(s[2]["reach"], report["reach"]["within"]);
     assert_eq!(s[2]["reach_retry"], report["reach_retry"]);
+    assert_eq!(s[2]["target_smoothed"], report["target_smoothed"]);
+    assert_eq!(
+        report["target_smoothed"], false,
+        "a clean target is not smoothed"
+    );
 
     // A killed run: b's folder never completed (a partial one is left), a's is whole.
     std::fs::remove_dir_all(dir.path().join("o/b")).unwrap();
