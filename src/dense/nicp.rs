@@ -102,13 +102,16 @@ pub struct DenseParams {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum SmoothTarget {
-    /// Where the target is rough for its shape (`crate::mesh::ROUGH_ABOVE`): on the 16
-    /// held-out tune draws' heads with 0.4 mm of noise the face error's mean went from
-    /// 1.491 to 1.441 mm, 15 better; clean heads are left as they are (smoothed too,
-    /// a 6k remesh lost 0.03–0.05 mm, docs/dense-stage.md, "Session 19")
+    /// Where the target is rough for its shape (its roughness above 8, as a scan with
+    /// 0.4 mm of speckle on a head is): the face error went down by 0.05 mm on such
+    /// heads
+    // `crate::mesh::ROUGH_ABOVE`. On the 16 held-out tune draws' noise heads the face
+    // error's mean went from 1.491 to 1.441 mm, 15 better; clean heads are left as they
+    // are (smoothed too, a 6k remesh lost 0.03–0.05 mm; docs/dense-stage.md, "Session
+    // 19").
     #[default]
     Auto,
-    /// Always
+    /// Always, however smooth the target (a coarse clean mesh loses a little)
     Always,
     /// Never: the target's surface as it is
     Never,
