@@ -66,25 +66,26 @@ impl PointIndex {
     /// As [`PointIndex::nearest_index`], but `None` unless a point lies within `radius`
     /// of `q`.
     pub fn nearest_index_within(&self, q: DVec3, radius: f64) -> Option<usize> {
-        self.nearest_in_tree(q, radius).map(|(_, i)| i)
-    }
-
-    /// The nearest point to `q` within `radius` and its squared distance, from the k-d
-    /// tree (by looking at every point where the tree cannot be built).
-    fn nearest_in_tree(&self, q: DVec3, radius: f64) -> Option<(f64, usize)> {
+        if self.points.is_empty() {
+            return None;
+        }
         let tree = self.tree.get_or_init(|| {
             let points: Vec<[f64; 3]> = self.points.iter().map(|p| p.to_array()).collect();
             ImmutableKdTree::new_from_slice(&points).ok()
         });
-        let Some(tree) = tree else {
-            return (self.points.iter().enumerate())
+        // Every point looked at where the tree cannot be built.
+        let (d2, i) = match tree {
+            Some(tree) => {
+                let n = (tree.query(&q.to_array()))
+                    .nearest_one::<SquaredEuclidean<f64>>()
+                    .execute();
+                (n.distance, n.item as usize)
+            }
+            None => (self.points.iter().enumerate())
                 .map(|(i, p)| (p.distance_squared(q), i))
-                .min_by(|a, b| a.0.total_cmp(&b.0));
+                .min_by(|a, b| a.0.total_cmp(&b.0))?,
         };
-        let n = (tree.query(&q.to_array()))
-            .nearest_one::<SquaredEuclidean<f64>>()
-            .execute();
-        (n.distance <= radius * radius).then_some((n.distance, n.item as usize))
+        (d2 <= radius * radius).then_some(i)
     }
 
     /// The point at `index`, as given to [`PointIndex::new`].
@@ -171,6 +172,13 @@ mod tests {
             assert_eq!(grid.nearest_index_within(q, 1.0), None);
         }
         assert!(start.elapsed().as_secs_f64() < 5.0, "{:?}", start.elapsed());
+    }
+
+    #[test]
+    fn an_empty_set_has_no_nearest() {
+        let grid = PointIndex::new(Vec::new(), 1.0);
+        assert_eq!(grid.nearest_index(DVec3::ZERO), None);
+        assert_eq!(grid.nearest(DVec3::ONE), None);
     }
 
     #[test]
