@@ -15,13 +15,13 @@ use serde_json::json;
 
 use super::args::{BatchArgs, FrameArgs, Prefetch};
 use super::shared::{
-    FitNames, fit_axes, fit_params, load_prototype, load_target, open_backend,
+    FitNames, LoadedTarget, fit_axes, fit_params, load_prototype, load_target, open_backend,
     truth_from_correspondence, write_fit,
 };
 use crate::batch::{ClaimOutcome, Entry, claim, parse_shard, read_targets, shard};
 use crate::eval::Backend;
 use crate::fit::{FitParams, PreparedPrototype, PreparedTarget, fit_prepared};
-use crate::mesh::{AxisConvention, FoundAxes, TriMesh};
+use crate::mesh::{AxisConvention, FoundAxes};
 use crate::rig::Prototype;
 
 pub fn batch(a: &BatchArgs) -> Result<()> {
@@ -177,9 +177,8 @@ pub fn batch(a: &BatchArgs) -> Result<()> {
 /// prototype and the evaluator.
 struct Ready {
     params: FitParams,
-    target: TriMesh,
+    target: LoadedTarget,
     axes: FoundAxes,
-    stray: Option<crate::mesh::StrayPieces>,
     prepared: PreparedTarget,
 }
 
@@ -194,8 +193,10 @@ fn prepare(
         up: e.up.clone().unwrap_or_else(|| a.frame.up.clone()),
         front: e.front.clone().unwrap_or_else(|| a.frame.front.clone()),
     };
-    let (target, stray) = load_target(&e.target, a.keep_stray_pieces)?;
-    let axes = fit_axes(&frame, &target, &e.target, || Ok(Cow::Borrowed(prepared)))?;
+    let target = load_target(&e.target, a.keep_stray_pieces)?;
+    let axes = fit_axes(&frame, &target.mesh, &e.target, || {
+        Ok(Cow::Borrowed(prepared))
+    })?;
     let mut params = FitParams {
         target_convention: axes.convention(),
         target_turn: axes.turn,
@@ -204,13 +205,12 @@ fn prepare(
     if let Some(seed) = e.seed {
         params.ga.seed = seed;
     }
-    let tgt = PreparedTarget::new(&target, &params, &prepared.framed, &prepared.points)
+    let tgt = PreparedTarget::new(&target.mesh, &params, &prepared.framed, &prepared.points)
         .with_context(|| format!("preparing {}", e.target.display()))?;
     Ok(Ready {
         params,
         target,
         axes,
-        stray,
         prepared: tgt,
     })
 }
@@ -231,7 +231,6 @@ fn fit_one(
         params,
         target,
         axes,
-        stray,
         prepared: tgt,
     } = ready;
     let result = fit_prepared(prepared, &tgt, &params, backend, &mut |_| {})
@@ -242,17 +241,16 @@ fn fit_one(
         std::fs::remove_dir_all(&partial)
             .with_context(|| format!("removing {}", partial.display()))?;
     }
-    let had_stray = stray.is_some();
     let names = FitNames {
         prototype: proto_name,
         target: e.target.display().to_string(),
         axes: Some(axes),
-        stray,
+        stray: target.stray,
     };
     let rep = write_fit(
         &partial,
         &a.search,
-        (proto, &target),
+        (proto, &target.mesh),
         &result,
         &params,
         names,
@@ -262,13 +260,7 @@ fn fit_one(
         Some(c) => {
             // The table names the file's triangles: where stray pieces were left out,
             // the file as read.
-            let as_read;
-            let target = if had_stray {
-                as_read = crate::mesh::load_obj(&e.target, &Default::default())?.0;
-                &as_read
-            } else {
-                &target
-            };
+            let target = target.as_read();
             let truth = truth_from_correspondence(c, target, proto.mesh.vertex_count())?;
             let face = proto
                 .rig

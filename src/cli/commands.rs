@@ -11,8 +11,8 @@ use super::args::{
     RenderView, RigArgs, ScoreArgs,
 };
 use super::shared::{
-    FitNames, axis_flags, convention, correspondence_table, fit_axes, fit_params, load_prototype,
-    load_target, open_backend, write_fit, write_glb,
+    FitNames, LoadedTarget, axis_flags, convention, correspondence_table, fit_axes, fit_params,
+    load_prototype, load_target, open_backend, write_fit, write_glb,
 };
 use crate::fit::{PreparedPrototype, fit};
 use crate::ga::GenerationStats;
@@ -507,7 +507,11 @@ fn fit_command(a: &FitArgs) -> Result<()> {
     let start = std::time::Instant::now();
     axis_flags(&a.frame)?;
     let (proto, proto_name) = load_prototype(a.prototype.as_deref())?;
-    let (target, stray) = load_target(&a.target, a.keep_stray_pieces)?;
+    let LoadedTarget {
+        mesh: target,
+        stray,
+        ..
+    } = load_target(&a.target, a.keep_stray_pieces)?;
     let axes = fit_axes(&a.frame, &target, &a.target, || {
         Ok(Cow::Owned(PreparedPrototype::new(
             &proto,
@@ -663,7 +667,8 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
     let (morphed, _) = load_obj(&a.morphed, &LoadOptions { weld: false })
         .with_context(|| format!("reading {}", a.morphed.display()))?;
     // The surface the fit saw: without stray pieces, unless kept.
-    let (target, stray) = load_target(&a.target, a.keep_stray_pieces)?;
+    let loaded = load_target(&a.target, a.keep_stray_pieces)?;
+    let target = &loaded.mesh;
     let n = proto.mesh.vertex_count();
     if morphed.vertex_count() != n {
         bail!(
@@ -694,12 +699,7 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
                         .0
                 }
                 // The correspondence indexes the file's own triangles.
-                None if stray.is_some() => {
-                    load_obj(&a.target, &LoadOptions::default())
-                        .with_context(|| format!("reading {}", a.target.display()))?
-                        .0
-                }
-                None => target.clone(),
+                None => loaded.as_read().clone(),
             };
             let (truth, tri) = correspondence_table(c, &truth_mesh, n)?;
             if let Some(limit) = a.face_part_vertices {
@@ -722,14 +722,13 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
         &truth,
         &face,
         proto.rig.landmarks68.as_deref(),
-        &target,
+        target,
     );
     let regions = crate::score::region_errors(&morphed.positions, &truth, &proto.rig);
-    let part =
-        face_part.map(|f| crate::score::score(&morphed.positions, &truth, &f, None, &target));
+    let part = face_part.map(|f| crate::score::score(&morphed.positions, &truth, &f, None, target));
     let mm = |x: f64| x * a.mm_per_unit;
     // How much of the target the morphed face reaches, within 3 mm.
-    let reach = crate::fit::reach(&morphed, &target, REACH_MM / a.mm_per_unit)
+    let reach = crate::fit::reach(&morphed, target, REACH_MM / a.mm_per_unit)
         .with_context(|| format!("{} is not a surface", a.morphed.display()))?;
     if a.json {
         println!(
@@ -741,7 +740,7 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
                 "face_part_mean_mm": part.map(|p| mm(p.face_mean)), "face_part_p95_mm": part.map(|p| mm(p.face_p95)),
                 "region_mean_mm": regions.iter().map(|(n, e)| (n.clone(), serde_json::json!(mm(*e)))).collect::<serde_json::Map<_, _>>(),
                 "reach_within_3mm": reach.within, "reach_p99_mm": mm(reach.p99),
-                "target_stray_pieces": stray,
+                "target_stray_pieces": loaded.stray,
             })
         );
     } else {

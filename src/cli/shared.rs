@@ -190,9 +190,25 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
     Ok(p)
 }
 
+/// A target as `fit` sees it, and what reading it left out.
+pub(super) struct LoadedTarget {
+    /// Without its stray pieces, unless they were kept.
+    pub mesh: TriMesh,
+    pub stray: Option<StrayPieces>,
+    /// The file's mesh as read, where stray pieces were left out.
+    as_read: Option<TriMesh>,
+}
+
+impl LoadedTarget {
+    /// The file's own mesh, whose triangles a correspondence table names.
+    pub fn as_read(&self) -> &TriMesh {
+        self.as_read.as_ref().unwrap_or(&self.mesh)
+    }
+}
+
 /// Reads a target mesh, without its stray pieces ([`crate::mesh::without_stray_pieces`])
 /// unless `keep_stray` says, saying on stderr what loading dropped from it.
-pub(super) fn load_target(path: &Path, keep_stray: bool) -> Result<(TriMesh, Option<StrayPieces>)> {
+pub(super) fn load_target(path: &Path, keep_stray: bool) -> Result<LoadedTarget> {
     let (target, report) = load_obj(path, &LoadOptions::default())
         .with_context(|| format!("reading target mesh {}", path.display()))?;
     let stray = if keep_stray {
@@ -200,7 +216,7 @@ pub(super) fn load_target(path: &Path, keep_stray: bool) -> Result<(TriMesh, Opt
     } else {
         crate::mesh::without_stray_pieces(&target, path)?
     };
-    let (target, stray) = match stray {
+    let loaded = match stray {
         Some((clean, stray)) => {
             eprintln!(
                 "{}: {} stray pieces left out ({} triangles, {:.2}% of the area: each under {}% of the largest piece's, and apart from it)",
@@ -210,9 +226,17 @@ pub(super) fn load_target(path: &Path, keep_stray: bool) -> Result<(TriMesh, Opt
                 100.0 * stray.area_share,
                 100.0 * crate::mesh::STRAY_PIECE_SHARE
             );
-            (clean, Some(stray))
+            LoadedTarget {
+                mesh: clean,
+                stray: Some(stray),
+                as_read: Some(target),
+            }
         }
-        None => (target, None),
+        None => LoadedTarget {
+            mesh: target,
+            stray: None,
+            as_read: None,
+        },
     };
     if report.repeated_triangles > 0 {
         eprintln!(
@@ -221,7 +245,7 @@ pub(super) fn load_target(path: &Path, keep_stray: bool) -> Result<(TriMesh, Opt
             report.repeated_triangles
         );
     }
-    Ok((target, stray))
+    Ok(loaded)
 }
 
 pub(super) fn load_prototype(path: Option<&Path>) -> Result<(Prototype, String)> {
