@@ -17,12 +17,13 @@ fn facemorph(args: &[&str], dir: &std::path::Path) -> (i32, String, String) {
     )
 }
 
-/// `fit`'s options for a quick fit: the CPU evaluator, no dense stage, a tiny GA.
+/// `fit`'s options for a quick fit: no dense stage, the CPU evaluator, a tiny GA; from
+/// the third on, the same with the dense stage on.
 const QUICK_FIT: [&str; 10] = [
-    "--backend",
-    "cpu",
     "--dense",
     "none",
+    "--backend",
+    "cpu",
     "--population",
     "8",
     "--generations",
@@ -1189,16 +1190,8 @@ fn a_z_up_millimetre_head_fits_without_flags_exactly_like_with_them() {
         synth.mesh.triangles.clone(),
     );
     facemorph::mesh::write_obj(&dir.path().join("z.obj"), &z_up, &["z-up mm"]).unwrap();
-    let quick = [
-        "--backend",
-        "cpu",
-        "--population",
-        "8",
-        "--generations",
-        "2",
-        "--polish",
-        "1",
-    ];
+    // With the dense stage: the whole fit's answer is compared.
+    let quick = &QUICK_FIT[2..];
     let fit = |out: &str, flags: &[&str]| {
         let mut args = vec!["fit", "--target", "z.obj", "--out", out];
         args.extend(flags);
