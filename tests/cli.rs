@@ -960,7 +960,12 @@ fn an_option_out_of_its_range_is_refused_by_name() {
         (
             "--reach-weight",
             "NaN",
-            "--landmark-weight / --backward-weight / --reach-weight = 0 / 0 / NaN: must be 0 or more",
+            "--landmark-weight / --backward-weight / --reach-weight / --ear-weight = 0 / 0 / NaN / 1: must be 0 or more",
+        ),
+        (
+            "--ear-weight",
+            "NaN",
+            "--landmark-weight / --backward-weight / --reach-weight / --ear-weight = 0 / 0 / 10 / NaN: must be 0 or more",
         ),
         (
             "--plane-share",

@@ -4,7 +4,8 @@
 //! front-half target leaves the uncovered back following the prototype's shape
 //! smoothly, a face-only target is laid at its size, a widened mouth's rim is followed out to its corners, a part of the target
 //! out of reach makes the stage run again pulled by it, a speckled target is matched
-//! smoothed and fits closer for it, and the rig follows the final mesh.
+//! smoothed and fits closer for it, an ear moved away from where the overlay leaves it
+//! is found and followed, and the rig follows the final mesh.
 
 use facemorph::dense::{DenseParams, SurfaceMatcher, register_nicp};
 use facemorph::eval::Backend;
@@ -155,6 +156,7 @@ fn on_a_front_half_target_the_back_follows_the_prototype_smoothly() {
         &[],
         &matcher,
         &landmarks,
+        &[],
         breadth,
         &DenseParams::default(),
     )
@@ -235,6 +237,7 @@ fn a_widened_mouths_rim_is_followed_out_to_its_corners() {
             template,
             &prepared.lip_slit,
             &matcher,
+            &[],
             &[],
             breadth,
             &params,
@@ -326,6 +329,12 @@ fn a_front_half_target_fits_and_the_report_names_what_it_lacks() {
     );
     let report = facemorph::fit::FitReport::new(&r, &searching(6), "built-in", "front half");
     assert_eq!(report.not_found, vec!["back_of_head".to_string()]);
+    // The front half is cut through the ears: their patches find nothing to hold to.
+    assert!(
+        report.ears.len() == 2 && report.ears.iter().all(|e| !e.used),
+        "{:?}",
+        report.ears
+    );
     let face = p.rig.region_mask("face").unwrap();
     let (a, c) = (
         score(
@@ -612,5 +621,88 @@ fn a_speckled_target_is_matched_smoothed_and_fits_closer_than_as_it_is() {
     assert!(
         a < k - 0.25 * (k - c),
         "smoothed {a} against as it is {k}, clean {c}"
+    );
+}
+
+/// `mesh` with a knob raised along its normals around `centre` (a Gaussian of height
+/// `height`, radius `radius`): an ear that stands off the head, as a real one does.
+fn with_knob(mesh: &TriMesh, centre: DVec3, height: f64, radius: f64) -> TriMesh {
+    let normals = mesh.vertex_normals();
+    let positions = (mesh.positions.iter().zip(&normals))
+        .map(|(&q, &n)| {
+            q + n * height * (-q.distance_squared(centre) / (2.0 * radius * radius)).exp()
+        })
+        .collect();
+    TriMesh::new(positions, mesh.triangles.clone())
+}
+
+#[test]
+fn an_ear_far_from_where_the_overlay_leaves_it_is_found_and_followed() {
+    // The built-in head's ears are low bumps; here both heads get a knob at the left
+    // ear that stands off the head, and the target's, with the skin around it, is
+    // moved up by a tenth of the head's width (rigidly within 0.12 widths of the ear,
+    // fading out by 0.2). The ear's pose finds it there and the right ear where it
+    // was, and the fit's ear lands closer to the target's than without the pose.
+    let (p, t) = case();
+    let ear = (p.rig.feature_points.iter())
+        .find(|f| f.name == "ear_left")
+        .expect("the built-in rig names its ears")
+        .vertex as usize;
+    let b = t.mesh.bbox();
+    let width = b.max.x - b.min.x;
+    let (height, radius) = (0.12 * width, 0.05 * width);
+    let mut proto = p.clone();
+    proto.mesh = with_knob(&p.mesh, p.mesh.positions[ear], height, radius);
+    let knobbed = with_knob(&t.mesh, t.ground_truth[ear], height, radius);
+    // Where the knob's top is on the target: its vertex farthest from the unknobbed.
+    let top = (0..knobbed.positions.len())
+        .max_by(|&a, &b| {
+            let d = |i: usize| knobbed.positions[i].distance(t.mesh.positions[i]);
+            d(a).total_cmp(&d(b))
+        })
+        .unwrap();
+    let centre = t.ground_truth[ear];
+    let shift = DVec3::new(0.0, 0.1 * width, 0.0);
+    let moved = |q: DVec3| {
+        let d = q.distance(centre) / width;
+        let s = ((d - 0.12) / 0.08).clamp(0.0, 1.0);
+        q + (1.0 - s * s * (3.0 - 2.0 * s)) * shift
+    };
+    let target = TriMesh::new(
+        knobbed.positions.iter().map(|&q| moved(q)).collect(),
+        knobbed.triangles.clone(),
+    );
+    let truth = moved(knobbed.positions[top]);
+    let with = |ear_weight: f64| {
+        let mut params = searching(8);
+        params.dense_params.ear_weight = ear_weight;
+        fit(&proto, &target, &params, &Backend::Cpu, &mut |_| {}).unwrap()
+    };
+    let (on, off) = (with(DenseParams::default().ear_weight), with(0.0));
+    assert!(off.ears.is_empty());
+    let left = (on.ears.iter())
+        .find(|e| e.name == "ear_left")
+        .expect("the left ear is placed");
+    assert!(left.used, "{left:?}");
+    assert!(
+        (left.moved - 0.1 * width).abs() < 0.03 * width,
+        "the ear's pose moved it {} (the ear moved {})",
+        left.moved,
+        0.1 * width
+    );
+    let right = (on.ears.iter())
+        .find(|e| e.name == "ear_right")
+        .expect("the right ear is placed");
+    assert!(right.moved < 0.03 * width, "{right:?}");
+    let (e_on, e_off) = (
+        on.morphed.positions[ear].distance(truth) / width,
+        off.morphed.positions[ear].distance(truth) / width,
+    );
+    // Measured: 0.0326 against 0.0341. A smooth knob is followed without the pose too;
+    // an ICT head's ear, folded, is flattened beside the target's (docs/dense-stage.md,
+    // "Session 20"), which this head cannot show.
+    assert!(
+        e_on < e_off,
+        "the knob's top: {e_on:.4} widths off with the ear's pose, {e_off:.4} without"
     );
 }

@@ -505,6 +505,13 @@ pub struct SearchArgs {
     /// prints its roughness; above 8)
     #[arg(long, value_enum, default_value_t = DenseParams::default().smooth_target)]
     pub smooth_target: SmoothTarget,
+    /// Dense stage: weight of the pulls towards where each ear was found (a rigid fit
+    /// of the prototype's patch around its `ear_left` / `ear_right` point, started
+    /// from offsets up to 18 mm each way, so that an ear far from where the overlay
+    /// left it is not flattened beside the target's), at the first step, falling with
+    /// the stiffness; report.json's `ears` says what was found; 0 = off
+    #[arg(long, default_value_t = DenseParams::default().ear_weight)]
+    pub ear_weight: f64,
     /// `paper`: the paper's method as published, overriding the options it fixes:
     /// RBF of positions (--rbf positions), no anchor (--anchor 0), no polish
     /// (--polish 0), start from the detected pairs (--start detected), roulette

@@ -169,6 +169,7 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
             reach_weight: s.reach_weight,
             reach_pulls: s.reach_pulls,
             smooth_target: s.smooth_target,
+            ear_weight: s.ear_weight,
             ..d.dense_params
         },
         ..d

@@ -5,6 +5,7 @@
 //! vertex onto the target while a stiffness term, loosened step by step, keeps
 //! neighbouring transforms alike.
 
+mod ears;
 mod field;
 mod matching;
 mod nicp;
@@ -12,6 +13,7 @@ mod rims;
 mod system;
 mod unreached;
 
+pub use ears::{EAR_MAX_COST, EAR_PATCH_RADIUS, EarPose, EarReport, place_ear};
 pub use field::DisplacementField;
 pub use matching::{Match, SurfaceMatcher};
 pub use nicp::{

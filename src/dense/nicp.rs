@@ -95,6 +95,11 @@ pub struct DenseParams {
     /// When the matches are taken on the target smoothed ([`crate::mesh::taubin_smoothed`]).
     #[serde(default)]
     pub smooth_target: SmoothTarget,
+    /// Weight of the pulls of each ear's patch towards the rigid pose in which it
+    /// finds the target's ear ([`super::place_ear`]), at the first step; it falls in
+    /// proportion to the stiffness, as the landmarks' does. 0 = off.
+    #[serde(default)]
+    pub ear_weight: f64,
 }
 
 /// When the dense stage matches the template to the target's surface smoothed, so that
@@ -176,6 +181,10 @@ impl Default for DenseParams {
         // Then the shape prior (session 11, the same heads): weight 1e-4 fading over
         // 0.6 breadths took the median 1.639 -> 1.619 and the mean 1.806 -> 1.777,
         // better on 25 heads and worse on 3 by more than 0.02 mm (docs/dense-stage.md).
+        // Then the ears' pulls (session 20, the 16 draws' 32 wide heads): weight 1
+        // falling with the stiffness took the face error's mean from 3.13 to 2.91 mm
+        // and the worst from 5.76 to 4.48 (0.5: 3.06; 2: 2.92; falling with its square
+        // 2.97, its square root 3.18), moving no other tune head by 0.02 mm but 4 better.
         DenseParams {
             stiffness_start: 6.3,
             stiffness_end: 0.1,
@@ -196,6 +205,7 @@ impl Default for DenseParams {
             reach_weight: 10.0,
             reach_pulls: ReachPulls::Auto,
             smooth_target: SmoothTarget::Auto,
+            ear_weight: 1.0,
         }
     }
 }
@@ -267,6 +277,7 @@ pub fn register_nicp(
     lip_slit: &[bool],
     matcher: &SurfaceMatcher,
     landmarks: &[(usize, DVec3)],
+    ears: &[super::EarPose],
     breadth: f64,
     params: &DenseParams,
 ) -> Result<DenseResult, DenseError> {
@@ -317,8 +328,16 @@ pub fn register_nicp(
     for &(alpha, max_distance) in &schedule {
         let max_distance = max_distance * breadth;
         let beta = params.landmark_weight * alpha / params.stiffness_start;
-        let lm: Vec<(usize, DVec3, f64)> =
+        let mut lm: Vec<(usize, DVec3, f64)> =
             unit_landmarks.iter().map(|&(i, y)| (i, y, beta)).collect();
+        let ear_w = params.ear_weight * alpha / params.stiffness_start;
+        if ear_w > 0.0 {
+            for ear in ears {
+                for (&i, &y) in ear.vertices.iter().zip(&ear.positions) {
+                    lm.push((i, to_unit(y), ear_w));
+                }
+            }
+        }
         let mut stats = StepStats {
             stiffness: alpha,
             iterations: 0,

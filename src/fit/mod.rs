@@ -25,8 +25,8 @@ use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use crate::dense::{
-    DenseError, DenseParams, DenseResult, DisplacementField, ReachPulls, StepStats,
-    out_of_reach_pull, register_nicp,
+    DenseError, DenseParams, DenseResult, DisplacementField, EarPose, EarReport, ReachPulls,
+    StepStats, out_of_reach_pull, place_ear, register_nicp,
 };
 use crate::detect::DetectError;
 use crate::eval::{Backend, CpuEvaluator, EvalError, Evaluator};
@@ -393,11 +393,12 @@ impl FitParams {
             (
                 at_least_0(d.landmark_weight)
                     && at_least_0(d.backward_weight)
-                    && at_least_0(d.reach_weight),
-                "--landmark-weight / --backward-weight / --reach-weight",
+                    && at_least_0(d.reach_weight)
+                    && at_least_0(d.ear_weight),
+                "--landmark-weight / --backward-weight / --reach-weight / --ear-weight",
                 format!(
-                    "{} / {} / {}",
-                    d.landmark_weight, d.backward_weight, d.reach_weight
+                    "{} / {} / {} / {}",
+                    d.landmark_weight, d.backward_weight, d.reach_weight, d.ear_weight
                 ),
                 "0 or more",
             ),
@@ -440,7 +441,56 @@ struct DenseRun {
     result: DenseResult,
     seconds: f64,
     retry: Option<ReachRetry>,
+    ears: Vec<EarReport>,
+    /// Of `seconds`, the time [`place_ears`] took.
+    ears_seconds: f64,
 }
+
+/// The ears' poses on the target ([`crate::dense::place_ear`]) around the rig's
+/// feature points `ear_left` and `ear_right` (any the rig has), those that found an
+/// ear to pull the dense stage towards, and what each found; none without
+/// [`DenseParams::ear_weight`].
+fn place_ears(
+    proto: &PreparedPrototype,
+    tgt: &PreparedTarget,
+    dense: &DenseParams,
+) -> (Vec<EarPose>, Vec<EarReport>) {
+    if dense.ear_weight <= 0.0 {
+        return (Vec::new(), Vec::new());
+    }
+    let normals = proto.framed.vertex_normals();
+    let to_target_units = 1.0 / tgt.frame.to_frame.scale;
+    let mut used = Vec::new();
+    let mut reports = Vec::new();
+    for f in (proto.prototype.rig.feature_points.iter())
+        .filter(|f| EAR_POINTS.contains(&f.name.as_str()))
+    {
+        let Some(pose) = place_ear(
+            &proto.framed,
+            &normals,
+            f.vertex as usize,
+            &tgt.matcher,
+            tgt.points.breadth,
+        ) else {
+            continue;
+        };
+        reports.push(EarReport {
+            name: f.name.clone(),
+            cost: pose.cost,
+            cost_unmoved: pose.cost_unmoved,
+            moved: pose.moved * to_target_units,
+            stability: pose.stability,
+            used: pose.found,
+        });
+        if pose.found {
+            used.push(pose);
+        }
+    }
+    (used, reports)
+}
+
+/// The rig's feature points that [`place_ears`] places the ears around.
+pub const EAR_POINTS: [&str; 2] = ["ear_left", "ear_right"];
 
 /// The dense stage's second run, with the reach pulls ([`ReachPulls::Auto`]): the share
 /// of the target each run reached, and whether the second's result was kept (it
@@ -520,6 +570,9 @@ pub struct FitResult {
     pub reach: Reach,
     /// Where the dense stage ran again with the reach pulls ([`ReachPulls::Auto`]).
     pub reach_retry: Option<ReachRetry>,
+    /// What the dense stage found of each ear ([`crate::dense::place_ear`]; empty
+    /// without the dense stage or `ear_weight`).
+    pub ears: Vec<EarReport>,
     /// Wall time of each stage, seconds.
     pub timings: Vec<(String, f64)>,
     pub evaluator: String,
@@ -732,12 +785,15 @@ pub fn fit_prepared(
     let t0 = Instant::now();
     let dense_stage = |landmarks: &[(usize, DVec3)]| -> Result<DenseRun, FitError> {
         let t = Instant::now();
+        let (ears, ear_reports) = place_ears(proto, tgt, &params.dense_params);
+        let ears_seconds = t.elapsed().as_secs_f64();
         let run = |dense: &DenseParams| {
             register_nicp(
                 &proto.framed,
                 &proto.lip_slit,
                 &tgt.matcher,
                 landmarks,
+                &ears,
                 tgt.points.breadth,
                 dense,
             )
@@ -778,6 +834,8 @@ pub fn fit_prepared(
             result,
             seconds: t.elapsed().as_secs_f64(),
             retry,
+            ears: ear_reports,
+            ears_seconds,
         })
     };
     // From `--start dense` the GA starts where the dense stage put the points, so the
@@ -846,18 +904,28 @@ pub fn fit_prepared(
         y[k] = polished.best[j];
     }
     let ga_frame = proto.operator.apply(&y);
-    let (mut morphed_frame, dense_steps, t_dense, reach_retry) = match (params.dense, beside) {
-        (Dense::None, _) => (ga_frame.clone(), Vec::new(), 0.0, None),
-        (Dense::Nicp, Some(r)) => (r.result.positions, r.result.steps, r.seconds, r.retry),
+    let dense_run = match (params.dense, beside) {
+        (Dense::None, _) => None,
+        (Dense::Nicp, Some(r)) => Some(r),
         (Dense::Nicp, None) => {
             // The GA's points as landmarks on their rig vertices.
             let landmarks: Vec<(usize, DVec3)> = (proto.prototype.rig.feature_points.iter())
                 .zip(&y)
                 .map(|(f, p)| (f.vertex as usize, *p))
                 .collect();
-            let r = dense_stage(&landmarks)?;
-            (r.result.positions, r.result.steps, r.seconds, r.retry)
+            Some(dense_stage(&landmarks)?)
         }
+    };
+    let (mut morphed_frame, dense_steps, t_dense, t_ears, reach_retry, ears) = match dense_run {
+        None => (ga_frame.clone(), Vec::new(), 0.0, 0.0, None, Vec::new()),
+        Some(r) => (
+            r.result.positions,
+            r.result.steps,
+            r.seconds,
+            r.ears_seconds,
+            r.retry,
+            r.ears,
+        ),
     };
     let t_finish = Instant::now();
     if params.refine == Refine::Cylindrical {
@@ -960,12 +1028,14 @@ pub fn fit_prepared(
         rig,
         reach,
         reach_retry,
+        ears,
         timings: vec![
             ("setup".into(), t_setup),
             ("reach".into(), t_reach),
             ("ga".into(), t_ga),
             ("polish".into(), t_polish),
             ("dense".into(), t_dense),
+            ("dense_ears".into(), t_ears),
             ("finish".into(), t_finish),
         ],
         evaluator,

@@ -151,6 +151,11 @@ pub struct FitReport {
     /// Where the dense stage ran again with the reach pulls, what each run reached.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub reach_retry: Option<super::ReachRetry>,
+    /// What the dense stage found of each ear: the rigid pose's cost (lower fits
+    /// better; above 1.4 no ear was found), the same without an offset, how far it
+    /// moved the ear (the target's units), and whether the stage was pulled there.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub ears: Vec<crate::dense::EarReport>,
     /// The target's up and front axes and how they were found (given or detected, with
     /// the cues), where the caller knows.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -220,6 +225,7 @@ impl FitReport {
             dense_steps: result.dense_steps.clone(),
             reach: result.reach,
             reach_retry: result.reach_retry,
+            ears: result.ears.clone(),
             target_axes: None,
             target_stray_pieces: None,
         }
