@@ -266,30 +266,14 @@ mod tests {
     /// A square sheet in z = 0, side 2 (breadths), `n` cells a side, with an ear-like
     /// bump (a Gaussian of height 0.12, radius 0.05) centred at `bump`.
     fn sheet_with_bump(n: u32, bump: DVec3) -> TriMesh {
-        let mut positions = Vec::new();
-        for j in 0..=n {
-            for i in 0..=n {
-                let (x, y) = (
-                    -1.0 + 2.0 * i as f64 / n as f64,
-                    -1.0 + 2.0 * j as f64 / n as f64,
-                );
-                let r2 = (x - bump.x).powi(2) + (y - bump.y).powi(2);
-                positions.push(DVec3::new(
-                    x,
-                    y,
-                    0.12 * (-r2 / (2.0 * 0.05f64.powi(2))).exp(),
-                ));
-            }
-        }
-        let mut triangles = Vec::new();
-        for j in 0..n {
-            for i in 0..n {
-                let a = j * (n + 1) + i;
-                triangles.push([a, a + 1, a + n + 2]);
-                triangles.push([a, a + n + 2, a + n + 1]);
-            }
-        }
-        TriMesh::new(positions, triangles)
+        crate::mesh::grid_mesh(n, |i, j| {
+            let (x, y) = (
+                -1.0 + 2.0 * i as f64 / n as f64,
+                -1.0 + 2.0 * j as f64 / n as f64,
+            );
+            let r2 = (x - bump.x).powi(2) + (y - bump.y).powi(2);
+            DVec3::new(x, y, 0.12 * (-r2 / (2.0 * 0.05f64.powi(2))).exp())
+        })
     }
 
     /// The vertex of `mesh` nearest its bump's axis (x = y = 0).

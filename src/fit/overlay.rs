@@ -494,21 +494,7 @@ mod tests {
 
     /// A flat square grid in z = 0, `n` × `n` cells of side 1, normals +z.
     fn plane(n: u32) -> TriMesh {
-        let mut positions = Vec::new();
-        for j in 0..=n {
-            for i in 0..=n {
-                positions.push(DVec3::new(i as f64, j as f64, 0.0));
-            }
-        }
-        let mut triangles = Vec::new();
-        for j in 0..n {
-            for i in 0..n {
-                let a = j * (n + 1) + i;
-                triangles.push([a, a + 1, a + n + 2]);
-                triangles.push([a, a + n + 2, a + n + 1]);
-            }
-        }
-        TriMesh::new(positions, triangles)
+        crate::mesh::grid_mesh(n, |i, j| DVec3::new(i as f64, j as f64, 0.0))
     }
 
     #[test]

@@ -270,3 +270,22 @@ pub(crate) fn coordinate_error(
         value,
     })
 }
+
+/// An `n` × `n` grid of cells, two triangles each, its (n + 1)² vertices placed by
+/// `place(i, j)` (for the tests' sheets and planes).
+#[cfg(test)]
+pub(crate) fn grid_mesh(n: u32, place: impl Fn(u32, u32) -> DVec3) -> TriMesh {
+    let positions = (0..=n)
+        .flat_map(|j| (0..=n).map(move |i| (i, j)))
+        .map(|(i, j)| place(i, j))
+        .collect();
+    let mut triangles = Vec::new();
+    for j in 0..n {
+        for i in 0..n {
+            let a = j * (n + 1) + i;
+            triangles.push([a, a + 1, a + n + 2]);
+            triangles.push([a, a + n + 2, a + n + 1]);
+        }
+    }
+    TriMesh::new(positions, triangles)
+}
