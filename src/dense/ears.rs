@@ -12,7 +12,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::SurfaceMatcher;
-use crate::mesh::TriMesh;
+use crate::mesh::{TriMesh, rotation_from_vector};
 
 /// Radius of the patch around the ear's feature point, skull breadths (about 33 mm on a
 /// 15 cm skull: the ear and the skin around it).
@@ -111,7 +111,10 @@ pub fn place_ear(
         breadth,
     };
     let fit_from = |offset: DVec3| {
-        let mut pose = (DMat3::IDENTITY, offset);
+        let mut pose = Pose {
+            turn: DMat3::IDENTITY,
+            shift: offset,
+        };
         for _ in 0..ROUNDS {
             let Some(next) = patch.step(pose) else { break };
             let settled = patch.largest_move(pose, next) < SETTLED * breadth;
@@ -126,31 +129,31 @@ pub fn place_ear(
         .flat_map(|dy| (-START_REACH..=START_REACH).map(move |dz| (dy, dz)))
         .map(|(dy, dz)| DVec3::new(0.0, dy as f64, dz as f64) * START_STEP * breadth)
         .collect();
-    let fits: Vec<(f64, (DMat3, DVec3))> = offsets.par_iter().map(|&o| fit_from(o)).collect();
+    let fits: Vec<(f64, Pose)> = offsets.par_iter().map(|&o| fit_from(o)).collect();
     let unmoved = fits[offsets.len() / 2].0;
     // The first of the lowest, so that ties go the same way on every run.
-    let (cost, (rot, shift)) = fits
+    let (cost, pose) = fits
         .into_iter()
         .reduce(|best, f| if f.0 < best.0 { f } else { best })?;
-    let apply = |p: DVec3| c + rot * (p - c) + shift;
-    let stability = patch.stability((rot, shift));
+    let stability = patch.stability(pose);
+    // The centre only shifts: the turn is about it.
+    let moved = pose.shift.length();
     Some(EarPose {
-        positions: vertices
-            .iter()
-            .map(|&i| apply(template.positions[i]))
+        positions: (vertices.iter())
+            .map(|&i| pose.place(c, template.positions[i]))
             .collect(),
         stability,
         found: cost <= EAR_MAX_COST
             && stability >= EAR_MIN_STABILITY
-            && shift.length() <= EAR_MAX_MOVE * breadth,
+            && moved <= EAR_MAX_MOVE * breadth,
         vertices,
         cost,
         cost_unmoved: unmoved,
-        moved: shift.length(),
+        moved,
     })
 }
 
-/// What a Report of the fit says of one ear.
+/// What `report.json` says of one ear.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EarReport {
     /// The feature point it was placed around (`ear_left`, `ear_right`).
@@ -166,6 +169,20 @@ pub struct EarReport {
     pub used: bool,
 }
 
+/// A rigid pose of a patch: turned about its centre c, then shifted.
+#[derive(Debug, Clone, Copy)]
+struct Pose {
+    turn: DMat3,
+    shift: DVec3,
+}
+
+impl Pose {
+    /// Where the pose puts `p` of a patch centred at `c`.
+    fn place(&self, c: DVec3, p: DVec3) -> DVec3 {
+        c + self.turn * (p - c) + self.shift
+    }
+}
+
 /// A patch in the rigid fit: its template points and normals, rotated about `centre`.
 struct Patch<'a> {
     points: Vec<DVec3>,
@@ -178,21 +195,16 @@ struct Patch<'a> {
 impl Patch<'_> {
     /// Each point's place in `pose` (the turn about the centre, then the shift) and its
     /// trusted match there.
-    fn matches(
-        &self,
-        (rot, shift): (DMat3, DVec3),
-    ) -> impl Iterator<Item = (DVec3, Option<super::Match>)> + '_ {
+    fn matches(&self, pose: Pose) -> impl Iterator<Item = (DVec3, Option<super::Match>)> + '_ {
         (self.points.iter().zip(&self.normals)).map(move |(p, n)| {
-            let q = self.centre + rot * (*p - self.centre) + shift;
-            let m = self
-                .matcher
-                .trusted(q, rot * *n, SEARCH * self.breadth, MAX_ANGLE);
+            let q = pose.place(self.centre, *p);
+            let m = (self.matcher).trusted(q, pose.turn * *n, SEARCH * self.breadth, MAX_ANGLE);
             (q, m)
         })
     }
 
     /// One Gauss–Newton step of the Cauchy-weighted point-to-plane fit of the pose.
-    fn step(&self, pose: (DMat3, DVec3)) -> Option<(DMat3, DVec3)> {
+    fn step(&self, pose: Pose) -> Option<Pose> {
         let mut ata = nalgebra::SMatrix::<f64, 6, 6>::zeros();
         let mut atb = nalgebra::SVector::<f64, 6>::zeros();
         let mut used = 0;
@@ -211,28 +223,24 @@ impl Patch<'_> {
             return None;
         }
         let x = ata.cholesky()?.solve(&atb);
-        let omega = DVec3::new(x[0], x[1], x[2]);
-        let turn = if omega.length() > 1e-12 {
-            DMat3::from_axis_angle(omega.normalize(), omega.length())
-        } else {
-            DMat3::IDENTITY
-        };
+        let turn = rotation_from_vector(DVec3::new(x[0], x[1], x[2]));
         let t = DVec3::new(x[3], x[4], x[5]);
-        // q' = c + turn (q - c) + t, with q = c + rot (p - c) + shift.
-        Some((turn * pose.0, turn * pose.1 + t))
+        // q' = c + turn (q - c) + t, with q = c + pose.turn (p - c) + pose.shift.
+        Some(Pose {
+            turn: turn * pose.turn,
+            shift: turn * pose.shift + t,
+        })
     }
 
     /// How far the farthest patch point lies between poses `a` and `b`.
-    fn largest_move(&self, a: (DMat3, DVec3), b: (DMat3, DVec3)) -> f64 {
-        let place =
-            |(rot, shift): (DMat3, DVec3), p: DVec3| self.centre + rot * (p - self.centre) + shift;
+    fn largest_move(&self, a: Pose, b: Pose) -> f64 {
         (self.points.iter())
-            .map(|&p| place(a, p).distance(place(b, p)))
+            .map(|&p| a.place(self.centre, p).distance(b.place(self.centre, p)))
             .fold(0.0, f64::max)
     }
 
     /// [`EarPose::stability`] of `pose`.
-    fn stability(&self, pose: (DMat3, DVec3)) -> f64 {
+    fn stability(&self, pose: Pose) -> f64 {
         let mut moment = nalgebra::Matrix3::<f64>::zeros();
         for (_, m) in self.matches(pose) {
             let Some(m) = m else { continue };
@@ -246,7 +254,7 @@ impl Patch<'_> {
     }
 
     /// [`EarPose::cost`] of `pose`.
-    fn cost(&self, pose: (DMat3, DVec3)) -> f64 {
+    fn cost(&self, pose: Pose) -> f64 {
         let miss = 17.0f64.ln();
         let total: f64 = self
             .matches(pose)

@@ -297,6 +297,10 @@ pub fn register_nicp(
     let max_angle = params.max_angle_deg.to_radians();
     let unit_landmarks: Vec<(usize, DVec3)> =
         landmarks.iter().map(|&(i, y)| (i, to_unit(y))).collect();
+    let unit_ears: Vec<(usize, DVec3)> = (ears.iter())
+        .flat_map(|e| e.vertices.iter().zip(&e.positions))
+        .map(|(&i, &y)| (i, to_unit(y)))
+        .collect();
     let schedule = params.schedule();
     let template_boundary = on_open_edges(template.positions.len(), &open);
     let rims = if params.rims {
@@ -332,11 +336,7 @@ pub fn register_nicp(
             unit_landmarks.iter().map(|&(i, y)| (i, y, beta)).collect();
         let ear_w = params.ear_weight * alpha / params.stiffness_start;
         if ear_w > 0.0 {
-            for ear in ears {
-                for (&i, &y) in ear.vertices.iter().zip(&ear.positions) {
-                    lm.push((i, to_unit(y), ear_w));
-                }
-            }
+            lm.extend(unit_ears.iter().map(|&(i, y)| (i, y, ear_w)));
         }
         let mut stats = StepStats {
             stiffness: alpha,

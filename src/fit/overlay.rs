@@ -4,11 +4,11 @@
 //! has to land where the target lands, to rounding, or the GA sees a different problem
 //! and ends like a run with another seed.
 
-use glam::{DMat3, DVec3};
+use glam::DVec3;
 use rayon::prelude::*;
 
 use crate::detect::HeadPoints;
-use crate::mesh::{PointIndex, Similarity, TriMesh};
+use crate::mesh::{PointIndex, Similarity, TriMesh, rotation_from_vector};
 
 /// Most rounds of the matching stage; it usually reaches its cycle in tens.
 const MATCH_ROUNDS: usize = 200;
@@ -291,7 +291,7 @@ fn match_stage(
         if !(next.scale > 0.2 * start.scale && next.scale < 5.0 * start.scale) {
             break;
         }
-        let moved = largest_move(sample, &s, &next);
+        let moved = s.largest_move(&next, sample);
         s = next;
         if moved.is_nan() || moved < 1e-9 * b {
             break;
@@ -353,7 +353,7 @@ fn settle_stage(
         let Some(next) = step(&s) else {
             return start;
         };
-        let moved = largest_move(sample, &s, &next);
+        let moved = s.largest_move(&next, sample);
         if !moved.is_finite() {
             return start;
         }
@@ -439,25 +439,8 @@ impl PoseCoords {
     }
 }
 
-/// The rotation by |ω| radians about ω.
-fn rotation_from_vector(omega: DVec3) -> DMat3 {
-    if omega.length() > 0.0 {
-        DMat3::from_axis_angle(omega.normalize(), omega.length())
-    } else {
-        DMat3::IDENTITY
-    }
-}
-
 fn cauchy(r: f64) -> f64 {
     1.0 / (1.0 + r * r)
-}
-
-/// How far any sample point moves between poses `a` and `b`.
-fn largest_move(sample: &[DVec3], a: &Similarity, b: &Similarity) -> f64 {
-    sample
-        .iter()
-        .map(|p| b.apply(*p).distance(a.apply(*p)))
-        .fold(0.0, f64::max)
 }
 
 /// The Gauss–Newton increment of a similarity (scale change, rotation vector,
@@ -513,7 +496,7 @@ mod tests {
     #[test]
     fn pose_coordinates_go_there_and_back() {
         let base = Similarity {
-            rotation: DMat3::from_axis_angle(DVec3::new(0.3, 1.0, -0.2).normalize(), 0.4),
+            rotation: glam::DMat3::from_axis_angle(DVec3::new(0.3, 1.0, -0.2).normalize(), 0.4),
             scale: 1.7,
             translation: DVec3::new(1.0, -2.0, 0.5),
         };

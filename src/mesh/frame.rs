@@ -166,6 +166,14 @@ impl Similarity {
         }
     }
 
+    /// How far the farthest of `points` lies between its places under `self` and
+    /// `other` (an iterative fit's step, to tell when it has settled).
+    pub fn largest_move(&self, other: &Similarity, points: &[DVec3]) -> f64 {
+        (points.iter())
+            .map(|p| self.apply(*p).distance(other.apply(*p)))
+            .fold(0.0, f64::max)
+    }
+
     /// `self` after `first`: p ↦ self(first(p)).
     pub fn after(&self, first: &Similarity) -> Similarity {
         Similarity {
@@ -253,6 +261,15 @@ pub(crate) mod mat3_rows {
             DVec3::from_array(rows[2]),
         )
         .transpose())
+    }
+}
+
+/// The rotation by |ω| radians about ω (the identity for ω = 0).
+pub fn rotation_from_vector(omega: DVec3) -> DMat3 {
+    if omega.length() > 0.0 {
+        DMat3::from_axis_angle(omega.normalize(), omega.length())
+    } else {
+        DMat3::IDENTITY
     }
 }
 

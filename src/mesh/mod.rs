@@ -18,7 +18,9 @@ pub use axes::{
     every_way_up, resolve_axes,
 };
 pub use error::MeshError;
-pub use frame::{Axis, AxisConvention, HeadFrame, REFERENCE_HEIGHT, Similarity};
+pub use frame::{
+    Axis, AxisConvention, HeadFrame, REFERENCE_HEIGHT, Similarity, rotation_from_vector,
+};
 pub use nearest::PointIndex;
 pub use obj::{LoadOptions, LoadReport, load_obj, parse_obj, write_obj, write_obj_to};
 pub use pieces::{STRAY_PIECE_SHARE, StrayPieces, without_stray_pieces};
