@@ -33,11 +33,11 @@ import venv
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SHARED = os.path.join(ROOT, "..", "shared", "data", "ict-facekit")
 VENV = os.path.join(ROOT, "target", "peer-venv")
-# tune2 and tune3 are more tune heads (the same kinds, other draws), for choices that one
+# tune2 … tune20 are more tune heads (the same kinds, other draws), for choices that one
 # head per kind cannot decide; never reported.
 SEEDS = {"tune": 71, "tune2": 72, "tune3": 73, "tune4": 74, "tune5": 75, "tune6": 76, "tune7": 77, "tune8": 78,
          "tune9": 79, "tune10": 80, "tune11": 81, "tune12": 82, "tune13": 83, "tune14": 84, "tune15": 85,
-         "tune16": 86,
+         "tune16": 86, "tune17": 87, "tune18": 88, "tune19": 89, "tune20": 90,
          "test": 1009}
 FACE_PART = 9409
 
