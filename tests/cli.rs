@@ -973,6 +973,16 @@ fn an_option_out_of_its_range_is_refused_by_name() {
             "--plane-share = 1.5: must be from 0 to 1",
         ),
         (
+            "--robust-scale-end",
+            "NaN",
+            "--robust-scale / --robust-scale-end = 0.03 / NaN: must be both 0 (off) or both positive",
+        ),
+        (
+            "--robust-scale",
+            "0",
+            "--robust-scale / --robust-scale-end = 0 / 0.03: must be both 0 (off) or both positive",
+        ),
+        (
             "--projection",
             "replace,evaluate",
             "--projection takes one mode here; a list of modes is for `facemorph sweep`",

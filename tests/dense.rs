@@ -5,7 +5,8 @@
 //! smoothly, a face-only target is laid at its size, a widened mouth's rim is followed out to its corners, a part of the target
 //! out of reach makes the stage run again pulled by it, a speckled target is matched
 //! smoothed and fits closer for it, an ear moved away from where the overlay leaves it
-//! is found and followed, and the rig follows the final mesh.
+//! is found and followed, a part of the target far off does not drag the stiff steps,
+//! and the rig follows the final mesh.
 
 use facemorph::dense::{DenseParams, SurfaceMatcher, register_nicp};
 use facemorph::eval::Backend;
@@ -704,5 +705,72 @@ fn an_ear_far_from_where_the_overlay_leaves_it_is_found_and_followed() {
     assert!(
         e_on < e_off,
         "the knob's top: {e_on:.4} widths off with the ear's pose, {e_off:.4} without"
+    );
+}
+
+/// A sheet of squares `1/n` wide over x from `x0` to `x1` and y from 0 to 1, at height
+/// `z`, appended to `mesh`.
+fn add_sheet(mesh: &mut TriMesh, (x0, x1): (f64, f64), n: u32, z: f64) {
+    let cols = ((x1 - x0) * n as f64).round() as u32;
+    let first = mesh.positions.len() as u32;
+    let at = |i: u32, j: u32| first + j * (cols + 1) + i;
+    for j in 0..=n {
+        for i in 0..=cols {
+            let x = x0 + (x1 - x0) * i as f64 / cols as f64;
+            mesh.positions.push(DVec3::new(x, j as f64 / n as f64, z));
+        }
+    }
+    for j in 0..n {
+        for i in 0..cols {
+            mesh.triangles
+                .push([at(i, j), at(i + 1, j), at(i + 1, j + 1)]);
+            mesh.triangles
+                .push([at(i, j), at(i + 1, j + 1), at(i, j + 1)]);
+        }
+    }
+}
+
+#[test]
+fn the_stiff_step_follows_what_most_of_the_template_agrees_on() {
+    // A flat template over a target whose last fifth stands 0.08 breadths off: one
+    // stiff step (nearly one affine map) tilts the whole sheet towards that fifth by
+    // least squares; with the Welsch weights (ν = 0.03 breadths: a match 0.08 off
+    // weighs 0.03) the far matches count for next to nothing, and the rest stays on its
+    // plane. The front-half scan this is for: docs/dense-stage.md, "Session 21".
+    let mut template = TriMesh::new(Vec::new(), Vec::new());
+    add_sheet(&mut template, (0.0, 1.0), 20, 0.0);
+    let mut target = TriMesh::new(Vec::new(), Vec::new());
+    add_sheet(&mut target, (0.0, 0.8), 20, 0.0);
+    add_sheet(&mut target, (0.8, 1.0), 20, 0.08);
+    let matcher = SurfaceMatcher::new(&target).unwrap();
+    let stiff = DenseParams {
+        stiffness_start: 6.3,
+        stiffness_end: 6.3,
+        steps: 1,
+        rims: false,
+        ..DenseParams::default()
+    };
+    let drift = |params: &DenseParams| {
+        let r = register_nicp(&template, &[], &matcher, &[], &[], 1.0, params).unwrap();
+        let near: Vec<f64> = (template.positions.iter().zip(&r.positions))
+            .filter(|(p, _)| p.x < 0.5)
+            .map(|(_, q)| q.z.abs())
+            .collect();
+        near.iter().sum::<f64>() / near.len() as f64
+    };
+    let robust = drift(&stiff);
+    let plain = drift(&DenseParams {
+        robust_scale: 0.0,
+        robust_scale_end: 0.0,
+        ..stiff
+    });
+    eprintln!("the near part's drift: {robust:.5} with the Welsch weights, {plain:.5} without");
+    assert!(
+        plain > 2e-3,
+        "without the weights the far fifth pulls the sheet ({plain})"
+    );
+    assert!(
+        robust < 0.1 * plain,
+        "with them it stays ({robust} against {plain})"
     );
 }

@@ -496,6 +496,16 @@ pub struct SearchArgs {
     /// stiffness; 0 = off.
     #[arg(long, default_value_t = DenseParams::default().reach_weight)]
     pub reach_weight: f64,
+    /// Dense stage: scale of the Welsch weights on the surface matches at the first
+    /// step (skull breadths): a match d away pulls with weight exp(−d²/2ν²), so the
+    /// stiff steps follow what most of the prototype agrees on, not a part far off;
+    /// 0 = every trusted match pulls fully.
+    #[arg(long, default_value_t = DenseParams::default().robust_scale)]
+    pub robust_scale: f64,
+    /// Dense stage: the Welsch scale at the last step (the steps between spaced
+    /// geometrically).
+    #[arg(long, default_value_t = DenseParams::default().robust_scale_end)]
+    pub robust_scale_end: f64,
     /// Dense stage: when the reach pulls are used
     #[arg(long, value_enum, default_value_t = DenseParams::default().reach_pulls)]
     pub reach_pulls: ReachPulls,

@@ -170,6 +170,8 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
             reach_pulls: s.reach_pulls,
             smooth_target: s.smooth_target,
             ear_weight: s.ear_weight,
+            robust_scale: s.robust_scale,
+            robust_scale_end: s.robust_scale_end,
             ..d.dense_params
         },
         ..d

@@ -100,6 +100,17 @@ pub struct DenseParams {
     /// proportion to the stiffness, as the landmarks' does. 0 = off.
     #[serde(default)]
     pub ear_weight: f64,
+    /// Scale ν of the Welsch weights on the surface matches at the first step (skull
+    /// breadths): a match `d` away pulls with weight exp(−d²/2ν²), so the stiff steps,
+    /// nearly one affine map, follow what most of the template agrees on and not a
+    /// part of it far off (a front-half scan's full throat, which an affine map
+    /// follows by flattening the whole head). 0 = every trusted match pulls fully.
+    #[serde(default)]
+    pub robust_scale: f64,
+    /// ν at the last step; the steps between are spaced geometrically, as the
+    /// stiffness is (Yao et al. 2020 shrink it the same way).
+    #[serde(default)]
+    pub robust_scale_end: f64,
 }
 
 /// When the dense stage matches the template to the target's surface smoothed, so that
@@ -185,6 +196,11 @@ impl Default for DenseParams {
         // falling with the stiffness took the face error's mean from 3.13 to 2.91 mm
         // and the worst from 5.76 to 4.48 (0.5: 3.06; 2: 2.92; falling with its square
         // 2.97, its square root 3.18), moving no other tune head by 0.02 mm but 4 better.
+        // Then Welsch weights (session 21, 170 heads of ten draws): ν = 0.03 breadths at
+        // every step took a front half that the stiff steps had flattened from 7.77 to
+        // 3.5 mm and moved no other head by more than 0.12 mm but one better (0.05
+        // falling to 0.02 did as well on the tune heads but kept an open jaw's lower lip
+        // 15 mm off, against 7 without the weights and 8 with these).
         DenseParams {
             stiffness_start: 6.3,
             stiffness_end: 0.1,
@@ -206,13 +222,16 @@ impl Default for DenseParams {
             reach_pulls: ReachPulls::Auto,
             smooth_target: SmoothTarget::Auto,
             ear_weight: 1.0,
+            robust_scale: 0.03,
+            robust_scale_end: 0.03,
         }
     }
 }
 
 impl DenseParams {
-    /// The stiffness and the match distance of each step, stiff to soft.
-    pub fn schedule(&self) -> Vec<(f64, f64)> {
+    /// The stiffness, the match distance and the Welsch scale (0 = none) of each
+    /// step, stiff to soft.
+    pub fn schedule(&self) -> Vec<(f64, f64, f64)> {
         let n = self.steps.max(1);
         let between = |a: f64, b: f64, t: f64| a * (b / a).powf(t);
         (0..n)
@@ -222,9 +241,15 @@ impl DenseParams {
                 } else {
                     s as f64 / (n - 1) as f64
                 };
+                let robust = if self.robust_scale > 0.0 && self.robust_scale_end > 0.0 {
+                    between(self.robust_scale, self.robust_scale_end, t)
+                } else {
+                    0.0
+                };
                 (
                     between(self.stiffness_start, self.stiffness_end, t),
                     between(self.max_distance, self.max_distance_end, t),
+                    robust,
                 )
             })
             .collect()
@@ -329,8 +354,9 @@ pub fn register_nicp(
     } else {
         &[]
     });
-    for &(alpha, max_distance) in &schedule {
+    for &(alpha, max_distance, robust_scale) in &schedule {
         let max_distance = max_distance * breadth;
+        let welsch = welsch_weight(robust_scale * breadth);
         let beta = params.landmark_weight * alpha / params.stiffness_start;
         let mut lm: Vec<(usize, DVec3, f64)> =
             unit_landmarks.iter().map(|&(i, y)| (i, y, beta)).collect();
@@ -382,12 +408,15 @@ pub fn register_nicp(
                     None => Pull::point(DVec3::ZERO, 0.0),
                     // A rim point belongs on the target's rim, not anywhere on a plane.
                     Some(m) if rim.is_some() || share == 0.0 => Pull::point(to_unit(m.point), 1.0),
-                    Some(m) => Pull {
-                        target: to_unit(m.point),
-                        point_weight: 1.0 - share,
-                        normal: m.smooth_normal,
-                        plane_weight: share,
-                    },
+                    Some(m) => {
+                        let w = welsch(m.distance);
+                        Pull {
+                            target: to_unit(m.point),
+                            point_weight: (1.0 - share) * w,
+                            normal: m.smooth_normal,
+                            plane_weight: share * w,
+                        }
+                    }
                 })
                 .collect();
             if params.backward_weight > 0.0 {
@@ -542,6 +571,18 @@ fn distances_within(neighbours: &[Vec<(u32, f64)>], sources: &[bool], limit: f64
         }
     }
     distance
+}
+
+/// The Welsch weight exp(−d²/2ν²) of a match `d` away, for scale `nu` (the same units;
+/// 0 = every match weighs 1).
+fn welsch_weight(nu: f64) -> impl Fn(f64) -> f64 {
+    move |d: f64| {
+        if nu > 0.0 {
+            (-0.5 * (d / nu).powi(2)).exp()
+        } else {
+            1.0
+        }
+    }
 }
 
 /// The move that all but 1% of the vertices stay under, from `before` to `after`.

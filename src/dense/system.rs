@@ -142,6 +142,14 @@ const CG_TOLERANCE: f64 = 1e-5;
 /// factorisation costs about eight CG iterations (17 ms against 2).
 const REFACTOR_SHARE: f64 = 0.02;
 
+/// A weight counts towards [`REFACTOR_SHARE`] when it moved by more than this share of
+/// itself: the Welsch weights ([`super::DenseParams::robust_scale`]) move every matched
+/// vertex's a little at every iteration, and refactoring for that would cost a
+/// factorisation per solve. On a wide tune head (`tune5/wide_b`, ν from 0.05 to 0.02,
+/// medians of three) the dense stage took 3.60 s refactoring for every change, 3.03 at
+/// 0.1, 2.65 at 0.25, 2.56 at 0.5 and 3.24 never refactoring within a step.
+const WEIGHT_DRIFT: f64 = 0.25;
+
 impl StiffnessSystem {
     /// The system of a template with vertices `rest` and unique undirected `edges`
     /// (a < b; [`crate::mesh::MeshTopology::edges`]).
@@ -309,18 +317,26 @@ impl StiffnessSystem {
             .iter()
             .map(|p| p.point_weight + p.plane_weight)
             .collect();
+        // How many weights changed since the factorisation: at all (then it is no
+        // longer exact), and by more than WEIGHT_DRIFT of themselves (then it counts
+        // towards a refactorisation).
+        let far = |a: f64, b: f64| (a - b).abs() > WEIGHT_DRIFT * a.abs().max(b.abs());
         let changed = match &state.factor {
             Some(f) if f.alpha == alpha && f.gamma == gamma => Some(
                 (f.weights.iter().zip(&weights))
                     .zip(f.shape.iter().zip(&shape))
-                    .filter(|((a, b), (c, d))| a != b || c != d)
-                    .count(),
+                    .fold((0, 0), |(any, many), ((a, b), (c, d))| {
+                        (
+                            any + usize::from(a != b || c != d),
+                            many + usize::from(far(*a, *b) || far(*c, *d)),
+                        )
+                    }),
             ),
             _ => None,
         };
         let planes_pull = pulls.iter().any(|p| p.plane_weight != 0.0);
         let exact = match changed {
-            Some(c) if c as f64 <= REFACTOR_SHARE * n as f64 => c == 0,
+            Some((any, many)) if many as f64 <= REFACTOR_SHARE * n as f64 => any == 0,
             _ => {
                 state.factor = Some(self.factorise(&weights, &shape, alpha, gamma, planes_pull)?);
                 true

@@ -385,6 +385,14 @@ impl FitParams {
                 "a positive number",
             ),
             (
+                at_least_0(d.robust_scale)
+                    && at_least_0(d.robust_scale_end)
+                    && ((d.robust_scale > 0.0) == (d.robust_scale_end > 0.0)),
+                "--robust-scale / --robust-scale-end",
+                format!("{} / {}", d.robust_scale, d.robust_scale_end),
+                "both 0 (off) or both positive",
+            ),
+            (
                 at_least_0(d.shape_weight) && at_least_0(d.shape_fade),
                 "--shape-weight / --shape-fade",
                 format!("{} / {}", d.shape_weight, d.shape_fade),
