@@ -16,7 +16,7 @@ use facemorph::score::{distance_to_mesh, score};
 use glam::DVec3;
 
 use crate::support::warped_case as case;
-use crate::support::{compact, searching};
+use crate::support::{compact, grid, searching};
 
 /// `mesh` without the triangles that touch any vertex within `radius` of one of
 /// `centres` (holes in a scan), unreferenced vertices dropped.
@@ -709,25 +709,16 @@ fn an_ear_far_from_where_the_overlay_leaves_it_is_found_and_followed() {
 }
 
 /// A sheet of squares `1/n` wide over x from `x0` to `x1` and y from 0 to 1, at height
-/// `z`, appended to `mesh`.
-fn add_sheet(mesh: &mut TriMesh, (x0, x1): (f64, f64), n: u32, z: f64) {
+/// `z`.
+fn sheet((x0, x1): (f64, f64), n: u32, z: f64) -> TriMesh {
     let cols = ((x1 - x0) * n as f64).round() as u32;
-    let first = mesh.positions.len() as u32;
-    let at = |i: u32, j: u32| first + j * (cols + 1) + i;
-    for j in 0..=n {
-        for i in 0..=cols {
-            let x = x0 + (x1 - x0) * i as f64 / cols as f64;
-            mesh.positions.push(DVec3::new(x, j as f64 / n as f64, z));
-        }
-    }
-    for j in 0..n {
-        for i in 0..cols {
-            mesh.triangles
-                .push([at(i, j), at(i + 1, j), at(i + 1, j + 1)]);
-            mesh.triangles
-                .push([at(i, j), at(i + 1, j + 1), at(i, j + 1)]);
-        }
-    }
+    grid(cols, n, |i, j| {
+        DVec3::new(
+            x0 + (x1 - x0) * i as f64 / cols as f64,
+            j as f64 / n as f64,
+            z,
+        )
+    })
 }
 
 #[test]
@@ -737,11 +728,15 @@ fn the_stiff_step_follows_what_most_of_the_template_agrees_on() {
     // least squares; with the Welsch weights (ν = 0.03 breadths: a match 0.08 off
     // weighs 0.03) the far matches count for next to nothing, and the rest stays on its
     // plane. The front-half scan this is for: docs/dense-stage.md, "Session 21".
-    let mut template = TriMesh::new(Vec::new(), Vec::new());
-    add_sheet(&mut template, (0.0, 1.0), 20, 0.0);
-    let mut target = TriMesh::new(Vec::new(), Vec::new());
-    add_sheet(&mut target, (0.0, 0.8), 20, 0.0);
-    add_sheet(&mut target, (0.8, 1.0), 20, 0.08);
+    let template = sheet((0.0, 1.0), 20, 0.0);
+    let (near, far) = (sheet((0.0, 0.8), 20, 0.0), sheet((0.8, 1.0), 20, 0.08));
+    let k = near.positions.len() as u32;
+    let target = TriMesh::new(
+        [near.positions.as_slice(), &far.positions].concat(),
+        (near.triangles.iter().copied())
+            .chain(far.triangles.iter().map(|t| t.map(|v| v + k)))
+            .collect(),
+    );
     let matcher = SurfaceMatcher::new(&target).unwrap();
     let stiff = DenseParams {
         stiffness_start: 6.3,

@@ -8,21 +8,7 @@ use glam::DVec3;
 
 /// An n×n grid of unit quads in the z = 0 plane, counter-clockwise seen from +z.
 fn grid(n: u32) -> TriMesh {
-    let mut positions = Vec::new();
-    for j in 0..=n {
-        for i in 0..=n {
-            positions.push(DVec3::new(i as f64, j as f64, 0.0));
-        }
-    }
-    let idx = |i: u32, j: u32| j * (n + 1) + i;
-    let mut triangles = Vec::new();
-    for j in 0..n {
-        for i in 0..n {
-            triangles.push([idx(i, j), idx(i + 1, j), idx(i + 1, j + 1)]);
-            triangles.push([idx(i, j), idx(i + 1, j + 1), idx(i, j + 1)]);
-        }
-    }
-    TriMesh::new(positions, triangles)
+    crate::support::grid(n, n, |i, j| DVec3::new(i as f64, j as f64, 0.0))
 }
 
 fn octahedron() -> TriMesh {

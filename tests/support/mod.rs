@@ -169,3 +169,25 @@ pub fn compact(
         .collect();
     facemorph::mesh::TriMesh::new(positions, triangles)
 }
+
+/// A grid of `cols` × `rows` cells, two triangles each, counter-clockwise seen from +z
+/// where `place` keeps the grid's layout; vertex `j·(cols + 1) + i` at `place(i, j)`.
+pub fn grid(
+    cols: u32,
+    rows: u32,
+    place: impl Fn(u32, u32) -> glam::DVec3,
+) -> facemorph::mesh::TriMesh {
+    let positions = (0..=rows)
+        .flat_map(|j| (0..=cols).map(move |i| (i, j)))
+        .map(|(i, j)| place(i, j))
+        .collect();
+    let at = |i: u32, j: u32| j * (cols + 1) + i;
+    let mut triangles = Vec::new();
+    for j in 0..rows {
+        for i in 0..cols {
+            triangles.push([at(i, j), at(i + 1, j), at(i + 1, j + 1)]);
+            triangles.push([at(i, j), at(i + 1, j + 1), at(i, j + 1)]);
+        }
+    }
+    facemorph::mesh::TriMesh::new(positions, triangles)
+}
