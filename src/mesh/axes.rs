@@ -687,13 +687,12 @@ impl Mirror {
         let mut d: Vec<f64> = (self.sub.iter())
             .map(|p| {
                 let r = *p - 2.0 * (p.dot(normal) - mid) * normal;
-                let mut nearest = (cap * cap, None);
-                self.grid.for_each_within(r, cap, |i, d2| {
-                    if d2 < nearest.0 {
-                        nearest = (d2, Some(i));
-                    }
-                });
-                match nearest.1 {
+                // The nearest from the k-d tree: scanning the cells within the cap
+                // looked at a few hundred points a query, and this test was a quarter
+                // of a fit's time. Strictly within the cap, as that scan was.
+                match (self.grid.nearest_index_within(r, cap))
+                    .filter(|&i| self.grid.point(i).distance_squared(r) < cap * cap)
+                {
                     Some(i) => (r - self.grid.point(i)).dot(self.normals[i]).abs().min(cap),
                     None => cap,
                 }
