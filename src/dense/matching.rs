@@ -134,7 +134,18 @@ impl SurfaceMatcher {
     /// [`MeshError`] when `target` is not an edge-manifold, consistently wound mesh
     /// (a mesh that passed [`TriMesh::check`] is), or has no triangles.
     pub fn new(target: &TriMesh) -> Result<SurfaceMatcher, MeshError> {
-        let topology = MeshTopology::build(target, Path::new("target"))?;
+        Self::with_topology(target, &MeshTopology::build(target, Path::new("target"))?)
+    }
+
+    /// As [`SurfaceMatcher::new`], with `target`'s topology already built (its
+    /// triangles' adjacency: a scan of millions of triangles takes a while to build).
+    ///
+    /// # Errors
+    /// [`MeshError::NoTriangles`] when `target` has none.
+    pub fn with_topology(
+        target: &TriMesh,
+        topology: &MeshTopology,
+    ) -> Result<SurfaceMatcher, MeshError> {
         let vertices: Vec<PVec> = target
             .positions
             .iter()
@@ -147,7 +158,7 @@ impl SurfaceMatcher {
             }
         })?;
         // Open edges are the boundary (holes, cuts, the neck).
-        let open = open_edges(&topology, &target.triangles);
+        let open = open_edges(topology, &target.triangles);
         let boundary_vertex = on_open_edges(target.vertex_count(), &open);
         let open_sides: Vec<u8> = (topology.triangle_edges.iter())
             .map(|sides| {
@@ -178,7 +189,7 @@ impl SurfaceMatcher {
                 (pa, pb, outward(pa, pb, pc))
             })
             .collect();
-        let loop_span = loop_spans(&topology, &target.positions);
+        let loop_span = loop_spans(topology, &target.positions);
         let rim_span: Vec<f64> = open
             .iter()
             .map(|&(a, _, _)| loop_span[a as usize])

@@ -141,7 +141,7 @@ impl PreparedTarget {
         reference: &HeadPoints,
     ) -> Result<PreparedTarget, FitError> {
         params.check()?;
-        target.check(Path::new("target"))?;
+        let checked = target.check(Path::new("target"))?;
         // Normals facing in (an exporter's winding the other way round) would make the
         // dense stage reject every match whose normals disagree: a σ = 1 head fitted at
         // 6.6 mm inside out against 1.3 the right way out.
@@ -198,13 +198,20 @@ impl PreparedTarget {
         );
         // A speckled scan is matched smoothed (`SmoothTarget`); the GA's error and the
         // detector see it as it is, since they sample it across many triangles.
-        let topology = MeshTopology::build(&framed, Path::new("target"))?;
+        // The adjacency depends on the triangles alone: the checked one serves unless
+        // the triangles were turned round.
+        let topology = if inside_out {
+            MeshTopology::build(&framed, Path::new("target"))?
+        } else {
+            checked
+        };
         let roughness = roughness(&framed, &topology);
         let smoothed = params.dense_params.smooth_target.applies(roughness);
         let matcher = if smoothed {
-            SurfaceMatcher::new(&taubin_smoothed(&framed, &topology, SMOOTHING_ROUNDS))?
+            let smooth = taubin_smoothed(&framed, &topology, SMOOTHING_ROUNDS);
+            SurfaceMatcher::with_topology(&smooth, &topology)?
         } else {
-            SurfaceMatcher::new(&framed)?
+            SurfaceMatcher::with_topology(&framed, &topology)?
         };
         Ok(PreparedTarget {
             inside_out,

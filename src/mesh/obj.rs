@@ -6,7 +6,7 @@
 //! file repeats (exporters split vertices along UV or normal seams) are welded to the
 //! first copy; the order of the remaining vertices is the file's order.
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -74,8 +74,15 @@ fn drop_repeated_triangles(triangles: Vec<[u32; 3]>) -> Vec<[u32; 3]> {
         let rotations = [[t[0], t[1], t[2]], [t[1], t[2], t[0]], [t[2], t[0], t[1]]];
         (s, !rotations.contains(&s))
     };
+    // Most files repeat none: the corner sets sorted side by side say so without a map
+    // entry per triangle (half a second on a 1.4M-triangle scan).
+    let mut sets: Vec<[u32; 3]> = triangles.iter().map(|t| key(t).0).collect();
+    rayon::slice::ParallelSliceMut::par_sort_unstable(&mut sets[..]);
+    if sets.windows(2).all(|w| w[0] != w[1]) {
+        return triangles;
+    }
     // Per set of corners: the triangles wound each way, in file order.
-    let mut seen: HashMap<[u32; 3], [Vec<usize>; 2]> = HashMap::new();
+    let mut seen: HashMap<[u32; 3], [Vec<usize>; 2]> = HashMap::default();
     for (i, t) in triangles.iter().enumerate() {
         let (s, flipped) = key(t);
         seen.entry(s).or_default()[usize::from(flipped)].push(i);
@@ -122,7 +129,7 @@ pub fn parse_obj(
     // welding, later copies are dropped (file order kept); without, every `v` line
     // stays a vertex so indices are the file's own, and faces use the first copy.
     let key = |p: &DVec3| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()];
-    let mut first_index: HashMap<[u64; 3], u32> = HashMap::new();
+    let mut first_index: HashMap<[u64; 3], u32> = HashMap::default();
     let mut positions = Vec::with_capacity(scan.positions.len());
     for (i, p) in scan.positions.iter().enumerate() {
         if let Some(e) = coordinate_error(*p, path, Some(scan.lines[i]), i) {
@@ -181,32 +188,36 @@ pub fn parse_obj(
     let repeated = before - triangles.len();
     let mesh = TriMesh::new(positions, triangles);
     let welded = scan.positions.len() - mesh.positions.len();
-    if let Err(MeshError::DegenerateTriangle {
-        path,
-        triangle,
-        a,
-        b,
-        c,
-        ..
-    }) = mesh.check(path)
-    {
-        let hint = if welded > 0 {
-            format!(
-                "; {welded} repeated vertices were welded, so two corners may have had the same coordinates in the file"
-            )
-        } else {
-            String::new()
-        };
-        return Err(MeshError::DegenerateTriangle {
+    // One check (the manifold test builds the whole adjacency): a degenerate
+    // triangle's error says whether welding made it.
+    match mesh.check(path) {
+        Err(MeshError::DegenerateTriangle {
             path,
             triangle,
             a,
             b,
             c,
-            hint,
-        });
+            ..
+        }) => {
+            let hint = if welded > 0 {
+                format!(
+                    "; {welded} repeated vertices were welded, so two corners may have had the same coordinates in the file"
+                )
+            } else {
+                String::new()
+            };
+            return Err(MeshError::DegenerateTriangle {
+                path,
+                triangle,
+                a,
+                b,
+                c,
+                hint,
+            });
+        }
+        Err(e) => return Err(e),
+        Ok(_) => {}
     }
-    mesh.check(path)?;
 
     let used = mesh.referenced_vertices();
     let report = LoadReport {

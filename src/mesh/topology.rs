@@ -33,6 +33,36 @@ pub struct MeshTopology {
     vertex_triangle_list: Vec<u32>,
 }
 
+/// Every triangle's half-edges as (smaller vertex, larger vertex, triangle, corner),
+/// sorted. Bucketed by the smaller vertex first (a counting sort), then each bucket of a
+/// few sorted on its own: the same order as one sort of them all, which on a scan of
+/// 1.4M triangles was the largest serial step of reading it, repeated by every check.
+fn sorted_half_edges(triangles: &[[u32; 3]], vertices: usize) -> Vec<(u32, u32, u32, u8)> {
+    let mut start = vec![0usize; vertices + 1];
+    for tri in triangles {
+        for k in 0..3 {
+            start[tri[k].min(tri[(k + 1) % 3]) as usize + 1] += 1;
+        }
+    }
+    for v in 0..vertices {
+        start[v + 1] += start[v];
+    }
+    let mut next = start.clone();
+    let mut half = vec![(0u32, 0u32, 0u32, 0u8); 3 * triangles.len()];
+    for (t, tri) in triangles.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b) = (tri[k], tri[(k + 1) % 3]);
+            let lo = a.min(b) as usize;
+            half[next[lo]] = (a.min(b), a.max(b), t as u32, k as u8);
+            next[lo] += 1;
+        }
+    }
+    for v in 0..vertices {
+        half[start[v]..start[v + 1]].sort_unstable();
+    }
+    half
+}
+
 impl MeshTopology {
     /// For each triangle, which edge-connected piece of the surface it is on (a
     /// representative triangle's index, the same across the piece).
@@ -49,15 +79,7 @@ impl MeshTopology {
     /// [`MeshError::InconsistentWinding`] when two run along it in the same direction.
     pub fn build(mesh: &TriMesh, source: &Path) -> Result<MeshTopology, MeshError> {
         let nt = mesh.triangles.len();
-        // Half-edges keyed by their undirected edge.
-        let mut half: Vec<(u32, u32, u32, u8)> = Vec::with_capacity(3 * nt);
-        for (t, tri) in mesh.triangles.iter().enumerate() {
-            for k in 0..3 {
-                let (a, b) = (tri[k], tri[(k + 1) % 3]);
-                half.push((a.min(b), a.max(b), t as u32, k as u8));
-            }
-        }
-        half.sort_unstable();
+        let half = sorted_half_edges(&mesh.triangles, mesh.positions.len());
 
         let mut edges = Vec::new();
         let mut edge_triangles = Vec::new();
@@ -265,4 +287,38 @@ fn component_labels(nt: usize, neighbours: &[[u32; 3]]) -> Vec<u32> {
         }
     }
     (0..nt as u32).map(|t| root(&mut parent, t)).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The bucketed sort gives the order one sort of all half-edges gives, on triangles
+    /// whose corners come in no particular order (a shuffled strip with its vertex
+    /// numbers scrambled).
+    #[test]
+    fn bucketed_half_edges_are_in_the_order_of_one_sort() {
+        let n = 400u32;
+        let scramble = |v: u32| (v * 7919) % n;
+        let mut triangles: Vec<[u32; 3]> = (0..n - 2)
+            .map(|i| {
+                let t = [scramble(i), scramble(i + 1), scramble(i + 2)];
+                if i % 2 == 0 { t } else { [t[0], t[2], t[1]] }
+            })
+            .collect();
+        triangles.reverse();
+        triangles.swap(3, 250);
+        let mut all: Vec<(u32, u32, u32, u8)> = (triangles.iter().enumerate())
+            .flat_map(|(t, tri)| {
+                (0..3).map(move |k| {
+                    let (a, b) = (tri[k], tri[(k + 1) % 3]);
+                    (a.min(b), a.max(b), t as u32, k as u8)
+                })
+            })
+            .collect();
+        all.sort_unstable();
+        let bucketed = sorted_half_edges(&triangles, n as usize);
+        assert_eq!(bucketed.len(), 3 * triangles.len());
+        assert_eq!(bucketed, all);
+    }
 }
