@@ -983,6 +983,11 @@ fn an_option_out_of_its_range_is_refused_by_name() {
             "--robust-scale / --robust-scale-end = 0 / 0.03: must be both 0 (off) or both positive",
         ),
         (
+            "--anderson",
+            "9",
+            "--anderson = 9: must be from 0 (off) to 8 past solves",
+        ),
+        (
             "--projection",
             "replace,evaluate",
             "--projection takes one mode here; a list of modes is for `facemorph sweep`",

@@ -769,3 +769,37 @@ fn the_stiff_step_follows_what_most_of_the_template_agrees_on() {
         "with them it stays ({robust} against {plain})"
     );
 }
+
+#[test]
+fn anderson_acceleration_reaches_the_same_fit_in_fewer_iterations() {
+    // Each step's iteration (match, solve) is a fixed-point map of the positions; the
+    // accelerated one combines the last solves' answers. On the warped target it
+    // should stop sooner, at a fit as close to the truth.
+    let (p, t) = case();
+    let with = |anderson: usize| {
+        let mut s = searching(8);
+        s.dense_params = DenseParams {
+            anderson,
+            ..s.dense_params
+        };
+        fit(p, &t.mesh, &s, &Backend::Cpu, &mut |_| {}).unwrap()
+    };
+    let (plain, fast) = (with(0), with(DenseParams::default().anderson));
+    let iterations = |r: &FitResult| r.dense_steps.iter().map(|s| s.iterations).sum::<usize>();
+    let face = p.rig.region_mask("face").unwrap();
+    let error = |r: &FitResult| {
+        score(&r.morphed.positions, &t.ground_truth, &face, None, &t.mesh).face_mean
+    };
+    let (ip, ia, ep, ea) = (
+        iterations(&plain),
+        iterations(&fast),
+        error(&plain),
+        error(&fast),
+    );
+    eprintln!("iterations {ip} plain, {ia} accelerated; face {ep:.4} cm against {ea:.4}");
+    assert!(
+        (ia as f64) < 0.9 * ip as f64,
+        "{ia} iterations against {ip}"
+    );
+    assert!(ea < 1.05 * ep, "accelerated face {ea} cm against {ep}");
+}

@@ -506,6 +506,11 @@ pub struct SearchArgs {
     /// geometrically).
     #[arg(long, default_value_t = DenseParams::default().robust_scale_end)]
     pub robust_scale_end: f64,
+    /// Dense stage: Anderson acceleration of each step's iteration, the number of past
+    /// solves combined (0 = off: each solve's answer as it is). Fewer iterations to the
+    /// same fit
+    #[arg(long, default_value_t = DenseParams::default().anderson)]
+    pub anderson: usize,
     /// Dense stage: when the reach pulls are used
     #[arg(long, value_enum, default_value_t = DenseParams::default().reach_pulls)]
     pub reach_pulls: ReachPulls,

@@ -172,6 +172,7 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
             ear_weight: s.ear_weight,
             robust_scale: s.robust_scale,
             robust_scale_end: s.robust_scale_end,
+            anderson: s.anderson,
             ..d.dense_params
         },
         ..d

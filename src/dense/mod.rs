@@ -5,6 +5,7 @@
 //! vertex onto the target while a stiffness term, loosened step by step, keeps
 //! neighbouring transforms alike.
 
+mod anderson;
 mod ears;
 mod field;
 mod matching;

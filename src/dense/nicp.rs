@@ -6,6 +6,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::anderson::Anderson;
 use super::matching::{SurfaceMatcher, loop_spans, on_open_edges, open_edges, outward};
 use super::system::{Pull, SolveState, StiffnessSystem, SystemError};
 use super::unreached::{UNREACHED_TOLERANCE, UnreachedSamples};
@@ -111,6 +112,11 @@ pub struct DenseParams {
     /// stiffness is (Yao et al. 2020 shrink it the same way).
     #[serde(default)]
     pub robust_scale_end: f64,
+    /// Anderson acceleration within each step ([`super::anderson`]): the next
+    /// positions are the combination of the last this-many-plus-one solves' answers
+    /// whose residuals cancel best; 0 = each answer as it is (Amberg's iteration).
+    #[serde(default)]
+    pub anderson: usize,
 }
 
 /// When the dense stage matches the template to the target's surface smoothed, so that
@@ -201,6 +207,10 @@ impl Default for DenseParams {
         // 3.5 mm and moved no other head by more than 0.12 mm but one better (0.05
         // falling to 0.02 did as well on the tune heads but kept an open jaw's lower lip
         // 15 mm off, against 7 without the weights and 8 with these).
+        // Then Anderson acceleration (session 22, the same 170): combining the last 3
+        // solves took the iterations from 93.1 to 70.3 a fit at the same accuracy (face
+        // mean 1.864 -> 1.863 mm, worst 5.12 -> 5.09; 4 heads better and 7 worse by over
+        // 0.02, all but a front half's +0.19 within 0.05); depths 2, 4 and 6 did the same.
         DenseParams {
             stiffness_start: 6.3,
             stiffness_end: 0.1,
@@ -224,6 +234,7 @@ impl Default for DenseParams {
             ear_weight: 1.0,
             robust_scale: 0.03,
             robust_scale_end: 0.03,
+            anderson: 3,
         }
     }
 }
@@ -370,6 +381,7 @@ pub fn register_nicp(
             trusted: 0.0,
             mean_distance: 0.0,
         };
+        let mut accelerated = Anderson::new(params.anderson);
         for _ in 0..params.iterations.max(1) {
             let current = &mesh.positions;
             let normals = mesh.vertex_normals();
@@ -460,10 +472,11 @@ pub fn register_nicp(
             stats.mean_distance =
                 matches.iter().flatten().map(|m| m.distance).sum::<f64>() / trusted as f64;
             let converged = moved <= params.tolerance * breadth;
-            mesh.positions = next;
             if converged {
+                mesh.positions = next;
                 break;
             }
+            mesh.positions = accelerated.next(current, next);
         }
         steps.push(stats);
     }

@@ -117,6 +117,11 @@ impl GaPlan {
     };
 }
 
+/// The most past solves `--anderson` combines: more buys no fewer iterations (depths 2,
+/// 3, 4 and 6 took 76 iterations a fit on 34 tune heads) and costs a product per vertex
+/// each.
+const MAX_ANDERSON: usize = 8;
+
 /// Radius over which the rig's points blend the dense stage's vertex displacements,
 /// skull breadths (about 1.5 cm on an adult head; muscle attachments lie up to about
 /// 1 cm under the skin).
@@ -391,6 +396,12 @@ impl FitParams {
                 "--robust-scale / --robust-scale-end",
                 format!("{} / {}", d.robust_scale, d.robust_scale_end),
                 "both 0 (off) or both positive",
+            ),
+            (
+                d.anderson <= MAX_ANDERSON,
+                "--anderson",
+                d.anderson.to_string(),
+                "from 0 (off) to 8 past solves",
             ),
             (
                 at_least_0(d.shape_weight) && at_least_0(d.shape_fade),
