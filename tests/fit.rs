@@ -181,6 +181,37 @@ fn a_z_up_millimetre_target_fits_alike_and_comes_back_in_its_own_units() {
         .map(|(a, b)| place.apply(*a).distance(*b) / 10.0)
         .fold(0.0, f64::max);
     assert!(apart < 2e-3, "the fits are {apart} units apart");
+    // With the default stop and acceleration, as a user fits: alike to under half a
+    // millimetre at any vertex and 0.1 on average (the head is 25 units tall). When
+    // written, 0.044 and 0.0071 units; the plain iteration at the same stop 0.011 and
+    // 0.0015 (an accelerated step's resting place follows the rounding further).
+    let default_plain = run(&quick(5));
+    let default_moved = fit(
+        p,
+        &moved,
+        &FitParams {
+            target_convention: conv,
+            ..quick(5)
+        },
+        &Backend::Cpu,
+        &mut |_| {},
+    )
+    .unwrap();
+    let gaps: Vec<f64> = (default_plain.morphed.positions.iter())
+        .zip(&default_moved.morphed.positions)
+        .map(|(a, b)| place.apply(*a).distance(*b) / 10.0)
+        .collect();
+    let (most, mean) = (
+        gaps.iter().copied().fold(0.0, f64::max),
+        gaps.iter().sum::<f64>() / gaps.len() as f64,
+    );
+    eprintln!(
+        "settled fits {apart:.2e} units apart; the default's {most:.2e}, {mean:.2e} on average"
+    );
+    assert!(
+        most < 0.05 && mean < 0.01,
+        "the default fits are {most} units apart ({mean} on average)"
+    );
     let ratio = (s_moved.face_mean / 10.0) / s_plain.face_mean;
     assert!(
         (ratio - 1.0).abs() < 5e-3,
@@ -338,13 +369,17 @@ fn the_auto_start_is_the_lower_e_of_the_two_and_the_result_says_which() {
 }
 
 /// [`quick`] with the dense stage run to a stop 100 times tighter than the default, for
-/// tests that compare two fits of one surface placed two ways.
+/// tests that compare two fits of one surface placed two ways, and without Anderson
+/// acceleration: its least-squares combinations carry a rounding apart further (the
+/// z-up test's fits end 0.013 units apart with it, at this stop), so these test the
+/// iteration itself; the z-up test also compares the default's two fits.
 fn settled(seed: u64) -> facemorph::fit::FitParams {
     let q = quick(seed);
     facemorph::fit::FitParams {
         dense_params: facemorph::dense::DenseParams {
             tolerance: 2e-6,
             iterations: 200,
+            anderson: 0,
             ..q.dense_params
         },
         ..q
