@@ -58,10 +58,9 @@ pub fn batch(a: &BatchArgs) -> Result<()> {
         if a.out.join(&name).exists() {
             skipped += 1;
             eprintln!("[{}/{}] {name}: done before, skipped", k + 1, mine.len());
-            writeln!(
-                summary,
-                "{}",
-                json!({"name": name, "target": entries[idx].target, "status": "skipped", "reason": "done before"})
+            append_line(
+                &mut summary,
+                &json!({"name": name, "target": entries[idx].target, "status": "skipped", "reason": "done before"}),
             )
             .with_context(|| format!("writing {}", summary_path.display()))?;
         } else {
@@ -116,10 +115,9 @@ pub fn batch(a: &BatchArgs) -> Result<()> {
                     failed += 1;
                     let err = format!("claiming {}: {err}", a.out.join(name).display());
                     eprintln!("{progress}: failed: {err}");
-                    writeln!(
-                        summary,
-                        "{}",
-                        json!({"name": name, "target": e.target, "status": "error", "error": err})
+                    append_line(
+                        &mut summary,
+                        &json!({"name": name, "target": e.target, "status": "error", "error": err}),
                     )
                     .with_context(|| format!("writing {}", summary_path.display()))?;
                     continue;
@@ -130,7 +128,7 @@ pub fn batch(a: &BatchArgs) -> Result<()> {
                 Err(reason) => {
                     skipped += 1;
                     eprintln!("{progress}: {reason}, skipped");
-                    writeln!(summary, "{}", json!({"name": name, "target": e.target, "status": "skipped", "reason": reason}))
+                    append_line(&mut summary, &json!({"name": name, "target": e.target, "status": "skipped", "reason": reason}))
                         .with_context(|| format!("writing {}", summary_path.display()))?;
                     continue;
                 }
@@ -151,7 +149,7 @@ pub fn batch(a: &BatchArgs) -> Result<()> {
                     json!({"name": name, "target": e.target, "status": "error", "error": format!("{err:#}")})
                 }
             };
-            writeln!(summary, "{line}")
+            append_line(&mut summary, &line)
                 .with_context(|| format!("writing {}", summary_path.display()))?;
         }
         Ok(())
@@ -295,6 +293,14 @@ fn fit_one(
         "target_smoothed": result.target_smoothed,
         "score": score,
     }))
+}
+
+/// Appends `line` and its newline to the summary in one write: two runs on one folder
+/// append to the same file, and `writeln!` writes the text and the newline apart, so
+/// another run's line could land between them (two records on one line; seen once in
+/// CI's run of the two-runs test).
+fn append_line(summary: &mut std::fs::File, line: &serde_json::Value) -> std::io::Result<()> {
+    summary.write_all(format!("{line}\n").as_bytes())
 }
 
 fn rename_into_place(from: &Path, to: &Path) -> Result<()> {
