@@ -7,11 +7,14 @@ use std::path::{Path, PathBuf};
 
 use glam::DVec3;
 use parry3d_f64::math::Vector as PVec;
-use parry3d_f64::query::PointQueryWithLocation;
+use parry3d_f64::query::{PointQuery, PointQueryWithLocation};
 use parry3d_f64::shape::{TriMesh as PTriMesh, TrianglePointLocation};
 
 use super::rims::RimLoop;
 use crate::mesh::{MeshError, MeshTopology, NO_TRIANGLE, PointIndex, TriMesh};
+
+/// No open edge: a rim search's `near` before it has found one.
+pub const NO_EDGE: u32 = u32::MAX;
 
 /// A trusted match of one prototype vertex.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -50,6 +53,9 @@ pub struct SurfaceMatcher {
     rim_span: Vec<f64>,
     rim_grid: Option<PointIndex>,
     rim_owner: Vec<u32>,
+    /// How far a point of an open edge can lie from the nearest of the points the
+    /// rim grid holds for it: an eighth of the longest open edge.
+    rim_point_gap: f64,
     /// The target's boundary loops, whose corners the prototype's rims' corners take.
     rim_loops: Vec<RimLoop>,
 }
@@ -202,6 +208,11 @@ impl SurfaceMatcher {
                 rim_owner.push(e as u32);
             }
         }
+        let rim_point_gap = rim
+            .iter()
+            .map(|(a, b, _)| a.distance(*b))
+            .fold(0.0, f64::max)
+            / 8.0;
         let rim_grid = (!rim_points.is_empty()).then(|| {
             // A rim query looks within the match limit (0.15 breadths by default, about
             // a twelfth of a head's diagonal): cells of a sixteenth keep it to 125
@@ -219,6 +230,7 @@ impl SurfaceMatcher {
             rim_span,
             rim_grid,
             rim_owner,
+            rim_point_gap,
             samples,
             bvh,
             triangles: target.triangles.clone(),
@@ -249,6 +261,53 @@ impl SurfaceMatcher {
                 max_distance,
             )?;
         Some(self.located(p, found))
+    }
+
+    /// [`SurfaceMatcher::closest_within`], searched only as far as triangle `near` (a
+    /// triangle of the target, or [`NO_TRIANGLE`] for none) lies from `p`: the closest
+    /// point can be no farther, so the search skips all but the few parts of the
+    /// target nearer than it. Between two iterations of the dense stage a vertex moves
+    /// little, so its last match's triangle bounds its next search tightly. Returns
+    /// the triangle too, the next search's `near`.
+    pub fn closest_within_near(
+        &self,
+        p: DVec3,
+        max_distance: f64,
+        near: u32,
+    ) -> Option<(Match, bool, u32)> {
+        let bound = if near == NO_TRIANGLE {
+            max_distance
+        } else {
+            let [a, b, c] = self.triangles[near as usize].map(|v| self.bvh.vertices()[v as usize]);
+            let q = PVec::new(p.x, p.y, p.z);
+            let on = parry3d_f64::shape::Triangle::new(a, b, c).project_local_point(q, false);
+            // A hair beyond, so that rounding cannot rule out the triangle itself.
+            max_distance.min((on.point - q).length() * (1.0 + 1e-9) + 1e-12)
+        };
+        let found = self
+            .bvh
+            .project_local_point_and_get_location_with_max_dist(
+                PVec::new(p.x, p.y, p.z),
+                false,
+                bound,
+            )
+            .or_else(|| {
+                // Nothing nearer than the bound (rounding in parry's own distance): the
+                // full search. Any bound is safe so: below the answer it finds nothing,
+                // above it, the answer.
+                (bound < max_distance)
+                    .then(|| {
+                        self.bvh.project_local_point_and_get_location_with_max_dist(
+                            PVec::new(p.x, p.y, p.z),
+                            false,
+                            max_distance,
+                        )
+                    })
+                    .flatten()
+            })?;
+        let t = found.1.0;
+        let (m, on_boundary) = self.located(p, found);
+        Some((m, on_boundary, t))
     }
 
     /// The match made of parry's projection of `p` and its place on the triangle.
@@ -303,29 +362,75 @@ impl SurfaceMatcher {
         max_angle: f64,
         min_span: f64,
     ) -> Option<Match> {
-        let grid = self.rim_grid.as_ref()?;
+        self.nearest_rim_near(p, out, max_distance, max_angle, min_span, NO_EDGE)
+            .0
+    }
+
+    /// [`SurfaceMatcher::nearest_rim`], searched only as far as open edge `near` (its
+    /// index among the target's open edges, or [`NO_EDGE`]) bounds the answer, where
+    /// that edge would qualify: the answer is then the same, found among fewer of
+    /// the rims' points. Returns the answer's edge too, the next search's `near`.
+    pub fn nearest_rim_near(
+        &self,
+        p: DVec3,
+        out: DVec3,
+        max_distance: f64,
+        max_angle: f64,
+        min_span: f64,
+        near: u32,
+    ) -> (Option<Match>, u32) {
+        let Some(grid) = self.rim_grid.as_ref() else {
+            return (None, NO_EDGE);
+        };
         let cos = max_angle.cos();
-        let mut best: Option<Match> = None;
-        grid.for_each_within(p, max_distance, |i, _| {
-            let edge = self.rim_owner[i] as usize;
-            let (a, b, dir) = self.rim[edge];
-            if dir.dot(out) < cos || self.rim_span[edge] < min_span {
-                return;
-            }
+        let qualifies =
+            |edge: usize| self.rim[edge].2.dot(out) >= cos && self.rim_span[edge] >= min_span;
+        let on_edge = |edge: usize| {
+            let (a, b, _) = self.rim[edge];
             let ab = b - a;
             let t = ((p - a).dot(ab) / ab.length_squared().max(1e-300)).clamp(0.0, 1.0);
-            let q = a + t * ab;
+            a + t * ab
+        };
+        // A qualifying edge one of whose points the full search would visit bounds the
+        // answer's distance d; the answer's nearest point is then within d and an
+        // eighth of its edge (points every quarter of an edge), so a search that far
+        // visits it, and visits nothing the full search would not.
+        let radius = if near != NO_EDGE && qualifies(near as usize) {
+            let (a, b, _) = self.rim[near as usize];
+            let seen = (0..=4).any(|k| p.distance(a.lerp(b, k as f64 / 4.0)) <= max_distance);
+            if seen {
+                max_distance.min(p.distance(on_edge(near as usize)) + self.rim_point_gap + 1e-12)
+            } else {
+                max_distance
+            }
+        } else {
+            max_distance
+        };
+        let mut best: Option<(Match, u32)> = None;
+        grid.for_each_within(p, radius, |i, _| {
+            let edge = self.rim_owner[i] as usize;
+            if !qualifies(edge) {
+                return;
+            }
+            let q = on_edge(edge);
             let d = p.distance(q);
-            if d <= max_distance && best.is_none_or(|m| d < m.distance) {
-                best = Some(Match {
-                    point: q,
-                    normal: dir,
-                    smooth_normal: dir,
-                    distance: d,
-                });
+            if d <= max_distance && best.is_none_or(|(m, _)| d < m.distance) {
+                let dir = self.rim[edge].2;
+                best = Some((
+                    Match {
+                        point: q,
+                        normal: dir,
+                        smooth_normal: dir,
+                        distance: d,
+                    },
+                    edge as u32,
+                ));
             }
         });
-        best
+        match best {
+            Some((m, e)) => (Some(m), e),
+            None => (None, NO_EDGE),
+        }
     }
 
     /// The target's boundary loops (holes, cuts, the mouth, the eyes, the neck).
@@ -342,9 +447,29 @@ impl SurfaceMatcher {
     /// trusted: on the target's boundary, farther than `max_distance`, or with normals
     /// more than `max_angle` (radians) apart.
     pub fn trusted(&self, p: DVec3, n: DVec3, max_distance: f64, max_angle: f64) -> Option<Match> {
-        let (m, on_boundary) = self.closest_within(p, max_distance)?;
+        self.trusted_near(p, n, max_distance, max_angle, NO_TRIANGLE)
+            .0
+    }
+
+    /// [`SurfaceMatcher::trusted`], searched as [`SurfaceMatcher::closest_within_near`]
+    /// searches from triangle `near`; also returns the closest point's triangle,
+    /// trusted or not ([`NO_TRIANGLE`] where none lies within `max_distance`).
+    pub fn trusted_near(
+        &self,
+        p: DVec3,
+        n: DVec3,
+        max_distance: f64,
+        max_angle: f64,
+        near: u32,
+    ) -> (Option<Match>, u32) {
+        let Some((m, on_boundary, t)) = self.closest_within_near(p, max_distance, near) else {
+            return (None, NO_TRIANGLE);
+        };
         let agree = n.dot(m.normal) >= max_angle.cos();
-        (!on_boundary && m.distance <= max_distance && agree).then_some(m)
+        (
+            (!on_boundary && m.distance <= max_distance && agree).then_some(m),
+            t,
+        )
     }
 }
 
@@ -368,6 +493,46 @@ mod tests {
     use super::*;
 
     use super::unit_square as square;
+
+    #[test]
+    fn searches_from_a_nearby_triangle_or_edge_find_what_full_searches_find() {
+        use rand::{Rng, SeedableRng};
+        // The built-in head: points scattered about its surface, each searched from no
+        // triangle, from its neighbour's closest triangle (as the dense stage's next
+        // iteration does), and from a triangle anywhere on the head; and the same for
+        // its rims (mouth, eyes, neck) with the edge found last.
+        let head = &crate::rig::prototype::builtin_head().mesh;
+        let m = SurfaceMatcher::new(head).unwrap();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        let (mut near, mut edge) = (NO_TRIANGLE, NO_EDGE);
+        let mut bounded = 0;
+        for k in 0..4000 {
+            let v = head.positions[rng.random_range(0..head.vertex_count())];
+            let p = v + DVec3::from_array([0; 3].map(|_| rng.random_range(-0.4..0.4)));
+            let full = m.closest_within(p, 0.8);
+            let anywhere = rng.random_range(0..head.triangle_count()) as u32;
+            for from in [NO_TRIANGLE, near, anywhere] {
+                let got = m.closest_within_near(p, 0.8, from);
+                assert_eq!(
+                    got.map(|g| (g.0, g.1)),
+                    full,
+                    "point {k} from triangle {from}"
+                );
+            }
+            if let Some(g) = m.closest_within_near(p, 0.8, near) {
+                bounded += usize::from(near != NO_TRIANGLE && g.0.distance < 0.8);
+                near = g.2;
+            }
+            let out = DVec3::from_array([0; 3].map(|_| rng.random_range(-1.0..1.0))).normalize();
+            let full = m.nearest_rim(p, out, 1.5, 1.2, 0.0);
+            for from in [NO_EDGE, edge, rng.random_range(0..m.rim.len()) as u32] {
+                let (got, _) = m.nearest_rim_near(p, out, 1.5, 1.2, 0.0, from);
+                assert_eq!(got, full, "rim point {k} from edge {from}");
+            }
+            edge = m.nearest_rim_near(p, out, 1.5, 1.2, 0.0, edge).1;
+        }
+        assert!(bounded > 3000, "{bounded} searches bounded by a triangle");
+    }
 
     #[test]
     fn closest_points_and_rejections() {

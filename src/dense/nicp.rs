@@ -7,12 +7,12 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::anderson::Anderson;
-use super::matching::{SurfaceMatcher, loop_spans, on_open_edges, open_edges, outward};
+use super::matching::{NO_EDGE, SurfaceMatcher, loop_spans, on_open_edges, open_edges, outward};
 use super::system::{Pull, SolveState, StiffnessSystem, SystemError};
 use super::unreached::{UNREACHED_TOLERANCE, UnreachedSamples};
 use std::path::Path;
 
-use crate::mesh::{MeshTopology, TriMesh};
+use crate::mesh::{MeshTopology, NO_TRIANGLE, TriMesh};
 
 /// The dense stage's schedule and match rules. Lengths are in skull breadths, so they
 /// hold in any units.
@@ -358,6 +358,8 @@ pub fn register_nicp(
     let mut mesh = template.clone();
     let mut steps = Vec::with_capacity(schedule.len());
     let mut state = SolveState::default();
+    // Each vertex's last closest triangle and rim edge, which bound its next search.
+    let mut near = vec![(NO_TRIANGLE, NO_EDGE); template.positions.len()];
     let share = params.plane_share.clamp(0.0, 1.0);
     let pull_unreached = params.reach_pulls == ReachPulls::Always && params.reach_weight > 0.0;
     let mut unreached = UnreachedSamples::new(if pull_unreached {
@@ -395,8 +397,9 @@ pub fn register_nicp(
             );
             let matches: Vec<Option<super::Match>> = (current.par_iter().zip(normals.par_iter()))
                 .zip(rim_out.par_iter().zip(min_rim_span.par_iter()))
+                .zip(near.par_iter_mut())
                 .enumerate()
-                .map(|(i, ((p, n), (out, span)))| {
+                .map(|(i, (((p, n), (out, span)), near))| {
                     if let (Some(q), Some(out)) = (pinned.get(i).copied().flatten(), out) {
                         Some(super::Match {
                             point: q,
@@ -405,9 +408,20 @@ pub fn register_nicp(
                             distance: p.distance(q),
                         })
                     } else if let Some(out) = out {
-                        matcher.nearest_rim(*p, *out, max_distance, max_angle, *span)
+                        let (m, e) = (matcher).nearest_rim_near(
+                            *p,
+                            *out,
+                            max_distance,
+                            max_angle,
+                            *span,
+                            near.1,
+                        );
+                        near.1 = e;
+                        m
                     } else {
-                        matcher.trusted(*p, *n, max_distance, max_angle)
+                        let (m, t) = matcher.trusted_near(*p, *n, max_distance, max_angle, near.0);
+                        near.0 = t;
+                        m
                     }
                 })
                 .collect();

@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::dense::SurfaceMatcher;
-use crate::mesh::{MeshError, TriMesh};
+use crate::mesh::{MeshError, NO_TRIANGLE, TriMesh};
 
 /// A part of the target counts as reached within this many skull breadths of the fit
 /// (3 mm on a 15 cm skull), the tolerance beyond which `--reach-weight` pulls. On the
@@ -78,14 +78,23 @@ impl std::fmt::Display for Reach {
 /// [`MeshError`] when `fit` is not a surface (no triangles, not edge-manifold).
 pub fn reach(fit: &TriMesh, target: &TriMesh, tolerance: f64) -> Result<Reach, MeshError> {
     let matcher = SurfaceMatcher::new(fit)?;
+    // Neighbouring triangles mostly follow each other in a mesh's order, so the last
+    // centroid's closest triangle bounds the next one's search.
     let mut samples: Vec<(f64, f64)> = (0..target.triangle_count())
         .into_par_iter()
-        .map(|t| {
-            let [a, b, c] = target.corners(t);
-            let area = 0.5 * (b - a).cross(c - a).length();
-            let centroid: DVec3 = (a + b + c) / 3.0;
-            (matcher.closest(centroid).0.distance, area)
-        })
+        .map_init(
+            || NO_TRIANGLE,
+            |near, t| {
+                let [a, b, c] = target.corners(t);
+                let area = 0.5 * (b - a).cross(c - a).length();
+                let centroid: DVec3 = (a + b + c) / 3.0;
+                let (m, _, found) = matcher
+                    .closest_within_near(centroid, f64::INFINITY, *near)
+                    .expect("an unbounded search finds the closest point");
+                *near = found;
+                (m.distance, area)
+            },
+        )
         .collect();
     let total: f64 = samples.iter().map(|s| s.1).sum();
     if total <= 0.0 || !total.is_finite() {
