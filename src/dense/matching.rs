@@ -253,14 +253,7 @@ impl SurfaceMatcher {
     /// [`SurfaceMatcher::closest`] if it lies within `max_distance`: the search then
     /// skips every part of the target farther than that.
     pub fn closest_within(&self, p: DVec3, max_distance: f64) -> Option<(Match, bool)> {
-        let found = self
-            .bvh
-            .project_local_point_and_get_location_with_max_dist(
-                PVec::new(p.x, p.y, p.z),
-                false,
-                max_distance,
-            )?;
-        Some(self.located(p, found))
+        (self.closest_within_near(p, max_distance, NO_TRIANGLE)).map(|(m, b, _)| (m, b))
     }
 
     /// [`SurfaceMatcher::closest_within`], searched only as far as triangle `near` (a
@@ -275,36 +268,24 @@ impl SurfaceMatcher {
         max_distance: f64,
         near: u32,
     ) -> Option<(Match, bool, u32)> {
+        let q = PVec::new(p.x, p.y, p.z);
+        let search = |d| (self.bvh).project_local_point_and_get_location_with_max_dist(q, false, d);
         let bound = if near == NO_TRIANGLE {
             max_distance
         } else {
             let [a, b, c] = self.triangles[near as usize].map(|v| self.bvh.vertices()[v as usize]);
-            let q = PVec::new(p.x, p.y, p.z);
             let on = parry3d_f64::shape::Triangle::new(a, b, c).project_local_point(q, false);
             // A hair beyond, so that rounding cannot rule out the triangle itself.
             max_distance.min((on.point - q).length() * (1.0 + 1e-9) + 1e-12)
         };
-        let found = self
-            .bvh
-            .project_local_point_and_get_location_with_max_dist(
-                PVec::new(p.x, p.y, p.z),
-                false,
-                bound,
-            )
-            .or_else(|| {
-                // Nothing nearer than the bound (rounding in parry's own distance): the
-                // full search. Any bound is safe so: below the answer it finds nothing,
-                // above it, the answer.
-                (bound < max_distance)
-                    .then(|| {
-                        self.bvh.project_local_point_and_get_location_with_max_dist(
-                            PVec::new(p.x, p.y, p.z),
-                            false,
-                            max_distance,
-                        )
-                    })
-                    .flatten()
-            })?;
+        // Nothing nearer than the bound (rounding in parry's own distance): the full
+        // search. Any bound is safe so: below the answer it finds nothing, above it,
+        // the answer.
+        let found = search(bound).or_else(|| {
+            (bound < max_distance)
+                .then(|| search(max_distance))
+                .flatten()
+        })?;
         let t = found.1.0;
         let (m, on_boundary) = self.located(p, found);
         Some((m, on_boundary, t))
