@@ -507,13 +507,12 @@ fn a_part_of_the_target_out_of_reach_makes_the_dense_stage_run_again_pulled_by_i
         .reach_retry
         .expect("the slab leaves the first run short of the target");
     // The first run is the run without the pulls, measured as the fit measures it.
-    let reached = |r: &FitResult| {
+    let measured = |r: &FitResult| {
         let fitted = TriMesh::new(r.morphed.positions.clone(), p.mesh.triangles.clone());
         let tolerance = REACH_TOLERANCE * r.target_points.breadth / r.target_frame.to_frame.scale;
-        facemorph::fit::reach(&fitted, &target, tolerance)
-            .unwrap()
-            .within
+        facemorph::fit::reach(&fitted, &target, tolerance).unwrap()
     };
+    let reached = |r: &FitResult| measured(r).within;
     assert!(retry.first < REACH_RETRY, "{retry:?}");
     assert!(
         (retry.first - reached(&never)).abs() < 1e-9,
@@ -527,6 +526,19 @@ fn a_part_of_the_target_out_of_reach_makes_the_dense_stage_run_again_pulled_by_i
         "{retry:?} {:?}",
         auto.reach
     );
+    // The reach the report gives (the dense stage's own measure of the run it kept) is
+    // the fitted mesh's, measured afresh in the target's units.
+    for r in [&auto, &never] {
+        let fresh = measured(r);
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(1e-9);
+        assert!(
+            close(r.reach.within, fresh.within)
+                && close(r.reach.p99, fresh.p99)
+                && close(r.reach.farthest, fresh.farthest),
+            "{:?} against {fresh:?}",
+            r.reach
+        );
+    }
 }
 
 #[test]

@@ -463,6 +463,9 @@ struct DenseRun {
     ears: Vec<EarReport>,
     /// Of `seconds`, the time [`place_ears`] took.
     ears_seconds: f64,
+    /// How much of the target `result` reaches, where the reach retry measured it (in
+    /// frame units): the fit's own reach when nothing moves the mesh after.
+    reach: Option<Reach>,
 }
 
 /// The ears' poses on the target ([`crate::dense::place_ear`]) around the rig's
@@ -820,16 +823,18 @@ pub fn fit_prepared(
         let d = &params.dense_params;
         let mut result = run(d)?;
         let mut retry = None;
+        let mut reach_kept = None;
         // `Auto`: again with the reach pulls where this run reaches too little of the
         // target and what it misses would pull (REACH_RETRY, REACH_RETRY_PULL).
         if d.reach_pulls == ReachPulls::Auto && d.reach_weight > 0.0 {
             let registered =
                 |r: &DenseResult| TriMesh::new(r.positions.clone(), proto.framed.triangles.clone());
             let tolerance = REACH_TOLERANCE * tgt.points.breadth;
-            let reached = |m: &TriMesh| Ok::<_, FitError>(reach(m, &tgt.framed, tolerance)?.within);
+            let reached = |m: &TriMesh| reach(m, &tgt.framed, tolerance);
             let fitted = registered(&result);
             let first = reached(&fitted)?;
-            if first < REACH_RETRY
+            reach_kept = Some(first);
+            if first.within < REACH_RETRY
                 && out_of_reach_pull(&fitted, &tgt.matcher, tgt.points.breadth, d)?
                     >= REACH_RETRY_PULL
             {
@@ -838,13 +843,14 @@ pub fn fit_prepared(
                     ..*d
                 })?;
                 let second = reached(&registered(&pulled))?;
-                let kept = second > first;
+                let kept = second.within > first.within;
                 if kept {
                     result = pulled;
+                    reach_kept = Some(second);
                 }
                 retry = Some(ReachRetry {
-                    first,
-                    second,
+                    first: first.within,
+                    second: second.within,
                     kept,
                 });
             }
@@ -855,6 +861,7 @@ pub fn fit_prepared(
             retry,
             ears: ear_reports,
             ears_seconds,
+            reach: reach_kept,
         })
     };
     // From `--start dense` the GA starts where the dense stage put the points, so the
@@ -935,17 +942,27 @@ pub fn fit_prepared(
             Some(dense_stage(&landmarks)?)
         }
     };
-    let (mut morphed_frame, dense_steps, t_dense, t_ears, reach_retry, ears) = match dense_run {
-        None => (ga_frame.clone(), Vec::new(), 0.0, 0.0, None, Vec::new()),
-        Some(r) => (
-            r.result.positions,
-            r.result.steps,
-            r.seconds,
-            r.ears_seconds,
-            r.retry,
-            r.ears,
-        ),
-    };
+    let (mut morphed_frame, dense_steps, t_dense, t_ears, reach_retry, ears, dense_reach) =
+        match dense_run {
+            None => (
+                ga_frame.clone(),
+                Vec::new(),
+                0.0,
+                0.0,
+                None,
+                Vec::new(),
+                None,
+            ),
+            Some(r) => (
+                r.result.positions,
+                r.result.steps,
+                r.seconds,
+                r.ears_seconds,
+                r.retry,
+                r.ears,
+                r.reach,
+            ),
+        };
     let t_finish = Instant::now();
     if params.refine == Refine::Cylindrical {
         let limit = params.refine_max * tgt.points.breadth;
@@ -958,11 +975,18 @@ pub fn fit_prepared(
     }
     let t_reach = Instant::now();
     let reach = {
-        let fitted = TriMesh::new(
-            morphed_frame.clone(),
-            proto.prototype.mesh.triangles.clone(),
-        );
-        let r = reach(&fitted, &tgt.framed, REACH_TOLERANCE * tgt.points.breadth)?;
+        // The dense stage measured its result's reach already, unless the refinement
+        // moved it since (on a 1.4M-triangle scan a reach costs 0.35 s).
+        let r = match (params.refine, dense_reach) {
+            (Refine::None, Some(r)) => r,
+            _ => {
+                let fitted = TriMesh::new(
+                    morphed_frame.clone(),
+                    proto.prototype.mesh.triangles.clone(),
+                );
+                reach(&fitted, &tgt.framed, REACH_TOLERANCE * tgt.points.breadth)?
+            }
+        };
         // Frame units back to the target's.
         let k = 1.0 / tgt.frame.to_frame.scale;
         Reach {
