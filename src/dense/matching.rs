@@ -250,16 +250,11 @@ impl SurfaceMatcher {
         self.located(p, found)
     }
 
-    /// [`SurfaceMatcher::closest`] if it lies within `max_distance`: the search then
-    /// skips every part of the target farther than that.
-    pub fn closest_within(&self, p: DVec3, max_distance: f64) -> Option<(Match, bool)> {
-        (self.closest_within_near(p, max_distance, NO_TRIANGLE)).map(|(m, b, _)| (m, b))
-    }
-
-    /// [`SurfaceMatcher::closest_within`], searched only as far as triangle `near` (a
-    /// triangle of the target, or [`NO_TRIANGLE`] for none) lies from `p`: the closest
-    /// point can be no farther, so the search skips all but the few parts of the
-    /// target nearer than it. Between two iterations of the dense stage a vertex moves
+    /// [`SurfaceMatcher::closest`] if it lies within `max_distance` (the search then
+    /// skips every part of the target farther than that), searched only as far as
+    /// triangle `near` (a triangle of the target, or [`NO_TRIANGLE`] for none) lies
+    /// from `p`: the closest point can be no farther, so the search skips all but the
+    /// few parts of the target nearer than it. Between two iterations of the dense stage a vertex moves
     /// little, so its last match's triangle bounds its next search tightly. Returns
     /// the triangle too, the next search's `near`.
     pub fn closest_within_near(
@@ -335,23 +330,12 @@ impl SurfaceMatcher {
     /// boundary loop spans at least `min_span`, if one lies within `max_distance`:
     /// where a prototype's own rim (the mouth, the eyes) belongs. The direction keeps an
     /// upper lip off a lower one; the span keeps an eye off a scan's hole beside it.
+    ///
+    /// The search goes only as far as open edge `near` (its index among the target's
+    /// open edges, or [`NO_EDGE`]) bounds the answer, where that edge would qualify:
+    /// the answer is the same, found among fewer of the rims' points. Returns the
+    /// answer's edge too, the next search's `near`.
     pub fn nearest_rim(
-        &self,
-        p: DVec3,
-        out: DVec3,
-        max_distance: f64,
-        max_angle: f64,
-        min_span: f64,
-    ) -> Option<Match> {
-        self.nearest_rim_near(p, out, max_distance, max_angle, min_span, NO_EDGE)
-            .0
-    }
-
-    /// [`SurfaceMatcher::nearest_rim`], searched only as far as open edge `near` (its
-    /// index among the target's open edges, or [`NO_EDGE`]) bounds the answer, where
-    /// that edge would qualify: the answer is then the same, found among fewer of
-    /// the rims' points. Returns the answer's edge too, the next search's `near`.
-    pub fn nearest_rim_near(
         &self,
         p: DVec3,
         out: DVec3,
@@ -376,17 +360,15 @@ impl SurfaceMatcher {
         // answer's distance d; the answer's nearest point is then within d and an
         // eighth of its edge (points every quarter of an edge), so a search that far
         // visits it, and visits nothing the full search would not.
-        let radius = if near != NO_EDGE && qualifies(near as usize) {
-            let (a, b, _) = self.rim[near as usize];
-            let seen = (0..=4).any(|k| p.distance(a.lerp(b, k as f64 / 4.0)) <= max_distance);
-            if seen {
-                max_distance.min(p.distance(on_edge(near as usize)) + self.rim_point_gap + 1e-12)
-            } else {
-                max_distance
-            }
-        } else {
-            max_distance
+        let seen = |edge: usize| {
+            let (a, b, _) = self.rim[edge];
+            (0..=4).any(|k| p.distance(a.lerp(b, k as f64 / 4.0)) <= max_distance)
         };
+        let radius = Some(near as usize)
+            .filter(|&e| near != NO_EDGE && qualifies(e) && seen(e))
+            .map_or(max_distance, |e| {
+                max_distance.min(p.distance(on_edge(e)) + self.rim_point_gap + 1e-12)
+            });
         let mut best: Option<(Match, u32)> = None;
         grid.for_each_within(p, radius, |i, _| {
             let edge = self.rim_owner[i] as usize;
@@ -490,7 +472,8 @@ mod tests {
         for k in 0..4000 {
             let v = head.positions[rng.random_range(0..head.vertex_count())];
             let p = v + DVec3::from_array([0; 3].map(|_| rng.random_range(-0.4..0.4)));
-            let full = m.closest_within(p, 0.8);
+            // The full search: the closest point anywhere, kept within the limit.
+            let full = Some(m.closest(p)).filter(|(c, _)| c.distance <= 0.8);
             let anywhere = rng.random_range(0..head.triangle_count()) as u32;
             for from in [NO_TRIANGLE, near, anywhere] {
                 let got = m.closest_within_near(p, 0.8, from);
@@ -505,12 +488,12 @@ mod tests {
                 near = g.2;
             }
             let out = DVec3::from_array([0; 3].map(|_| rng.random_range(-1.0..1.0))).normalize();
-            let full = m.nearest_rim(p, out, 1.5, 1.2, 0.0);
+            let full = m.nearest_rim(p, out, 1.5, 1.2, 0.0, NO_EDGE).0;
             for from in [NO_EDGE, edge, rng.random_range(0..m.rim.len()) as u32] {
-                let (got, _) = m.nearest_rim_near(p, out, 1.5, 1.2, 0.0, from);
+                let (got, _) = m.nearest_rim(p, out, 1.5, 1.2, 0.0, from);
                 assert_eq!(got, full, "rim point {k} from edge {from}");
             }
-            edge = m.nearest_rim_near(p, out, 1.5, 1.2, 0.0, edge).1;
+            edge = m.nearest_rim(p, out, 1.5, 1.2, 0.0, edge).1;
         }
         assert!(bounded > 3000, "{bounded} searches bounded by a triangle");
     }
@@ -579,24 +562,44 @@ mod tests {
         let m = SurfaceMatcher::new(&square()).unwrap();
         // Near the right side, running out along +x: the right side's rim.
         let r = m
-            .nearest_rim(DVec3::new(1.1, 0.3, 0.0), DVec3::X, 0.5, 0.5, 0.0)
+            .nearest_rim(DVec3::new(1.1, 0.3, 0.0), DVec3::X, 0.5, 0.5, 0.0, NO_EDGE)
+            .0
             .unwrap();
         assert!((r.point - DVec3::new(1.0, 0.3, 0.0)).length() < 1e-12);
         assert!((r.normal - DVec3::X).length() < 1e-12);
         // Running out along −x, the right side does not match, and the left is too far.
         assert!(
-            m.nearest_rim(DVec3::new(1.1, 0.3, 0.0), -DVec3::X, 0.5, 0.5, 0.0)
+            m.nearest_rim(DVec3::new(1.1, 0.3, 0.0), -DVec3::X, 0.5, 0.5, 0.0, NO_EDGE)
+                .0
                 .is_none()
         );
         // Near the bottom side running out along −y.
         let r = m
-            .nearest_rim(DVec3::new(0.4, 0.05, 0.1), -DVec3::Y, 0.5, 0.5, 0.0)
+            .nearest_rim(
+                DVec3::new(0.4, 0.05, 0.1),
+                -DVec3::Y,
+                0.5,
+                0.5,
+                0.0,
+                NO_EDGE,
+            )
+            .0
             .unwrap();
         assert!((r.point - DVec3::new(0.4, 0.0, 0.0)).length() < 1e-12);
         // The square's one loop spans its diagonal, √2: a rim asking for a loop at least
         // that large still finds it, one asking for more (a hole too small for an eye's
         // rim, seen from the eye) does not.
-        let near = |span: f64| m.nearest_rim(DVec3::new(0.4, 0.05, 0.1), -DVec3::Y, 0.5, 0.5, span);
+        let near = |span: f64| {
+            m.nearest_rim(
+                DVec3::new(0.4, 0.05, 0.1),
+                -DVec3::Y,
+                0.5,
+                0.5,
+                span,
+                NO_EDGE,
+            )
+            .0
+        };
         assert!(near(1.4).is_some());
         assert!(near(1.5).is_none());
     }

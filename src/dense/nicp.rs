@@ -408,14 +408,8 @@ pub fn register_nicp(
                             distance: p.distance(q),
                         })
                     } else if let Some(out) = out {
-                        let (m, e) = (matcher).nearest_rim_near(
-                            *p,
-                            *out,
-                            max_distance,
-                            max_angle,
-                            *span,
-                            near.1,
-                        );
+                        let (m, e) =
+                            (matcher).nearest_rim(*p, *out, max_distance, max_angle, *span, near.1);
                         near.1 = e;
                         m
                     } else {
