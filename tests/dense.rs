@@ -6,7 +6,8 @@
 //! out of reach makes the stage run again pulled by it, a speckled target is matched
 //! smoothed and fits closer for it, an ear moved away from where the overlay leaves it
 //! is found and followed, a part of the target far off does not drag the stiff steps,
-//! and the rig follows the final mesh.
+//! an open mouth is registered from the prototype with its jaw open, and the rig
+//! follows the final mesh.
 
 use facemorph::dense::{DenseParams, SurfaceMatcher, register_nicp};
 use facemorph::eval::Backend;
@@ -58,6 +59,11 @@ fn the_dense_stage_beats_the_ga_morph_and_the_overlay_on_a_warped_remeshed_targe
     assert!(
         !r.dense_steps.is_empty(),
         "the dense stage is on by default"
+    );
+    assert!(
+        r.jaw.is_none(),
+        "a closed mouth opened the jaw: {:?}",
+        r.jaw
     );
     let face = p.rig.region_mask("face").unwrap();
     let lm = p.rig.landmarks68.as_deref();
@@ -814,4 +820,61 @@ fn anderson_acceleration_reaches_the_same_fit_in_fewer_iterations() {
         "{ia} iterations against {ip}"
     );
     assert!(ea < 1.05 * ep, "accelerated face {ea} cm against {ep}");
+}
+
+#[test]
+fn an_open_mouth_is_registered_from_the_prototype_with_its_jaw_open() {
+    use facemorph::fit::OpenJaw;
+    use facemorph::synthetic::Warp;
+    use std::collections::BTreeMap;
+    let p = facemorph::rig::prototype::builtin_prototype();
+    // The built-in head with its jaw open, warped: the truth is every vertex's place.
+    let jaw = p
+        .rig
+        .tags
+        .iter()
+        .find(|t| t.name == "jaw")
+        .expect("a jaw tag");
+    let open = facemorph::muscle::deform(
+        &p.mesh.positions,
+        &p.rig,
+        &BTreeMap::from([(jaw.name.clone(), 0.8)]),
+        1.0,
+    )
+    .unwrap();
+    let warp = Warp::default();
+    let truth: Vec<DVec3> = open.iter().map(|&q| warp.apply(q)).collect();
+    let target = TriMesh::new(truth.clone(), p.mesh.triangles.clone());
+    let fit_with = |open_jaw: OpenJaw| {
+        let params = facemorph::fit::FitParams {
+            open_jaw,
+            ..crate::support::quick(3)
+        };
+        fit(&p, &target, &params, &Backend::Cpu, &mut |_| {}).unwrap()
+    };
+    let (posed, closed) = (fit_with(OpenJaw::Auto), fit_with(OpenJaw::Never));
+    let pose = posed.jaw.expect("the open mouth was found");
+    assert!(closed.jaw.is_none());
+    assert!(
+        pose.opening > pose.prototype_opening + facemorph::fit::LIPS_APART,
+        "{pose:?}"
+    );
+    assert!(pose.jaw > 0.1 && pose.jaw < 0.8, "{pose:?}");
+    // The lower face (the jaw tag's vertices) and the whole head, cm.
+    let error = |r: &FitResult, vs: &[usize]| {
+        vs.iter()
+            .map(|&v| r.morphed.positions[v].distance(truth[v]))
+            .sum::<f64>()
+            / vs.len() as f64
+    };
+    let lower: Vec<usize> = jaw.vertices.iter().map(|&v| v as usize).collect();
+    let all: Vec<usize> = (0..truth.len()).collect();
+    let (lp, lc) = (error(&posed, &lower), error(&closed, &lower));
+    let (ap, ac) = (error(&posed, &all), error(&closed, &all));
+    eprintln!(
+        "open mouth: lower face {lp:.3} cm posed, {lc:.3} closed; whole {ap:.3} / {ac:.3}; jaw {:.2}",
+        pose.jaw
+    );
+    assert!(lp < 0.8 * lc, "lower face: posed {lp} vs closed {lc}");
+    assert!(ap < ac, "whole head: posed {ap} vs closed {ac}");
 }

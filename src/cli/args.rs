@@ -511,6 +511,11 @@ pub struct SearchArgs {
     /// same fit
     #[arg(long, default_value_t = DenseParams::default().anderson)]
     pub anderson: usize,
+    /// Dense stage: whether it registers again from the prototype with its jaw open where
+    /// the first registration finds the target's lips apart (an open mouth); auto: where
+    /// they are apart by over a tenth of the mouth's width more than the prototype's
+    #[arg(long, value_enum, default_value_t = crate::fit::OpenJaw::default())]
+    pub open_jaw: crate::fit::OpenJaw,
     /// Dense stage: when the reach pulls are used
     #[arg(long, value_enum, default_value_t = DenseParams::default().reach_pulls)]
     pub reach_pulls: ReachPulls,

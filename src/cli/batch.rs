@@ -289,6 +289,8 @@ fn fit_one(
         // Whether the dense stage ran twice (it reached too little at first): the
         // heads whose fits to look at first.
         "reach_retry": result.reach_retry,
+        // Registered again with the template's jaw open (the target's mouth was).
+        "jaw": result.jaw,
         // Matched smoothed, being rough for its shape (a speckled scan).
         "target_smoothed": result.target_smoothed,
         "score": score,

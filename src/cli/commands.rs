@@ -565,6 +565,9 @@ fn fit_command(a: &FitArgs) -> Result<()> {
     if let Some(retry) = result.reach_retry {
         println!("reach pulls: {retry}");
     }
+    if let Some(jaw) = result.jaw {
+        println!("jaw: {jaw}");
+    }
     Ok(())
 }
 

@@ -150,6 +150,7 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
         refine: s.refine,
         start: s.start,
         dense: s.dense,
+        open_jaw: s.open_jaw,
         dense_params: DenseParams {
             stiffness_start: s.stiffness_start,
             stiffness_end: s.stiffness_end,

@@ -10,12 +10,14 @@
 mod orient;
 mod outputs;
 mod overlay;
+mod pose;
 mod prepare;
 mod reach;
 
 pub use orient::{ORIENT_MARGIN, choose_axes};
 pub use outputs::{FitReport, write_outputs};
-pub use prepare::{PreparedPrototype, PreparedTarget};
+pub use pose::{JAW_MIN, JAW_SHARE, JawPose, LIPS_APART, jaw_pose, lip_opening, posed_template};
+pub use prepare::{LipRims, PreparedPrototype, PreparedTarget};
 pub use reach::{REACH_RETRY, REACH_RETRY_PULL, REACH_TOLERANCE, REACH_WARNING, Reach, reach};
 
 use std::sync::Arc;
@@ -162,6 +164,24 @@ pub struct FitParams {
     pub dense: Dense,
     #[serde(default)]
     pub dense_params: DenseParams,
+    /// Whether the dense stage opens the template's jaw where the target's mouth is open.
+    #[serde(default)]
+    pub open_jaw: OpenJaw,
+}
+
+/// Whether the dense stage registers again from the prototype with its jaw open, where
+/// its first registration finds the target's lips apart ([`jaw_pose`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum OpenJaw {
+    /// Where the lips are apart by more than a tenth of the mouth's width beyond the
+    /// prototype's: on the held-out tune heads with the jaw open 0.6 the face error went
+    /// from 1.97 to 1.64 mm, the lower lip from 4.2 to 2.4 (docs/dense-stage.md,
+    /// "Session 24")
+    #[default]
+    Auto,
+    /// The template's mouth as the prototype has it
+    Never,
 }
 
 impl Default for FitParams {
@@ -196,6 +216,7 @@ impl Default for FitParams {
             start: Start::Auto,
             dense: Dense::Nicp,
             dense_params: DenseParams::default(),
+            open_jaw: OpenJaw::Auto,
         }
     }
 }
@@ -466,6 +487,16 @@ struct DenseRun {
     /// How much of the target `result` reaches, where the reach retry measured it (in
     /// frame units): the fit's own reach when nothing moves the mesh after.
     reach: Option<Reach>,
+    /// Where the first registration found the mouth open: how the template's jaw was
+    /// opened for the registration kept.
+    jaw: Option<JawPose>,
+}
+
+/// One registration of the dense stage and its reach retry.
+struct Registration {
+    result: DenseResult,
+    retry: Option<ReachRetry>,
+    reach: Option<Reach>,
 }
 
 /// The ears' poses on the target ([`crate::dense::place_ear`]) around the rig's
@@ -592,6 +623,9 @@ pub struct FitResult {
     pub reach: Reach,
     /// Where the dense stage ran again with the reach pulls ([`ReachPulls::Auto`]).
     pub reach_retry: Option<ReachRetry>,
+    /// Where the dense stage found the target's mouth open and registered again from
+    /// the prototype with its jaw open ([`OpenJaw::Auto`]).
+    pub jaw: Option<JawPose>,
     /// What the dense stage found of each ear ([`crate::dense::place_ear`]; empty
     /// without the dense stage or `ear_weight`).
     pub ears: Vec<EarReport>,
@@ -809,59 +843,79 @@ pub fn fit_prepared(
         let t = Instant::now();
         let (ears, ear_reports) = place_ears(proto, tgt, &params.dense_params);
         let ears_seconds = t.elapsed().as_secs_f64();
-        let run = |dense: &DenseParams| {
-            register_nicp(
-                &proto.framed,
-                &proto.lip_slit,
-                &tgt.matcher,
-                landmarks,
-                &ears,
-                tgt.points.breadth,
-                dense,
-            )
-        };
-        let d = &params.dense_params;
-        let mut result = run(d)?;
-        let mut retry = None;
-        let mut reach_kept = None;
-        // `Auto`: again with the reach pulls where this run reaches too little of the
-        // target and what it misses would pull (REACH_RETRY, REACH_RETRY_PULL).
-        if d.reach_pulls == ReachPulls::Auto && d.reach_weight > 0.0 {
-            let registered =
-                |r: &DenseResult| TriMesh::new(r.positions.clone(), proto.framed.triangles.clone());
-            let tolerance = REACH_TOLERANCE * tgt.points.breadth;
-            let reached = |m: &TriMesh| reach(m, &tgt.framed, tolerance);
-            let fitted = registered(&result);
-            let first = reached(&fitted)?;
-            reach_kept = Some(first);
-            if first.within < REACH_RETRY
-                && out_of_reach_pull(&fitted, &tgt.matcher, tgt.points.breadth, d)?
-                    >= REACH_RETRY_PULL
-            {
-                let pulled = run(&DenseParams {
-                    reach_pulls: ReachPulls::Always,
-                    ..*d
-                })?;
-                let second = reached(&registered(&pulled))?;
-                let kept = second.within > first.within;
-                if kept {
-                    result = pulled;
-                    reach_kept = Some(second);
+        // One registration of `template` (the prototype as framed, or posed), again
+        // with the reach pulls where it reaches too little.
+        let register = |template: &TriMesh| -> Result<Registration, FitError> {
+            let run = |dense: &DenseParams| {
+                register_nicp(
+                    template,
+                    &proto.lip_slit,
+                    &tgt.matcher,
+                    landmarks,
+                    &ears,
+                    tgt.points.breadth,
+                    dense,
+                )
+            };
+            let d = &params.dense_params;
+            let mut result = run(d)?;
+            let mut retry = None;
+            let mut reach_kept = None;
+            // `Auto`: again with the reach pulls where this run reaches too little of the
+            // target and what it misses would pull (REACH_RETRY, REACH_RETRY_PULL).
+            if d.reach_pulls == ReachPulls::Auto && d.reach_weight > 0.0 {
+                let registered = |r: &DenseResult| {
+                    TriMesh::new(r.positions.clone(), proto.framed.triangles.clone())
+                };
+                let tolerance = REACH_TOLERANCE * tgt.points.breadth;
+                let reached = |m: &TriMesh| reach(m, &tgt.framed, tolerance);
+                let fitted = registered(&result);
+                let first = reached(&fitted)?;
+                reach_kept = Some(first);
+                if first.within < REACH_RETRY
+                    && out_of_reach_pull(&fitted, &tgt.matcher, tgt.points.breadth, d)?
+                        >= REACH_RETRY_PULL
+                {
+                    let pulled = run(&DenseParams {
+                        reach_pulls: ReachPulls::Always,
+                        ..*d
+                    })?;
+                    let second = reached(&registered(&pulled))?;
+                    let kept = second.within > first.within;
+                    if kept {
+                        result = pulled;
+                        reach_kept = Some(second);
+                    }
+                    retry = Some(ReachRetry {
+                        first: first.within,
+                        second: second.within,
+                        kept,
+                    });
                 }
-                retry = Some(ReachRetry {
-                    first: first.within,
-                    second: second.within,
-                    kept,
-                });
             }
+            Ok(Registration {
+                result,
+                retry,
+                reach: reach_kept,
+            })
+        };
+        let mut registration = register(&proto.framed)?;
+        // Where the lips came out apart, again from the template with its jaw open.
+        let jaw = match params.open_jaw {
+            OpenJaw::Auto => jaw_pose(proto, &registration.result.positions),
+            OpenJaw::Never => None,
+        };
+        if let Some(template) = jaw.and_then(|j| posed_template(proto, j.jaw)) {
+            registration = register(&template)?;
         }
         Ok(DenseRun {
-            result,
+            result: registration.result,
             seconds: t.elapsed().as_secs_f64(),
-            retry,
+            retry: registration.retry,
             ears: ear_reports,
             ears_seconds,
-            reach: reach_kept,
+            reach: registration.reach,
+            jaw,
         })
     };
     // From `--start dense` the GA starts where the dense stage put the points, so the
@@ -942,6 +996,7 @@ pub fn fit_prepared(
             Some(dense_stage(&landmarks)?)
         }
     };
+    let jaw = dense_run.as_ref().and_then(|r| r.jaw);
     let (mut morphed_frame, dense_steps, t_dense, t_ears, reach_retry, ears, dense_reach) =
         match dense_run {
             None => (
@@ -1071,6 +1126,7 @@ pub fn fit_prepared(
         rig,
         reach,
         reach_retry,
+        jaw,
         ears,
         timings: vec![
             ("setup".into(), t_setup),

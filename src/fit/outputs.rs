@@ -151,6 +151,11 @@ pub struct FitReport {
     /// Where the dense stage ran again with the reach pulls, what each run reached.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub reach_retry: Option<super::ReachRetry>,
+    /// Where the dense stage found the mouth open: the lips' opening (a share of the
+    /// mouth's width) in its first registration and in the prototype, and the jaw
+    /// contraction the template was posed with for the registration kept.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub jaw: Option<super::JawPose>,
     /// What the dense stage found of each ear: the rigid pose's cost (lower fits
     /// better; above 1.4 no ear was found), the same without an offset, how far it
     /// moved the ear (the target's units), and whether the stage was pulled there.
@@ -225,6 +230,7 @@ impl FitReport {
             dense_steps: result.dense_steps.clone(),
             reach: result.reach,
             reach_retry: result.reach_retry,
+            jaw: result.jaw,
             ears: result.ears.clone(),
             target_axes: None,
             target_stray_pieces: None,
