@@ -17,7 +17,7 @@ mod reach;
 pub use orient::{ORIENT_MARGIN, choose_axes};
 pub use outputs::{FitReport, write_outputs};
 pub use pose::{JAW_MIN, JAW_SHARE, JawPose, LIPS_APART, jaw_pose, lip_opening, posed_template};
-pub use prepare::{LipRims, PreparedPrototype, PreparedTarget};
+pub use prepare::{PreparedPrototype, PreparedTarget};
 pub use reach::{REACH_RETRY, REACH_RETRY_PULL, REACH_TOLERANCE, REACH_WARNING, Reach, reach};
 
 use std::sync::Arc;
@@ -902,7 +902,7 @@ pub fn fit_prepared(
         let mut registration = register(&proto.framed)?;
         // Where the lips came out apart, again from the template with its jaw open.
         let jaw = match params.open_jaw {
-            OpenJaw::Auto => jaw_pose(proto, &registration.result.positions),
+            OpenJaw::Auto => jaw_pose(proto, &registration.result.positions, &tgt.matcher),
             OpenJaw::Never => None,
         };
         if let Some(template) = jaw.and_then(|j| posed_template(proto, j.jaw)) {

@@ -1,9 +1,10 @@
 //! The prototype's jaw opened to the target's mouth before the dense stage. The dense
 //! stage's stiffness prices every departure from the template's own shape, so a
 //! closed-mouth template registered onto an open mouth spreads the opening over the
-//! whole lower face (the jaw-open tune heads' chins and cheeks 2–4 mm off). Where the
-//! first registration finds the lips apart, the template is posed with the rig's jaw
-//! by a share of that opening and registered again (docs/dense-stage.md, "Session 24").
+//! whole lower face (the jaw-open tune heads' lower lips 4 mm off). Where the first
+//! registration (or the target's own mouth rim) finds the lips apart, the template is
+//! posed with the rig's jaw by a share of that opening and registered again
+//! (docs/dense-stage.md, "Session 24").
 
 use std::collections::BTreeMap;
 
@@ -11,6 +12,7 @@ use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use super::PreparedPrototype;
+use crate::dense::SurfaceMatcher;
 use crate::mesh::TriMesh;
 use crate::rig::TagKind;
 
@@ -33,8 +35,9 @@ pub const JAW_MIN: f64 = 0.02;
 /// How a mouth that the first registration found open was met.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct JawPose {
-    /// The lips' opening in the first registration and in the prototype, as a share of
-    /// the mouth's width (the distance between its corners).
+    /// The lips' opening (a share of the mouth's width, the distance between its
+    /// corners) in the first registration or on the target's own mouth rim, whichever
+    /// is the wider, and in the prototype.
     pub opening: f64,
     pub prototype_opening: f64,
     /// The rig's jaw contraction the template was posed with (0..1).
@@ -51,27 +54,92 @@ impl std::fmt::Display for JawPose {
     }
 }
 
-/// The lips' opening of `positions` (the prototype's vertex order): the mean height of
-/// the lip slit's upper rim above its lower one over the middle half of the mouth
-/// ([`super::prepare::LipRims`]), as a share of the distance between the mouth corners. `None` where the
-/// prototype has no lip slit or mouth corners.
-pub fn lip_opening(proto: &PreparedPrototype, positions: &[DVec3]) -> Option<f64> {
-    let rims = proto.lip_rims.as_ref()?;
-    let [left, right] = rims.corners.map(|v| positions[v as usize]);
-    let chord = right - left;
-    let width = chord.length();
-    if width.is_nan() || width <= 0.0 {
+/// How far apart the two sides of the loop `points` (in loop order) are between the
+/// corners `a` and `b` (a mouth's lips): the mean height, along `up` made square to the
+/// chord, of one side's points over the middle half of the chord above the other's, as
+/// a share of the chord's length. The sides part at the loop's points nearest the
+/// corners. `None` where a side has no point there.
+pub fn opening(points: &[DVec3], a: DVec3, b: DVec3, up: DVec3) -> Option<f64> {
+    let chord = b - a;
+    let length2 = chord.length_squared();
+    if points.len() < 3 || length2.is_nan() || length2 <= 0.0 {
         return None;
     }
-    // Heights along the frame's up across the chord between the corners.
-    let up = (DVec3::Y - chord * DVec3::Y.dot(chord) / chord.length_squared()).normalize();
-    let height = |vs: &[u32]| {
-        vs.iter()
-            .map(|&v| (positions[v as usize] - left).dot(up))
-            .sum::<f64>()
-            / vs.len() as f64
+    let across = up - chord * up.dot(chord) / length2;
+    if across.length_squared() <= 1e-12 * up.length_squared() {
+        return None;
+    }
+    let across = across.normalize();
+    let nearest = |c: DVec3| {
+        (0..points.len()).min_by(|&i, &j| points[i].distance(c).total_cmp(&points[j].distance(c)))
     };
-    Some((height(&rims.upper) - height(&rims.lower)) / width)
+    let (i, j) = (nearest(a)?, nearest(b)?);
+    let n = points.len();
+    let side = |from: usize, to: usize| {
+        let (mut sum, mut count) = (0.0, 0usize);
+        let mut k = (from + 1) % n;
+        while k != to {
+            let p = points[k];
+            if (0.25..=0.75).contains(&((p - a).dot(chord) / length2)) {
+                sum += (p - a).dot(across);
+                count += 1;
+            }
+            k = (k + 1) % n;
+        }
+        (count > 0).then(|| sum / count as f64)
+    };
+    Some((side(i, j)? - side(j, i)?).abs() / length2.sqrt())
+}
+
+/// The lips' opening of `positions` (the prototype's vertex order): how far apart the
+/// lip slit's two rims are between the rig's mouth corners ([`opening`]). `None` where
+/// the prototype has no lip slit or mouth corners.
+pub fn lip_opening(proto: &PreparedPrototype, positions: &[DVec3]) -> Option<f64> {
+    let [a, b] = mouth_corners(proto, positions)?;
+    let slit: Vec<DVec3> = proto
+        .lip_loop
+        .iter()
+        .map(|&v| positions[v as usize])
+        .collect();
+    opening(&slit, a, b, DVec3::Y)
+}
+
+/// The rig's mouth corners at `positions`.
+fn mouth_corners(proto: &PreparedPrototype, positions: &[DVec3]) -> Option<[DVec3; 2]> {
+    let rig = &proto.prototype.rig;
+    let corner = |name: &str| {
+        rig.feature_point(name)
+            .map(|f| positions[f.vertex as usize])
+    };
+    Some([corner("left_mouth_corner")?, corner("right_mouth_corner")?])
+}
+
+/// The opening of the target's own mouth rim, between the corners of the first
+/// registration `registered`, where the target has a rim near its slit: the rim whose
+/// centre lies nearest the slit's, within half the mouth's width, and that reaches
+/// within a quarter of it of both corners. A first registration can leave a lower lip
+/// far below the upper one (a mouth wide open, its lip beyond the Welsch scale): its
+/// own slit then measures too little.
+pub fn target_lip_opening(
+    proto: &PreparedPrototype,
+    registered: &[DVec3],
+    matcher: &SurfaceMatcher,
+) -> Option<f64> {
+    let [a, b] = mouth_corners(proto, registered)?;
+    let slit: Vec<DVec3> = proto
+        .lip_loop
+        .iter()
+        .map(|&v| registered[v as usize])
+        .collect();
+    let centre = |ps: &[DVec3]| ps.iter().sum::<DVec3>() / ps.len().max(1) as f64;
+    let (c, width) = (centre(&slit), a.distance(b));
+    let reaches = |ps: &[DVec3], q: DVec3| ps.iter().any(|p| p.distance(q) < 0.25 * width);
+    (matcher.rim_loops().iter())
+        .filter(|l| reaches(&l.points, a) && reaches(&l.points, b))
+        .map(|l| (l, centre(&l.points).distance(c)))
+        .filter(|&(_, d)| d < 0.5 * width)
+        .min_by(|x, y| x.1.total_cmp(&y.1))
+        .and_then(|(l, _)| opening(&l.points, a, b, DVec3::Y))
 }
 
 /// The name of the rig's jaw tag, if it has one.
@@ -97,13 +165,19 @@ pub fn posed_template(proto: &PreparedPrototype, jaw: f64) -> Option<TriMesh> {
 }
 
 /// How far to open the template's jaw for a target whose first registration is
-/// `registered`: [`JAW_SHARE`] of the contraction at which the template's lips would
-/// open as much further than [`LIPS_APART`] (the rig's jaw at full contraction taken as
-/// opening them in proportion); `None` where that is under [`JAW_MIN`] or the rig has
-/// no jaw, lip slit or mouth corners.
-pub fn jaw_pose(proto: &PreparedPrototype, registered: &[DVec3]) -> Option<JawPose> {
+/// `registered` on the target behind `matcher`: [`JAW_SHARE`] of the contraction at
+/// which the template's lips would open as much further than [`LIPS_APART`] as the
+/// registration's or the target's own mouth rim's, whichever is the wider (the rig's
+/// jaw at full contraction taken as opening them in proportion); `None` where that is
+/// under [`JAW_MIN`] or the rig has no jaw or lip slit.
+pub fn jaw_pose(
+    proto: &PreparedPrototype,
+    registered: &[DVec3],
+    matcher: &SurfaceMatcher,
+) -> Option<JawPose> {
     let prototype_opening = lip_opening(proto, &proto.framed.positions)?;
-    let opening = lip_opening(proto, registered)?;
+    let opening = lip_opening(proto, registered)?
+        .max(target_lip_opening(proto, registered, matcher).unwrap_or(0.0));
     let full = lip_opening(proto, &posed_template(proto, 1.0)?.positions)?;
     let per_unit = full - prototype_opening;
     if per_unit.is_nan() || per_unit <= 0.0 {
@@ -127,6 +201,31 @@ mod tests {
 
     fn prepared() -> PreparedPrototype {
         PreparedPrototype::new(&builtin_prototype(), RbfOptions::default()).unwrap()
+    }
+
+    /// An ellipse of `n` points, `a` wide and `b` high, starting at angle `phase`.
+    fn ellipse(n: usize, a: f64, b: f64, phase: f64) -> Vec<DVec3> {
+        (0..n)
+            .map(|k| {
+                let t = phase + std::f64::consts::TAU * k as f64 / n as f64;
+                DVec3::new(a * t.cos(), b * t.sin(), 0.0)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_mouth_opens_in_proportion_to_its_height_whichever_way_up_is_given() {
+        let (a, b) = (DVec3::new(-2.0, 0.0, 0.0), DVec3::new(2.0, 0.0, 0.0));
+        let at = |h: f64, up: DVec3| opening(&ellipse(64, 2.0, h, 0.0), a, b, up);
+        // The middle half of each side, x within ±1 of ±2: y = h·√(1 − x²/4) there, a
+        // mean of about 0.95 h; both sides, over the width 4.
+        let o = at(0.5, DVec3::Y).unwrap();
+        assert!((o - 2.0 * 0.95 * 0.5 / 4.0).abs() < 0.01, "{o}");
+        assert!((at(1.0, DVec3::Y).unwrap() - 2.0 * o).abs() < 1e-9);
+        assert!(at(0.0, DVec3::Y).unwrap().abs() < 1e-12);
+        // Only the part of up across the chord counts; up along it says nothing.
+        assert!((at(0.5, DVec3::new(0.6, 0.8, 0.0)).unwrap() - o).abs() < 1e-9);
+        assert_eq!(at(0.5, DVec3::X), None);
     }
 
     #[test]
@@ -156,21 +255,44 @@ mod tests {
     #[test]
     fn only_lips_well_apart_open_the_template() {
         let proto = prepared();
-        assert_eq!(jaw_pose(&proto, &proto.framed.positions), None);
+        // Each registration here is the target itself.
+        let pose = |m: &TriMesh| jaw_pose(&proto, &m.positions, &SurfaceMatcher::new(m).unwrap());
+        assert_eq!(pose(&proto.framed), None);
         // Lips apart by under LIPS_APART more than the prototype's: an identity's.
         let slightly = posed_template(&proto, 0.1).unwrap();
         let o = lip_opening(&proto, &slightly.positions).unwrap();
         let o0 = lip_opening(&proto, &proto.framed.positions).unwrap();
         assert!(o - o0 < LIPS_APART, "jaw 0.1 parts the lips by {}", o - o0);
-        assert_eq!(jaw_pose(&proto, &slightly.positions), None);
+        assert_eq!(pose(&slightly), None);
         // Wide open: a share of the way, below the jaw that opened them.
         let wide = posed_template(&proto, 0.9).unwrap();
-        let pose = jaw_pose(&proto, &wide.positions).expect("an open mouth");
+        let open = pose(&wide).expect("an open mouth");
         assert!(
-            pose.jaw > JAW_MIN && pose.jaw < JAW_SHARE * 0.9 + 1e-9,
-            "{pose:?}"
+            open.jaw > JAW_MIN && open.jaw < JAW_SHARE * 0.9 + 1e-9,
+            "{open:?}"
         );
-        assert!((pose.prototype_opening - o0).abs() < 1e-12);
+        assert!((open.prototype_opening - o0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_lower_lip_left_behind_is_caught_on_the_target_s_own_rim() {
+        // The registration left the lips closed (the prototype as it is) on a target
+        // whose mouth is wide open: its own slit says closed, the target's rim open.
+        let proto = prepared();
+        let wide = posed_template(&proto, 0.9).unwrap();
+        let matcher = SurfaceMatcher::new(&wide).unwrap();
+        let closed = &proto.framed.positions;
+        let rim = target_lip_opening(&proto, closed, &matcher).expect("the target's mouth rim");
+        let truth = lip_opening(&proto, &wide.positions).unwrap();
+        assert!(
+            (rim - truth).abs() < 0.02,
+            "rim {rim} against the posed slit's {truth}"
+        );
+        let pose = jaw_pose(&proto, closed, &matcher).expect("an open mouth");
+        assert!((pose.opening - rim).abs() < 1e-12, "{pose:?}");
+        // On a closed target, nothing: the closed slit's rim is the prototype's.
+        let own = SurfaceMatcher::new(&proto.framed).unwrap();
+        assert_eq!(jaw_pose(&proto, closed, &own), None);
     }
 
     #[test]
@@ -180,6 +302,7 @@ mod tests {
         let proto = PreparedPrototype::new(&p, RbfOptions::default()).unwrap();
         let open = posed_template(&prepared(), 0.9).unwrap();
         assert!(posed_template(&proto, 0.5).is_none());
-        assert_eq!(jaw_pose(&proto, &open.positions), None);
+        let matcher = SurfaceMatcher::new(&open).unwrap();
+        assert_eq!(jaw_pose(&proto, &open.positions, &matcher), None);
     }
 }

@@ -30,8 +30,8 @@ pub struct PreparedPrototype {
     /// The vertices of the rim between the lips (per vertex; empty when the prototype
     /// has no such rim): the dense stage lays it along the target's whole.
     pub lip_slit: Vec<bool>,
-    /// The lip slit's rims over the middle of the mouth, where it has one.
-    pub lip_rims: Option<LipRims>,
+    /// The lip slit's vertices in loop order (empty where there is none).
+    pub lip_loop: Vec<u32>,
 }
 
 impl PreparedPrototype {
@@ -60,10 +60,10 @@ impl PreparedPrototype {
             .collect();
         let network = RbfNetwork::new(&centers, rbf)?;
         let operator = MorphOperator::new(&network, &framed.positions);
-        let (lip_slit, lip_rims) = lip_slit(prototype, &framed)?;
+        let (lip_slit, lip_loop) = lip_slit(prototype, &framed)?;
         Ok(PreparedPrototype {
             lip_slit,
-            lip_rims,
+            lip_loop,
             points: detected,
             prototype: prototype.clone(),
             frame,
@@ -77,24 +77,19 @@ impl PreparedPrototype {
 }
 
 /// The prototype's lip slit: the boundary loop whose centre lies nearest the middle of
-/// the rig's mouth corners, within half their distance apart; per vertex, empty where
-/// there is none (or the rig names no mouth corners); and its two rims' vertices over
-/// the middle half of the mouth.
-fn lip_slit(
-    prototype: &Prototype,
-    framed: &TriMesh,
-) -> Result<(Vec<bool>, Option<LipRims>), FitError> {
+/// the rig's mouth corners, within half their distance apart; per vertex (empty where
+/// there is none, or the rig names no mouth corners), and its vertices in loop order.
+fn lip_slit(prototype: &Prototype, framed: &TriMesh) -> Result<(Vec<bool>, Vec<u32>), FitError> {
     let rig = &prototype.rig;
-    let corner = |name: &str| rig.feature_point(name).map(|f| f.vertex);
+    let corner = |name: &str| {
+        rig.feature_point(name)
+            .map(|f| framed.positions[f.vertex as usize])
+    };
     let (Some(left), Some(right)) = (corner("left_mouth_corner"), corner("right_mouth_corner"))
     else {
-        return Ok((Vec::new(), None));
+        return Ok((Vec::new(), Vec::new()));
     };
-    let (l, r) = (
-        framed.positions[left as usize],
-        framed.positions[right as usize],
-    );
-    let middle = 0.5 * (l + r);
+    let middle = 0.5 * (left + right);
     let topology = MeshTopology::build(framed, Path::new("prototype"))?;
     let centre = |l: &Vec<u32>| {
         l.iter()
@@ -103,94 +98,19 @@ fn lip_slit(
             / l.len().max(1) as f64
     };
     let slit = (topology.boundary_loops.iter())
-        .map(|lp| (lp, centre(lp).distance(middle)))
-        .filter(|&(_, d)| d < 0.5 * l.distance(r))
+        .map(|l| (l, centre(l).distance(middle)))
+        .filter(|&(_, d)| d < 0.5 * left.distance(right))
         .min_by(|a, b| a.1.total_cmp(&b.1));
-    let Some((slit, _)) = slit else {
-        return Ok((Vec::new(), None));
-    };
-    let mut mask = vec![false; framed.positions.len()];
-    for &v in slit {
-        mask[v as usize] = true;
-    }
-    Ok((mask, LipRims::of(slit, framed, left, right)))
-}
-
-/// The lip slit's two rims over the middle half of the mouth (the part a quarter of
-/// the way or more from each corner), as the prototype's vertices: how far the lips
-/// are apart ([`super::lip_opening`]).
-#[derive(Debug, Clone, PartialEq)]
-pub struct LipRims {
-    pub upper: Vec<u32>,
-    pub lower: Vec<u32>,
-    /// The rig's mouth corners (left, right).
-    pub corners: [u32; 2],
-}
-
-impl LipRims {
-    /// The rims of the slit `slit` (a boundary cycle) between the vertices of it nearest
-    /// the corners `left` and `right`; `None` where a rim has no vertex in the middle.
-    fn of(slit: &[u32], framed: &TriMesh, left: u32, right: u32) -> Option<LipRims> {
-        let pos = |v: u32| framed.positions[v as usize];
-        let (a, b) = (pos(left), pos(right));
-        let chord = b - a;
-        let up = (DVec3::Y - chord * DVec3::Y.dot(chord) / chord.length_squared()).normalize();
-        let nearest = |c: DVec3| {
-            (0..slit.len()).min_by(|&i, &j| {
-                pos(slit[i])
-                    .distance(c)
-                    .total_cmp(&pos(slit[j]).distance(c))
-            })
-        };
-        let (i, j) = (nearest(a)?, nearest(b)?);
-        if i == j {
-            return None;
-        }
-        let middle = |from: usize, to: usize| -> Vec<u32> {
-            let n = slit.len();
-            let mut k = (from + 1) % n;
-            let mut out = Vec::new();
-            while k != to {
-                let t = (pos(slit[k]) - a).dot(chord) / chord.length_squared();
-                if (0.25..=0.75).contains(&t) {
-                    out.push(slit[k]);
-                }
-                k = (k + 1) % n;
+    Ok(slit.map_or_else(
+        || (Vec::new(), Vec::new()),
+        |(l, _)| {
+            let mut mask = vec![false; framed.positions.len()];
+            for &v in l {
+                mask[v as usize] = true;
             }
-            out
-        };
-        let (one, other) = (middle(i, j), middle(j, i));
-        if one.is_empty() || other.is_empty() {
-            return None;
-        }
-        // The higher rim is the upper lip's; where the two share their places (a closed
-        // slit), the one whose triangles lie above it.
-        let height =
-            |vs: &[u32]| vs.iter().map(|&v| (pos(v) - a).dot(up)).sum::<f64>() / vs.len() as f64;
-        let above = |vs: &[u32]| {
-            let on: std::collections::HashSet<u32> = vs.iter().copied().collect();
-            (framed.triangles.iter())
-                .filter(|t| t.iter().any(|v| on.contains(v)))
-                .map(|t| (t.iter().map(|&v| pos(v)).sum::<DVec3>() / 3.0 - a).dot(up))
-                .sum::<f64>()
-        };
-        let apart = height(&one) - height(&other);
-        let one_upper = if apart.abs() > 1e-3 * chord.length() {
-            apart > 0.0
-        } else {
-            above(&one) > above(&other)
-        };
-        let (upper, lower) = if one_upper {
-            (one, other)
-        } else {
-            (other, one)
-        };
-        Some(LipRims {
-            upper,
-            lower,
-            corners: [left, right],
-        })
-    }
+            (mask, l.clone())
+        },
+    ))
 }
 
 /// The target in its head frame, its detected points, its samples and its cylindrical
