@@ -231,16 +231,7 @@ fn outer(a: DVec3, b: DVec3) -> DMat3 {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// An ellipse of `n` points, `a` wide and `b` high, starting at angle `phase`.
-    fn ellipse(n: usize, a: f64, b: f64, phase: f64) -> Vec<DVec3> {
-        (0..n)
-            .map(|k| {
-                let t = phase + std::f64::consts::TAU * k as f64 / n as f64;
-                DVec3::new(a * t.cos(), b * t.sin(), 0.0)
-            })
-            .collect()
-    }
+    use crate::mesh::ellipse;
 
     #[test]
     fn a_rims_corners_are_the_ends_of_its_longest_chord() {

@@ -96,12 +96,16 @@ pub fn opening(points: &[DVec3], a: DVec3, b: DVec3, up: DVec3) -> Option<f64> {
 /// the prototype has no lip slit or mouth corners.
 pub fn lip_opening(proto: &PreparedPrototype, positions: &[DVec3]) -> Option<f64> {
     let [a, b] = mouth_corners(proto, positions)?;
-    let slit: Vec<DVec3> = proto
+    opening(&slit_at(proto, positions), a, b, DVec3::Y)
+}
+
+/// The lip slit's vertices, in loop order, at `positions`.
+fn slit_at(proto: &PreparedPrototype, positions: &[DVec3]) -> Vec<DVec3> {
+    proto
         .lip_loop
         .iter()
         .map(|&v| positions[v as usize])
-        .collect();
-    opening(&slit, a, b, DVec3::Y)
+        .collect()
 }
 
 /// The rig's mouth corners at `positions`.
@@ -126,11 +130,7 @@ pub fn target_lip_opening(
     matcher: &SurfaceMatcher,
 ) -> Option<f64> {
     let [a, b] = mouth_corners(proto, registered)?;
-    let slit: Vec<DVec3> = proto
-        .lip_loop
-        .iter()
-        .map(|&v| registered[v as usize])
-        .collect();
+    let slit = slit_at(proto, registered);
     let centre = |ps: &[DVec3]| ps.iter().sum::<DVec3>() / ps.len().max(1) as f64;
     let (c, width) = (centre(&slit), a.distance(b));
     let reaches = |ps: &[DVec3], q: DVec3| ps.iter().any(|p| p.distance(q) < 0.25 * width);
@@ -196,21 +196,12 @@ pub fn jaw_pose(
 mod tests {
     use super::*;
     use crate::mesh::Similarity;
+    use crate::mesh::ellipse;
     use crate::rbf::RbfOptions;
     use crate::rig::prototype::builtin_prototype;
 
     fn prepared() -> PreparedPrototype {
         PreparedPrototype::new(&builtin_prototype(), RbfOptions::default()).unwrap()
-    }
-
-    /// An ellipse of `n` points, `a` wide and `b` high, starting at angle `phase`.
-    fn ellipse(n: usize, a: f64, b: f64, phase: f64) -> Vec<DVec3> {
-        (0..n)
-            .map(|k| {
-                let t = phase + std::f64::consts::TAU * k as f64 / n as f64;
-                DVec3::new(a * t.cos(), b * t.sin(), 0.0)
-            })
-            .collect()
     }
 
     #[test]

@@ -27,7 +27,7 @@ pub use pieces::{STRAY_PIECE_SHARE, StrayPieces, without_stray_pieces};
 pub use raycast::{RayHit, cast_ray};
 pub use smoothing::{ROUGH_ABOVE, SMOOTHING_ROUNDS, roughness, taubin_smoothed};
 pub use topology::{MeshTopology, NO_TRIANGLE};
-#[cfg(test)]
-pub(crate) use trimesh::grid_mesh;
 pub use trimesh::{Aabb, MAX_COORDINATE, TriMesh};
+#[cfg(test)]
+pub(crate) use trimesh::{ellipse, grid_mesh};
 pub use upright::{UPRIGHT_ABOVE_DEG, UprightTurn, upright_turn};

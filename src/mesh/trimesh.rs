@@ -271,6 +271,18 @@ pub(crate) fn coordinate_error(
     })
 }
 
+/// A closed polyline of `n` points round an ellipse in z = 0, `a` wide (along x) and `b`
+/// high, starting at angle `phase` (for the tests' mouths and eyes).
+#[cfg(test)]
+pub(crate) fn ellipse(n: usize, a: f64, b: f64, phase: f64) -> Vec<DVec3> {
+    (0..n)
+        .map(|k| {
+            let t = phase + std::f64::consts::TAU * k as f64 / n as f64;
+            DVec3::new(a * t.cos(), b * t.sin(), 0.0)
+        })
+        .collect()
+}
+
 /// An `n` × `n` grid of cells, two triangles each, its (n + 1)² vertices placed by
 /// `place(i, j)` (for the tests' sheets and planes).
 #[cfg(test)]
