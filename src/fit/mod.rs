@@ -487,8 +487,8 @@ struct DenseRun {
     /// How much of the target `result` reaches, where the reach retry measured it (in
     /// frame units): the fit's own reach when nothing moves the mesh after.
     reach: Option<Reach>,
-    /// Where the first registration found the mouth open: how the template's jaw was
-    /// opened for the registration kept.
+    /// Where the first registration or the target's own mouth rim found the mouth
+    /// open: how the template's jaw was opened for the registration kept.
     jaw: Option<JawPose>,
 }
 

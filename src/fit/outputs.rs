@@ -152,8 +152,9 @@ pub struct FitReport {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub reach_retry: Option<super::ReachRetry>,
     /// Where the dense stage found the mouth open: the lips' opening (a share of the
-    /// mouth's width) in its first registration and in the prototype, and the jaw
-    /// contraction the template was posed with for the registration kept.
+    /// mouth's width) in its first registration or on the target's own mouth rim,
+    /// whichever is the wider, and in the prototype, and the jaw contraction the
+    /// template was posed with for the registration kept.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub jaw: Option<super::JawPose>,
     /// What the dense stage found of each ear: the rigid pose's cost (lower fits

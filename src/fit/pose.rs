@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 use super::PreparedPrototype;
 use crate::dense::SurfaceMatcher;
 use crate::mesh::TriMesh;
-use crate::rig::TagKind;
+use crate::rig::{Rig, TagKind};
 
 /// Lips this much further apart than the prototype's (a share of the mouth's width)
 /// are the identity's, not an open jaw: the closed-mouth tune heads' lips measured up
@@ -95,7 +95,7 @@ pub fn opening(points: &[DVec3], a: DVec3, b: DVec3, up: DVec3) -> Option<f64> {
 /// lip slit's two rims are between the rig's mouth corners ([`opening`]). `None` where
 /// the prototype has no lip slit or mouth corners.
 pub fn lip_opening(proto: &PreparedPrototype, positions: &[DVec3]) -> Option<f64> {
-    let [a, b] = mouth_corners(proto, positions)?;
+    let [a, b] = mouth_corners(&proto.prototype.rig, positions)?;
     opening(&slit_at(proto, positions), a, b, DVec3::Y)
 }
 
@@ -108,9 +108,8 @@ fn slit_at(proto: &PreparedPrototype, positions: &[DVec3]) -> Vec<DVec3> {
         .collect()
 }
 
-/// The rig's mouth corners at `positions`.
-fn mouth_corners(proto: &PreparedPrototype, positions: &[DVec3]) -> Option<[DVec3; 2]> {
-    let rig = &proto.prototype.rig;
+/// `rig`'s mouth corners (left, right) at `positions`; `None` where it names none.
+pub(super) fn mouth_corners(rig: &Rig, positions: &[DVec3]) -> Option<[DVec3; 2]> {
     let corner = |name: &str| {
         rig.feature_point(name)
             .map(|f| positions[f.vertex as usize])
@@ -129,7 +128,7 @@ pub fn target_lip_opening(
     registered: &[DVec3],
     matcher: &SurfaceMatcher,
 ) -> Option<f64> {
-    let [a, b] = mouth_corners(proto, registered)?;
+    let [a, b] = mouth_corners(&proto.prototype.rig, registered)?;
     let slit = slit_at(proto, registered);
     let centre = |ps: &[DVec3]| ps.iter().sum::<DVec3>() / ps.len().max(1) as f64;
     let (c, width) = (centre(&slit), a.distance(b));

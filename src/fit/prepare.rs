@@ -80,13 +80,7 @@ impl PreparedPrototype {
 /// the rig's mouth corners, within half their distance apart; per vertex (empty where
 /// there is none, or the rig names no mouth corners), and its vertices in loop order.
 fn lip_slit(prototype: &Prototype, framed: &TriMesh) -> Result<(Vec<bool>, Vec<u32>), FitError> {
-    let rig = &prototype.rig;
-    let corner = |name: &str| {
-        rig.feature_point(name)
-            .map(|f| framed.positions[f.vertex as usize])
-    };
-    let (Some(left), Some(right)) = (corner("left_mouth_corner"), corner("right_mouth_corner"))
-    else {
+    let Some([left, right]) = super::pose::mouth_corners(&prototype.rig, &framed.positions) else {
         return Ok((Vec::new(), Vec::new()));
     };
     let middle = 0.5 * (left + right);
