@@ -4,12 +4,12 @@
 wide identities with a smile or the jaw open, the jaw fully open, six strong expressions,
 0.8 mm of noise with 25 holes of 8 mm, the crown not captured (the top 8% of the height
 gone), tilted by 25 degrees, in inches and moved, without the neck (cut 30% up the
-height), a wide head's front half, and a head without 40% of its width on one side
-(session 18). Every case is fitted with `facemorph fit`
+height), a wide head's front half, a head without 40% of its width on one side
+(session 18), and the head turned 20 degrees on its neck, bowed 15 and rolled 12 (session 25). Every case is fitted with `facemorph fit`
 defaults and no flags, scored like the held-out sets (ICT's face part and the whole
 head, mm), beside the prototype as overlaid and the peer (trimesh's nricp_amberg).
 
-    python3 benches/unusual_heads.py [--seed N] [--out DIR] [--flags "FIT FLAGS"] [--no-peer]
+    python3 benches/unusual_heads.py [--seed N] [--out DIR] [--flags "FIT FLAGS"] [--no-peer] [--only KINDS]
 
 Never tune on these: they exist to catch failures (a refusal, a head taken upside down),
 each of which is then understood and fixed for every head. Needs ../shared and the
@@ -25,8 +25,26 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import heldout as H  # noqa: E402
 
 KINDS = ["wide_smile", "wide_jaw", "jaw_1.0", "expression_strong", "heavy_noise", "crown_missing", "tilted_25",
-         "inches_moved", "no_neck", "wide_front_half", "side_missing"]
+         "inches_moved", "no_neck", "wide_front_half", "side_missing", "neck_turned", "head_bowed", "head_rolled"]
+# The head turned on its neck (session 25): (axis, degrees) of the turn above the neck's top, blended
+# to none over the neck, as a sitter who does not face the scanner square.
+NECK_TURNS = {"neck_turned": ((0.0, 1.0, 0.0), 20.0), "head_bowed": ((1.0, 0.0, 0.0), 15.0),
+              "head_rolled": ((0.0, 0.0, 1.0), 12.0)}
 SMILE = {"mouthSmile_L": 0.7, "mouthSmile_R": 0.7, "cheekSquint_L": 0.3, "cheekSquint_R": 0.3}
+
+
+def turn_on_neck(np, v, axis, degrees):
+    """The head turned by `degrees` about `axis` through a pivot at the skull's base (ICT's frame,
+    cm: 6 below the eyes' level, 1.5 behind the ears' line), all of it above the pivot's height and
+    none of it at the neck's foot, smoothly between, so the neck bends and the head stays rigid."""
+    pivot = np.array([0.0, -6.0, -1.5])
+    lo, top = v[:, 1].min() + 2.0, pivot[1] - 1.0
+    t = np.clip((v[:, 1] - lo) / (top - lo), 0.0, 1.0)
+    w = t * t * (3.0 - 2.0 * t)
+    out = np.empty_like(v)
+    for i, (p, wi) in enumerate(zip(v, w)):
+        out[i] = pivot + H.rotation(np, axis, degrees * wi) @ (p - pivot)
+    return out
 
 
 def make_case(np, rng, base, faces, ident, expr, names, kind):
@@ -45,6 +63,8 @@ def make_case(np, rng, base, faces, ident, expr, names, kind):
         e = {str(n): float(rng.uniform(0.6, 1.0)) for n in rng.choice(names, size=6, replace=False)}
     for n, x in e.items():
         v = v + x * expr[ex[n]]
+    if kind in NECK_TURNS:
+        v = turn_on_neck(np, v, *NECK_TURNS[kind])
     scale, rot, shift = 1.0, np.eye(3), np.zeros(3)
     if kind == "tilted_25":
         rot = H.rotation(np, rng.normal(size=3), 25.0)
@@ -78,6 +98,8 @@ def main():
     ap.add_argument("--out", default=os.path.join(H.ROOT, "target", "unusual"))
     ap.add_argument("--flags", default="", help="extra flags for facemorph fit")
     ap.add_argument("--no-peer", action="store_true")
+    ap.add_argument("--only", default="", help="comma-separated kinds to fit (the others are still drawn, "
+                    "so each kind's head is the same)")
     a = ap.parse_args()
     H.in_venv(__file__)
     import numpy as np
@@ -98,6 +120,8 @@ def main():
     print("|---|---|---|---|---|---|---|---|---|")
     for kind in KINDS:
         tv, tf, truth, mm = make_case(np, rng, base, faces, ident, expr, names, kind)
+        if a.only and kind not in a.only.split(","):
+            continue
         d = os.path.join(out, kind)
         os.makedirs(d, exist_ok=True)
         H.write_obj(os.path.join(d, "target.obj"), tv, tf, "facemorph unusual head %s, seed %d" % (kind, a.seed))

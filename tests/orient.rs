@@ -157,3 +157,51 @@ fn a_head_that_lacks_one_side_is_fitted_the_right_way_round() {
         assert!(found.trials.len() > 12, "{} ways tried", found.trials.len());
     }
 }
+
+#[test]
+fn a_head_bowed_on_its_neck_tries_only_its_two_fronts() {
+    // Bowed 15° (chin down) above the neck's top, blended to none at its foot: the
+    // forehead then lies where the nose would, so the front's cue finds the two ends of
+    // the depth alike, while the up's cues (the neck's opening) still hold. The two signs
+    // of the depth are tried, not every way up (18 ways, 5 s a fit, before).
+    for c in CONVENTIONS {
+        let mesh = bowed(15.0, c);
+        let candidates = axes_candidates(&mesh, None, None, Path::new("bowed.obj")).unwrap();
+        assert!(
+            candidates.found.is_none(),
+            "the cues are unsure of the front"
+        );
+        assert!(candidates.front_sign_only, "{}", candidates.why);
+        assert_eq!(candidates.others.len(), 2);
+        assert!(candidates.others.iter().all(|o| o.up == c.up));
+        let found = chosen(&mesh);
+        assert_eq!(found.convention(), c, "{}", found.how);
+        assert_eq!(found.trials.len(), 2, "{:?}", found.trials);
+        let (best, next) = best_two(&found);
+        assert!(best < 0.5 * next, "misfits {best} and {next}");
+    }
+}
+
+/// The warped target bowed by `degrees` about the left-right axis through a pivot 40%
+/// up its height, all of it above the pivot turned and none at its foot (smoothly
+/// between), as a mesh in `convention`.
+fn bowed(degrees: f64, convention: AxisConvention) -> TriMesh {
+    let whole = cut(
+        |_, _, _| true,
+        AxisConvention::new(Axis::PosY, Axis::PosZ).unwrap(),
+    );
+    let b = whole.bbox();
+    let h = b.max.y - b.min.y;
+    let pivot = DVec3::new(0.0, b.min.y + 0.4 * h, 0.5 * (b.min.z + b.max.z));
+    let (foot, top) = (b.min.y + 0.1 * h, pivot.y - 0.03 * h);
+    let to_mesh = convention.rotation().transpose();
+    let positions = (whole.positions.iter())
+        .map(|&p| {
+            let t = ((p.y - foot) / (top - foot)).clamp(0.0, 1.0);
+            let turn =
+                glam::DQuat::from_rotation_x((degrees * t * t * (3.0 - 2.0 * t)).to_radians());
+            to_mesh * (pivot + turn * (p - pivot))
+        })
+        .collect();
+    TriMesh::new(positions, whole.triangles.clone())
+}

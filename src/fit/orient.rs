@@ -43,6 +43,7 @@ pub fn choose_axes(
         mut why,
         up,
         front,
+        front_sign_only,
     } = candidates;
     if others.is_empty() {
         return found.ok_or_else(|| {
@@ -71,11 +72,14 @@ pub fn choose_axes(
         tried.push((axes.clone(), m));
     }
     let mut pick = choice(&tried, has_found);
-    // Where the cues' answer and its flip leave it open (neither wins clearly, or the
-    // winner fits badly), the cues may be wrong about more than the sign (a head cut
-    // short can be deeper than it is tall): then every way up is tried, against the
-    // same rival. Where the cues refused, every way up was tried already.
-    if has_found && (!pick.decisive || tried[pick.chosen.unwrap_or(pick.best)].1 > POOR_MISFIT) {
+    // Where the cues' answer and its flip (or the two fronts of the cues' up) leave it
+    // open (neither wins clearly, or the winner fits badly), the cues may be wrong about
+    // more than the sign (a head cut short can be deeper than it is tall): then every
+    // way up is tried, against the same rival. Where the cues refused outright, every
+    // way up was tried already.
+    if (has_found || front_sign_only)
+        && (!pick.decisive || tried[pick.chosen.unwrap_or(pick.best)].1 > POOR_MISFIT)
+    {
         let mut ways: Vec<FoundAxes> = tried.iter().map(|t| t.0.clone()).collect();
         for axes in every_way_up(target, up, front, source) {
             if !ways.iter().any(|w| w.convention() == axes.convention()) {

@@ -122,13 +122,18 @@ pub struct AxesCandidates {
     /// The flags' axes, for [`every_way_up`] where the others all fit badly.
     pub up: Option<Axis>,
     pub front: Option<Axis>,
+    /// The others are the cues' up with either sign of their depth axis: the cues found
+    /// all but which end of the depth is the face (a head bowed on its neck has its
+    /// forehead where the nose would be), so two ways are tried before every way up.
+    pub front_sign_only: bool,
 }
 
 /// The conventions to consider for `mesh` (`up` and `front` where given): the cues'
 /// answer alone where they are sure; with the other way up as well where the bottom was
-/// told by openings at both ends; and where a cue refused, every up the flags allow whose
-/// front the cues then find (a head without its neck is about as tall as it is deep, so
-/// its height is unclear, but each up given, its front is not).
+/// told by openings at both ends; where only the front's sign was unclear, the cues' up
+/// with either sign of their depth axis; and where another cue refused, every up the
+/// flags allow whose front the cues then find (a head without its neck is about as tall
+/// as it is deep, so its height is unclear, but each up given, its front is not).
 ///
 /// # Errors
 /// As [`resolve_axes`], where no convention is left to consider.
@@ -138,7 +143,7 @@ pub fn axes_candidates(
     front: Option<Axis>,
     source: &Path,
 ) -> Result<AxesCandidates, MeshError> {
-    match resolve_axes(mesh, up, front, source) {
+    match resolve_cues(mesh, up, front, source) {
         Ok(found) => {
             let open_both = (found.evidence.as_ref())
                 .filter(|e| e.bottom_by == "neck opening" && e.bottom_ratio < OPENINGS_CHECK)
@@ -150,6 +155,7 @@ pub fn axes_candidates(
                     why: String::new(),
                     up,
                     front,
+                    front_sign_only: false,
                 });
             };
             let flipped = opposite(found.up);
@@ -165,10 +171,17 @@ pub fn axes_candidates(
                 ),
                 up,
                 front,
+                front_sign_only: false,
             })
         }
-        Err(MeshError::AxesUnclear { path, why }) => {
-            let others = every_way_up(mesh, up, front, source);
+        Err(CuesStopped {
+            error: MeshError::AxesUnclear { path, why },
+            front_unsigned,
+        }) => {
+            let (others, front_sign_only) = match front_unsigned {
+                Some((u, depth)) => (vec![given(u, depth)?, given(u, opposite(depth))?], true),
+                None => (every_way_up(mesh, up, front, source), false),
+            };
             if others.is_empty() {
                 return Err(MeshError::AxesUnclear { path, why });
             }
@@ -178,9 +191,26 @@ pub fn axes_candidates(
                 why,
                 up,
                 front,
+                front_sign_only,
             })
         }
-        Err(e) => Err(e),
+        Err(stopped) => Err(stopped.error),
+    }
+}
+
+/// Where the shape cues stopped short ([`detect_cues`]): their refusal, and, where only
+/// the front's sign was left open, the up they found and the depth axis (positive).
+struct CuesStopped {
+    error: MeshError,
+    front_unsigned: Option<(Axis, Axis)>,
+}
+
+impl From<MeshError> for CuesStopped {
+    fn from(error: MeshError) -> Self {
+        Self {
+            error,
+            front_unsigned: None,
+        }
     }
 }
 
@@ -253,10 +283,20 @@ pub fn resolve_axes(
     front: Option<Axis>,
     source: &Path,
 ) -> Result<FoundAxes, MeshError> {
+    resolve_cues(mesh, up, front, source).map_err(|s| s.error)
+}
+
+/// [`resolve_axes`], saying where the cues stopped.
+fn resolve_cues(
+    mesh: &TriMesh,
+    up: Option<Axis>,
+    front: Option<Axis>,
+    source: &Path,
+) -> Result<FoundAxes, CuesStopped> {
     if let (Some(up), Some(front)) = (up, front) {
-        return given(up, front);
+        return Ok(given(up, front)?);
     }
-    let (found, evidence) = detect_axes(mesh, up, front, source)?;
+    let (found, evidence) = detect_cues(mesh, up, front, source)?;
     let how = match (up, front) {
         (Some(_), None) => "up given, front detected",
         (None, Some(_)) => "front given, up detected",
@@ -282,9 +322,21 @@ pub fn detect_axes(
     front: Option<Axis>,
     source: &Path,
 ) -> Result<(AxisConvention, AxesEvidence), MeshError> {
-    let unclear = |why: String| MeshError::AxesUnclear {
-        path: source.to_path_buf(),
-        why,
+    detect_cues(mesh, up, front, source).map_err(|s| s.error)
+}
+
+/// [`detect_axes`], saying where the cues stopped.
+fn detect_cues(
+    mesh: &TriMesh,
+    up: Option<Axis>,
+    front: Option<Axis>,
+    source: &Path,
+) -> Result<(AxisConvention, AxesEvidence), CuesStopped> {
+    let unclear = |why: String| {
+        CuesStopped::from(MeshError::AxesUnclear {
+            path: source.to_path_buf(),
+            why,
+        })
     };
     let topology = MeshTopology::build(mesh, source)?;
     let samples = Samples::new(mesh);
@@ -431,10 +483,14 @@ pub fn detect_axes(
                 let near_hi = samples.area_where(|p| upper(p) && p.dot(depth) > hi - 0.015 * d);
                 let ratio = near_lo.max(near_hi) / near_lo.min(near_hi).max(f64::MIN_POSITIVE);
                 if ratio < DOME_MARGIN {
-                    return Err(unclear(format!(
-                        "the ends of {} look alike (areas near them within a factor {ratio:.2}), so which is the face is not clear",
-                        axis_of(depth_index, true)
-                    )));
+                    return Err(CuesStopped {
+                        error: unclear(format!(
+                            "the ends of {} look alike (areas near them within a factor {ratio:.2}), so which is the face is not clear",
+                            axis_of(depth_index, true)
+                        ))
+                        .error,
+                        front_unsigned: Some((up_axis, axis_of(depth_index, true))),
+                    });
                 }
                 (near_lo > near_hi, "broad dome", ratio)
             };
