@@ -878,3 +878,180 @@ fn an_open_mouth_is_registered_from_the_prototype_with_its_jaw_open() {
     assert!(lp < 0.8 * lc, "lower face: posed {lp} vs closed {lc}");
     assert!(ap < ac, "whole head: posed {ap} vs closed {ac}");
 }
+
+/// ICT's prototype rigged from its landmarks, and ICT's neutral head with the named
+/// expression shapes added at their weights: the head (its vertices, triangles) and
+/// where each prototype vertex belongs on it.
+fn ict_expression_case(
+    dir: &std::path::Path,
+    weights: &[(&str, f64)],
+) -> (facemorph::rig::Prototype, TriMesh, Vec<DVec3>) {
+    use facemorph::mesh::{LoadOptions, load_obj};
+    use facemorph::rig::{RigOptions, read_landmarks_csv, rig_from_landmarks};
+    let (mesh, _) = load_obj(&dir.join("prototype_5k.obj"), &LoadOptions::default()).unwrap();
+    let lm = read_landmarks_csv(&dir.join("landmarks68.csv"), "prototype_vertex").unwrap();
+    let rig = rig_from_landmarks(&mesh, &lm, &RigOptions::default(), "prototype_5k.obj").unwrap();
+    let (mut head, _) = load_obj(&dir.join("head_neutral.obj"), &LoadOptions::default()).unwrap();
+    let modes: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("modes.json")).unwrap()).unwrap();
+    let names: Vec<String> =
+        serde_json::from_value(modes["expression_modes"]["names"].clone()).unwrap();
+    let bytes = std::fs::read(dir.join("expression_modes.f32")).unwrap();
+    let n = head.positions.len();
+    for &(name, w) in weights {
+        let m = names
+            .iter()
+            .position(|x| x == name)
+            .expect("an ICT expression");
+        for (v, q) in head.positions.iter_mut().enumerate() {
+            for (k, c) in [&mut q.x, &mut q.y, &mut q.z].into_iter().enumerate() {
+                let at = 4 * ((m * n + v) * 3 + k);
+                *c += w * f32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()) as f64;
+            }
+        }
+    }
+    let csv = std::fs::read_to_string(dir.join("prototype_5k_correspondence.csv")).unwrap();
+    let truth = (csv.lines().skip(1))
+        .map(|l| {
+            let f: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+            let t = head.triangles[f[1] as usize];
+            (0..3)
+                .map(|i| f[2 + i] * head.positions[t[i] as usize])
+                .sum()
+        })
+        .collect();
+    (facemorph::rig::Prototype { mesh, rig }, head, truth)
+}
+
+/// Mean distance of `positions` from `truth` over the rig's lips and jaw regions.
+fn lower_face_error(p: &facemorph::rig::Prototype, positions: &[DVec3], truth: &[DVec3]) -> f64 {
+    let mut vs: Vec<usize> = (p.rig.regions.iter())
+        .filter(|r| ["upper_lip", "lower_lip", "jaw"].contains(&r.name.as_str()))
+        .flat_map(|r| r.vertices.iter().map(|&v| v as usize))
+        .collect();
+    vs.sort_unstable();
+    vs.dedup();
+    vs.iter()
+        .map(|&v| positions[v].distance(truth[v]))
+        .sum::<f64>()
+        / vs.len() as f64
+}
+
+/// `target` fitted with the template posed where its lower face stretched, and not.
+fn fit_posed_and_closed(p: &facemorph::rig::Prototype, target: &TriMesh) -> (FitResult, FitResult) {
+    use facemorph::fit::PoseTemplate;
+    let fit_with = |pose_template: PoseTemplate| {
+        let params = facemorph::fit::FitParams {
+            pose_template,
+            ..crate::support::quick(3)
+        };
+        fit(p, target, &params, &Backend::Cpu, &mut |_| {}).unwrap()
+    };
+    (fit_with(PoseTemplate::Auto), fit_with(PoseTemplate::Never))
+}
+
+#[test]
+fn an_ict_smile_is_registered_from_the_prototype_smiling() {
+    let Some(dir) = crate::support::ict_dir() else {
+        return;
+    };
+    let smile = [
+        ("mouthSmile_L", 0.7),
+        ("mouthSmile_R", 0.7),
+        ("cheekSquint_L", 0.3),
+        ("cheekSquint_R", 0.3),
+    ];
+    let (p, target, truth) = ict_expression_case(&dir, &smile);
+    let (posed, closed) = fit_posed_and_closed(&p, &target);
+    let choice = posed.template.clone().expect("the lips and chin stretched");
+    assert!(closed.template.is_none());
+    assert!(
+        choice.closed_strain > facemorph::fit::STRAIN_TRIGGER,
+        "{choice:?}"
+    );
+    assert_eq!(
+        choice.chosen.as_deref(),
+        Some("happiness=0.8"),
+        "{choice:?}"
+    );
+    // The open jaw is not tried: the head has its own mouth rim.
+    assert_eq!(choice.tried.len(), 1, "{choice:?}");
+    let (lp, lc) = (
+        lower_face_error(&p, &posed.morphed.positions, &truth),
+        lower_face_error(&p, &closed.morphed.positions, &truth),
+    );
+    eprintln!("smile: lower face {lp:.3} cm posed, {lc:.3} closed; {choice:?}");
+    assert!(lp < 0.85 * lc, "lower face: posed {lp} vs closed {lc}");
+    // The neutral head itself: not stretched, nothing tried.
+    let (p, neutral, _) = ict_expression_case(&dir, &[]);
+    let (plain, _) = fit_posed_and_closed(&p, &neutral);
+    assert!(plain.template.is_none(), "{:?}", plain.template);
+}
+
+#[test]
+fn an_ict_open_mouth_the_scan_filled_is_registered_with_the_jaw_open() {
+    let Some(dir) = crate::support::ict_dir() else {
+        return;
+    };
+    let (p, mut target, truth) = ict_expression_case(&dir, &[("jawOpen", 0.6)]);
+    // The mouth's opening closed by a fan to its rim's centre set back into the mouth,
+    // as a scan's hole filling would close it: no rim for the jaw's rule to measure.
+    let topology =
+        facemorph::mesh::MeshTopology::build(&target, std::path::Path::new("t")).unwrap();
+    let centre = |l: &Vec<u32>| {
+        l.iter()
+            .map(|&v| target.positions[v as usize])
+            .sum::<DVec3>()
+            / l.len() as f64
+    };
+    // The neck's opening is the lowest, then the mouth's (the eyes' are higher).
+    let mut loops = topology.boundary_loops.clone();
+    loops.sort_by(|a, b| centre(a).y.total_cmp(&centre(b).y));
+    let mouth = loops[1].clone();
+    let c = centre(&mouth);
+    let radius = mouth
+        .iter()
+        .map(|&v| target.positions[v as usize].distance(c))
+        .sum::<f64>()
+        / mouth.len() as f64;
+    target.positions.push(c - DVec3::Z * 0.3 * radius);
+    let hub = (target.positions.len() - 1) as u32;
+    let holds = |a: u32, b: u32| {
+        (target.triangles.iter()).any(|t| (0..3).any(|i| t[i] == a && t[(i + 1) % 3] == b))
+    };
+    let fan: Vec<[u32; 3]> = (0..mouth.len())
+        .map(|k| {
+            let (a, b) = (mouth[k], mouth[(k + 1) % mouth.len()]);
+            if holds(a, b) {
+                [b, a, hub]
+            } else {
+                [a, b, hub]
+            }
+        })
+        .collect();
+    target.triangles.extend(fan);
+    let target = TriMesh::new(target.positions, target.triangles);
+    // Here the jaw's rule finds the opening on the first registration's own lips; the
+    // strain's way is what catches it where that registration glues them to the fill
+    // (docs/dense-stage.md, "Session 25"), so the jaw's rule is off for this test.
+    let fit_with = |pose_template: facemorph::fit::PoseTemplate| {
+        let params = facemorph::fit::FitParams {
+            pose_template,
+            open_jaw: facemorph::fit::OpenJaw::Never,
+            ..crate::support::quick(3)
+        };
+        fit(&p, &target, &params, &Backend::Cpu, &mut |_| {}).unwrap()
+    };
+    let (posed, closed) = (
+        fit_with(facemorph::fit::PoseTemplate::Auto),
+        fit_with(facemorph::fit::PoseTemplate::Never),
+    );
+    let choice = posed.template.clone().expect("the lips and chin stretched");
+    assert_eq!(choice.chosen.as_deref(), Some("jaw=0.3"), "{choice:?}");
+    let (lp, lc) = (
+        lower_face_error(&p, &posed.morphed.positions, &truth),
+        lower_face_error(&p, &closed.morphed.positions, &truth),
+    );
+    eprintln!("filled open mouth: lower face {lp:.3} cm posed, {lc:.3} closed; {choice:?}");
+    assert!(lp < 0.8 * lc, "lower face: posed {lp} vs closed {lc}");
+}

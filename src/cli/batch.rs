@@ -291,6 +291,8 @@ fn fit_one(
         "reach_retry": result.reach_retry,
         // Registered again with the template's jaw open (the target's mouth was).
         "jaw": result.jaw,
+        // Registered again from the prototype posed (its lips and chin had stretched).
+        "template": result.template,
         // Matched smoothed, being rough for its shape (a speckled scan).
         "target_smoothed": result.target_smoothed,
         "score": score,

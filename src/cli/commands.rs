@@ -568,6 +568,9 @@ fn fit_command(a: &FitArgs) -> Result<()> {
     if let Some(jaw) = result.jaw {
         println!("jaw: {jaw}");
     }
+    if let Some(template) = &result.template {
+        println!("template: {template}");
+    }
     Ok(())
 }
 

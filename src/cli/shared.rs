@@ -151,6 +151,7 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
         start: s.start,
         dense: s.dense,
         open_jaw: s.open_jaw,
+        pose_template: s.pose_template,
         dense_params: DenseParams {
             stiffness_start: s.stiffness_start,
             stiffness_end: s.stiffness_end,

@@ -13,12 +13,20 @@ mod overlay;
 mod pose;
 mod prepare;
 mod reach;
+mod strain;
 
 pub use orient::{ORIENT_MARGIN, choose_axes};
 pub use outputs::{FitReport, write_outputs};
-pub use pose::{JAW_MIN, JAW_SHARE, JawPose, LIPS_APART, jaw_pose, lip_opening, posed_template};
+pub use pose::{
+    JAW_MIN, JAW_SHARE, JawPose, LIPS_APART, jaw_pose, lip_opening, posed_template,
+    target_lip_opening,
+};
 pub use prepare::{PreparedPrototype, PreparedTarget};
 pub use reach::{REACH_RETRY, REACH_RETRY_PULL, REACH_TOLERANCE, REACH_WARNING, Reach, reach};
+pub use strain::{
+    LowerFaceEdges, POSES, Pose, STRAIN_RATIO, STRAIN_TRIGGER, TemplateChoice, lower_face_edges,
+    lower_face_strain, posed_by,
+};
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -167,6 +175,23 @@ pub struct FitParams {
     /// Whether the dense stage opens the template's jaw where the target's mouth is open.
     #[serde(default)]
     pub open_jaw: OpenJaw,
+    /// Whether the dense stage poses the template where its lower face stretched.
+    #[serde(default)]
+    pub pose_template: PoseTemplate,
+}
+
+/// Whether the dense stage registers again from the prototype posed with the rig's
+/// expressions ([`strain::POSES`]) where the closed template's registration stretched
+/// the lower face ([`strain::STRAIN_TRIGGER`]), keeping the pose that stretches it least.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum PoseTemplate {
+    /// Where the closed template's lower-face strain is over the trigger and a pose's is
+    /// under [`strain::STRAIN_RATIO`] of it (docs/dense-stage.md, "Session 25")
+    #[default]
+    Auto,
+    /// The template as the prototype has it (or as the jaw's rule opened it)
+    Never,
 }
 
 /// Whether the dense stage registers again from the prototype with its jaw open, where
@@ -217,6 +242,7 @@ impl Default for FitParams {
             dense: Dense::Nicp,
             dense_params: DenseParams::default(),
             open_jaw: OpenJaw::Auto,
+            pose_template: PoseTemplate::Auto,
         }
     }
 }
@@ -490,6 +516,8 @@ struct DenseRun {
     /// Where the first registration or the target's own mouth rim found the mouth
     /// open: how the template's jaw was opened for the registration kept.
     jaw: Option<JawPose>,
+    /// Where the closed template stretched the lower face: the poses tried, the one kept.
+    template: Option<strain::TemplateChoice>,
 }
 
 /// One registration of the dense stage and its reach retry.
@@ -626,6 +654,9 @@ pub struct FitResult {
     /// Where the dense stage found the target's mouth open and registered again from
     /// the prototype with its jaw open ([`OpenJaw::Auto`]).
     pub jaw: Option<JawPose>,
+    /// Where the closed template's registration stretched the lower face: the poses
+    /// registered from and the one kept ([`PoseTemplate::Auto`]).
+    pub template: Option<strain::TemplateChoice>,
     /// What the dense stage found of each ear ([`crate::dense::place_ear`]; empty
     /// without the dense stage or `ear_weight`).
     pub ears: Vec<EarReport>,
@@ -905,8 +936,51 @@ pub fn fit_prepared(
             OpenJaw::Auto => jaw_pose(proto, &registration.result.positions, &tgt.matcher),
             OpenJaw::Never => None,
         };
-        if let Some(template) = jaw.and_then(|j| posed_template(proto, j.jaw)) {
-            registration = register(&template)?;
+        let mut template = None;
+        if let Some(posed) = jaw.and_then(|j| posed_template(proto, j.jaw)) {
+            registration = register(&posed)?;
+        } else if params.pose_template == PoseTemplate::Auto
+            && let Some(edges) = strain::lower_face_edges(proto)
+        {
+            // Where the closed template stretched the lower face, from each pose too.
+            let closed = strain::lower_face_strain(
+                &edges,
+                &proto.framed.positions,
+                &registration.result.positions,
+            );
+            if closed > strain::STRAIN_TRIGGER {
+                let mut tried = Vec::new();
+                let mut best: Option<(f64, String, Registration)> = None;
+                let rimless =
+                    target_lip_opening(proto, &registration.result.positions, &tgt.matcher)
+                        .is_none();
+                for pose in strain::POSES.iter().filter(|p| rimless || !p.rimless_only) {
+                    let (name, c) = (pose.name, pose.contraction);
+                    let Some(posed) = strain::posed_by(proto, name, c) else {
+                        continue;
+                    };
+                    let r = register(&posed)?;
+                    let s =
+                        strain::lower_face_strain(&edges, &posed.positions, &r.result.positions);
+                    let label = format!("{name}={c}");
+                    tried.push((label.clone(), s));
+                    if best.as_ref().is_none_or(|b| s < b.0) {
+                        best = Some((s, label, r));
+                    }
+                }
+                let chosen = match best {
+                    Some((s, label, r)) if s < strain::STRAIN_RATIO * closed => {
+                        registration = r;
+                        Some(label)
+                    }
+                    _ => None,
+                };
+                template = Some(strain::TemplateChoice {
+                    closed_strain: closed,
+                    tried,
+                    chosen,
+                });
+            }
         }
         Ok(DenseRun {
             result: registration.result,
@@ -916,6 +990,7 @@ pub fn fit_prepared(
             ears_seconds,
             reach: registration.reach,
             jaw,
+            template,
         })
     };
     // From `--start dense` the GA starts where the dense stage put the points, so the
@@ -997,6 +1072,7 @@ pub fn fit_prepared(
         }
     };
     let jaw = dense_run.as_ref().and_then(|r| r.jaw);
+    let template = dense_run.as_ref().and_then(|r| r.template.clone());
     let (mut morphed_frame, dense_steps, t_dense, t_ears, reach_retry, ears, dense_reach) =
         match dense_run {
             None => (
@@ -1127,6 +1203,7 @@ pub fn fit_prepared(
         reach,
         reach_retry,
         jaw,
+        template,
         ears,
         timings: vec![
             ("setup".into(), t_setup),

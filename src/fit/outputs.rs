@@ -157,6 +157,11 @@ pub struct FitReport {
     /// template was posed with for the registration kept.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub jaw: Option<super::JawPose>,
+    /// Where the closed template's registration stretched the lips and chin (its
+    /// lower-face strain over the trigger): that strain, each pose of the prototype
+    /// registered from and its strain, and the pose kept.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub template: Option<super::TemplateChoice>,
     /// What the dense stage found of each ear: the rigid pose's cost (lower fits
     /// better; above 1.4 no ear was found), the same without an offset, how far it
     /// moved the ear (the target's units), and whether the stage was pulled there.
@@ -232,6 +237,7 @@ impl FitReport {
             reach: result.reach,
             reach_retry: result.reach_retry,
             jaw: result.jaw,
+            template: result.template.clone(),
             ears: result.ears.clone(),
             target_axes: None,
             target_stray_pieces: None,

@@ -1,0 +1,245 @@
+//! The template's expression chosen by the strain its registration leaves in the lower
+//! face. A closed, neutral template registered onto a smile, or onto an open mouth
+//! whose opening the scan has filled (no rim for [`super::pose`] to measure), must
+//! stretch its lips and chin to follow: the registration reaches the surface all the
+//! same, but its edges there change length far more than an identity's do. Where they
+//! do, the template is posed with each of a few of the rig's expressions, registered
+//! again, and the pose whose registration stretches the lower face least is kept if it
+//! stretches it much less (docs/dense-stage.md, "Session 25").
+
+use std::collections::BTreeMap;
+
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+use super::PreparedPrototype;
+use crate::mesh::TriMesh;
+use crate::rig::TagKind;
+
+/// The rig's regions that make the lower face.
+const LOWER_FACE: [&str; 3] = ["upper_lip", "lower_lip", "jaw"];
+
+/// A closed template's registration with less lower-face strain than this is kept as
+/// it is, with no pose tried (each costs a registration). On the ten held-out tune
+/// draws (170 heads) the smiles measured 0.013–0.019, 24 other heads over 0.0125 (the
+/// wide identities, a few noisy or tilted ones; the open mouths, which the jaw's rule
+/// poses first, 0.015–0.062), the rest 0.001–0.0125; ICT heads with the jaw open 0.6
+/// and the mouth's opening filled 0.016–0.056 (jaw tag).
+pub const STRAIN_TRIGGER: f64 = 0.0125;
+
+/// A posed template's registration replaces the closed one's where its lower-face
+/// strain is under this share of the closed one's: the tune smiles' smiling template
+/// 0.36–0.86 of the closed one's (9 of 10 under 0.8), the other heads' 0.61 and 0.73 at
+/// the lowest (two heads, 0.08 mm worse each), then 0.88 and over.
+pub const STRAIN_RATIO: f64 = 0.8;
+
+/// A pose of the template to try.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose {
+    /// One of the rig's expressions, or `jaw` (its jaw tag).
+    pub name: &'static str,
+    pub contraction: f64,
+    /// Tried only where the target has no mouth rim of its own: where it has one, the
+    /// jaw's rule ([`super::jaw_pose`]) measures the opening on it.
+    pub rimless_only: bool,
+}
+
+/// The poses tried: a smile, and an open jaw for a mouth whose opening the scan filled.
+pub const POSES: [Pose; 2] = [
+    Pose {
+        name: "happiness",
+        contraction: 0.8,
+        rimless_only: false,
+    },
+    Pose {
+        name: "jaw",
+        contraction: 0.3,
+        rimless_only: true,
+    },
+];
+
+/// How a lower face the closed template had to stretch was met.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TemplateChoice {
+    /// The closed template's registration's lower-face strain ([`lower_face_strain`]).
+    pub closed_strain: f64,
+    /// Each pose tried (`name=contraction`) and its registration's strain.
+    pub tried: Vec<(String, f64)>,
+    /// The pose kept, where one was.
+    pub chosen: Option<String>,
+}
+
+impl std::fmt::Display for TemplateChoice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let tried = (self.tried.iter())
+            .map(|(p, s)| format!("{p} {s:.4}"))
+            .collect::<Vec<_>>()
+            .join(", ");
+        write!(
+            f,
+            "the lips and chin stretched (strain {:.4}, over {STRAIN_TRIGGER}); registered again from the prototype posed ({tried}): ",
+            self.closed_strain
+        )?;
+        match &self.chosen {
+            Some(p) => write!(f, "{p} kept"),
+            None => write!(
+                f,
+                "none stretched them under {STRAIN_RATIO} as much, the closed one kept"
+            ),
+        }
+    }
+}
+
+/// The prototype's edges (both ends' vertices), once each: those of the lower face, and
+/// all of them.
+#[derive(Debug, Clone)]
+pub struct LowerFaceEdges {
+    pub lower: Vec<[u32; 2]>,
+    pub all: Vec<[u32; 2]>,
+}
+
+/// The prototype's [`LowerFaceEdges`]; `None` where the rig names no lower-face region.
+pub fn lower_face_edges(proto: &PreparedPrototype) -> Option<LowerFaceEdges> {
+    let rig = &proto.prototype.rig;
+    let mut lower = vec![false; rig.vertex_count];
+    let mut any = false;
+    for r in rig
+        .regions
+        .iter()
+        .filter(|r| LOWER_FACE.contains(&r.name.as_str()))
+    {
+        for &v in &r.vertices {
+            lower[v as usize] = true;
+            any = true;
+        }
+    }
+    if !any {
+        return None;
+    }
+    let mut all: Vec<[u32; 2]> = (proto.framed.triangles.iter())
+        .flat_map(|t| [[t[0], t[1]], [t[1], t[2]], [t[2], t[0]]])
+        .map(|[a, b]| [a.min(b), a.max(b)])
+        .collect();
+    all.sort_unstable();
+    all.dedup();
+    let low = (all.iter().copied())
+        .filter(|e| lower[e[0] as usize] || lower[e[1] as usize])
+        .collect();
+    Some(LowerFaceEdges { lower: low, all })
+}
+
+/// How much a registration `registered` stretched `template` in the lower face: the
+/// mean over its edges of ln²(ℓ' / (s·ℓ)), ℓ an edge's length in the template and ℓ'
+/// in the registration, s the median of ℓ'/ℓ over all edges (so the head's size does
+/// not count). `edges` from [`lower_face_edges`].
+pub fn lower_face_strain(edges: &LowerFaceEdges, template: &[DVec3], registered: &[DVec3]) -> f64 {
+    let ratio = |e: &[u32; 2]| {
+        let (a, b) = (e[0] as usize, e[1] as usize);
+        registered[a].distance(registered[b]) / template[a].distance(template[b]).max(1e-300)
+    };
+    let mut all: Vec<f64> = edges.all.iter().map(ratio).collect();
+    let mid = all.len() / 2;
+    let s = *all.select_nth_unstable_by(mid, f64::total_cmp).1;
+    let sum: f64 = (edges.lower.iter())
+        .map(|e| (ratio(e) / s).ln().powi(2))
+        .sum();
+    sum / edges.lower.len().max(1) as f64
+}
+
+/// The prototype's framed mesh posed with `name` (one of its rig's expressions, or a
+/// tag or muscle) at `contraction`; `None` where the rig has no such thing.
+pub fn posed_by(proto: &PreparedPrototype, name: &str, contraction: f64) -> Option<TriMesh> {
+    let rig = &proto.prototype.rig;
+    let (contractions, intensity) = match rig.expressions.iter().find(|e| e.name == name) {
+        Some(e) => (e.contractions.clone(), contraction),
+        None => {
+            let jaw = (name == "jaw")
+                .then(|| rig.tags.iter().find(|t| t.kind == TagKind::Jaw))
+                .flatten()?;
+            (BTreeMap::from([(jaw.name.clone(), contraction)]), 1.0)
+        }
+    };
+    let posed = crate::muscle::deform(
+        &proto.prototype.mesh.positions,
+        rig,
+        &contractions,
+        intensity,
+    )
+    .ok()?;
+    let mesh = TriMesh::new(posed, proto.prototype.mesh.triangles.clone());
+    Some(proto.frame.to_frame_mesh(&mesh))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rbf::RbfOptions;
+    use crate::rig::prototype::builtin_prototype;
+
+    fn prepared() -> PreparedPrototype {
+        PreparedPrototype::new(&builtin_prototype(), RbfOptions::default()).unwrap()
+    }
+
+    #[test]
+    fn a_head_moved_turned_and_scaled_is_not_strained() {
+        let proto = prepared();
+        let edges = lower_face_edges(&proto).expect("the built-in rig has lips and a jaw");
+        let p = &proto.framed.positions;
+        assert_eq!(lower_face_strain(&edges, p, p), 0.0);
+        let s = crate::mesh::Similarity {
+            rotation: glam::DMat3::from_rotation_y(0.7),
+            scale: 3.5,
+            translation: DVec3::new(1.0, -2.0, 40.0),
+        };
+        let moved: Vec<DVec3> = p.iter().map(|&q| s.apply(q)).collect();
+        assert!(lower_face_strain(&edges, p, &moved) < 1e-20);
+    }
+
+    #[test]
+    fn a_pose_strains_the_lower_face_more_the_further_it_goes() {
+        let proto = prepared();
+        let edges = lower_face_edges(&proto).unwrap();
+        let closed = &proto.framed.positions;
+        let mut last = 0.0;
+        for c in [0.3, 0.6, 1.0] {
+            for name in ["happiness", "jaw"] {
+                let posed = posed_by(&proto, name, c).unwrap();
+                let s = lower_face_strain(&edges, closed, &posed.positions);
+                // Measured from the pose itself, the pose is unstrained.
+                assert_eq!(
+                    lower_face_strain(&edges, &posed.positions, &posed.positions),
+                    0.0
+                );
+                assert!(s > 0.0, "{name} {c}");
+            }
+            let s = lower_face_strain(
+                &edges,
+                closed,
+                &posed_by(&proto, "jaw", c).unwrap().positions,
+            );
+            assert!(s > last, "jaw {c}: {s} after {last}");
+            last = s;
+        }
+        // At no contraction, the prototype as it is.
+        let none = posed_by(&proto, "happiness", 0.0).unwrap();
+        assert!(
+            none.positions
+                .iter()
+                .zip(closed)
+                .all(|(a, b)| a.distance(*b) < 1e-9)
+        );
+        assert!(posed_by(&proto, "no such expression", 0.5).is_none());
+    }
+
+    #[test]
+    fn a_rig_without_lips_or_jaw_has_no_lower_face() {
+        let mut p = builtin_prototype();
+        p.rig
+            .regions
+            .retain(|r| !LOWER_FACE.contains(&r.name.as_str()));
+        p.rig.tags.retain(|t| t.kind != TagKind::Jaw);
+        let proto = PreparedPrototype::new(&p, RbfOptions::default()).unwrap();
+        assert!(lower_face_edges(&proto).is_none());
+        assert!(posed_by(&proto, "jaw", 0.5).is_none());
+    }
+}
