@@ -5,7 +5,9 @@ wide identities with a smile or the jaw open, the jaw fully open, six strong exp
 0.8 mm of noise with 25 holes of 8 mm, the crown not captured (the top 8% of the height
 gone), tilted by 25 degrees, in inches and moved, without the neck (cut 30% up the
 height), a wide head's front half, a head without 40% of its width on one side
-(session 18), and the head turned 20 degrees on its neck, bowed 15 and rolled 12 (session 25). Every case is fitted with `facemorph fit`
+(session 18), the head turned 20 degrees on its neck, bowed 15 and rolled 12, the eyes' and
+mouth's holes filled as a scan has them, and the jaw open 0.6 with those holes filled
+(session 25). Every case is fitted with `facemorph fit`
 defaults and no flags, scored like the held-out sets (ICT's face part and the whole
 head, mm), beside the prototype as overlaid and the peer (trimesh's nricp_amberg).
 
@@ -25,12 +27,56 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import heldout as H  # noqa: E402
 
 KINDS = ["wide_smile", "wide_jaw", "jaw_1.0", "expression_strong", "heavy_noise", "crown_missing", "tilted_25",
-         "inches_moved", "no_neck", "wide_front_half", "side_missing", "neck_turned", "head_bowed", "head_rolled"]
+         "inches_moved", "no_neck", "wide_front_half", "side_missing", "neck_turned", "head_bowed", "head_rolled", "holes_filled", "open_mouth_filled"]
 # The head turned on its neck (session 25): (axis, degrees) of the turn above the neck's top, blended
 # to none over the neck, as a sitter who does not face the scanner square.
 NECK_TURNS = {"neck_turned": ((0.0, 1.0, 0.0), 20.0), "head_bowed": ((1.0, 0.0, 0.0), 15.0),
               "head_rolled": ((0.0, 0.0, 1.0), 12.0)}
 SMILE = {"mouthSmile_L": 0.7, "mouthSmile_R": 0.7, "cheekSquint_L": 0.3, "cheekSquint_R": 0.3}
+
+
+def boundary_loops(faces):
+    """The mesh's boundary loops (vertex indices, in the faces' winding)."""
+    edges = set()
+    for f in faces:
+        for a, b in ((f[0], f[1]), (f[1], f[2]), (f[2], f[0])):
+            edges.add((int(a), int(b)))
+    after = {a: b for (a, b) in edges if (b, a) not in edges}
+    loops, seen = [], set()
+    for start in after:
+        if start in seen:
+            continue
+        loop, v = [], start
+        while v not in seen:
+            seen.add(v)
+            loop.append(v)
+            v = after[v]
+        loops.append(loop)
+    return loops
+
+
+def fill_holes(np, v, faces, bulge, rings=4):
+    """Every boundary loop but the lowest (the neck's) capped by `rings` rings shrinking
+    to its centre, bulging along +z by `bulge` times the loop's mean radius (an eyeball,
+    or an open mouth's filling set back into it), as a scan has no holes there."""
+    loops = sorted(boundary_loops(faces), key=lambda l: v[l][:, 1].mean())
+    verts, tris = list(v), [list(f) for f in faces]
+    for loop in loops[1:]:
+        p = v[loop]
+        c = p.mean(axis=0)
+        r = np.linalg.norm(p - c, axis=1).mean()
+        prev, n = loop, len(loop)
+        for k in range(1, rings + 1):
+            s = 1.0 - k / (rings + 1)
+            ring = list(range(len(verts), len(verts) + n))
+            verts.extend(c + s * (q - c) + np.array([0.0, 0.0, bulge * r * (1 - s * s)]) for q in p)
+            for i in range(n):
+                a, b, a2, b2 = prev[i], prev[(i + 1) % n], ring[i], ring[(i + 1) % n]
+                tris += [[b, a, a2], [b, a2, b2]]
+            prev = ring
+        verts.append(c + np.array([0.0, 0.0, bulge * r]))
+        tris += [[prev[(i + 1) % n], prev[i], len(verts) - 1] for i in range(n)]
+    return np.array(verts), np.array(tris)
 
 
 def turn_on_neck(np, v, axis, degrees):
@@ -59,6 +105,8 @@ def make_case(np, rng, base, faces, ident, expr, names, kind):
         e = {"jawOpen": 0.6}
     elif kind == "jaw_1.0":
         e = {"jawOpen": 1.0}
+    elif kind == "open_mouth_filled":
+        e = {"jawOpen": 0.6}
     elif kind == "expression_strong":
         e = {str(n): float(rng.uniform(0.6, 1.0)) for n in rng.choice(names, size=6, replace=False)}
     for n, x in e.items():
@@ -89,6 +137,8 @@ def make_case(np, rng, base, faces, ident, expr, names, kind):
         keep = (v[faces][:, :, 0] > lo[0] + 0.4 * (hi[0] - lo[0])).all(axis=1)
     if keep is not None:
         tv, tf = H.compact(np, tv, faces[keep])
+    if kind in ("holes_filled", "open_mouth_filled"):
+        tv, tf = fill_holes(np, tv, faces, 0.25 if kind == "holes_filled" else -0.3)
     return tv, tf, truth, 10.0 / scale
 
 
