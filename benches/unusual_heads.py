@@ -6,8 +6,8 @@ wide identities with a smile or the jaw open, the jaw fully open, six strong exp
 gone), tilted by 25 degrees, in inches and moved, without the neck (cut 30% up the
 height), a wide head's front half, a head without 40% of its width on one side
 (session 18), the head turned 20 degrees on its neck, bowed 15 and rolled 12, the eyes' and
-mouth's holes filled as a scan has them, and the jaw open 0.6 with those holes filled
-(session 25). Every case is fitted with `facemorph fit`
+mouth's holes filled as a scan has them, the jaw open 0.6 with those holes filled, and
+the held-out sets' smile at 4/7 and 10/7 of its strength (session 25). Every case is fitted with `facemorph fit`
 defaults and no flags, scored like the held-out sets (ICT's face part and the whole
 head, mm), beside the prototype as overlaid and the peer (trimesh's nricp_amberg).
 
@@ -27,7 +27,8 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import heldout as H  # noqa: E402
 
 KINDS = ["wide_smile", "wide_jaw", "jaw_1.0", "expression_strong", "heavy_noise", "crown_missing", "tilted_25",
-         "inches_moved", "no_neck", "wide_front_half", "side_missing", "neck_turned", "head_bowed", "head_rolled", "holes_filled", "open_mouth_filled"]
+         "inches_moved", "no_neck", "wide_front_half", "side_missing", "neck_turned", "head_bowed", "head_rolled", "holes_filled", "open_mouth_filled",
+         "smile_weak", "smile_strong"]
 # The head turned on its neck (session 25): (axis, degrees) of the turn above the neck's top, blended
 # to none over the neck, as a sitter who does not face the scanner square.
 NECK_TURNS = {"neck_turned": ((0.0, 1.0, 0.0), 20.0), "head_bowed": ((1.0, 0.0, 0.0), 15.0),
@@ -101,6 +102,9 @@ def make_case(np, rng, base, faces, ident, expr, names, kind):
     e = {}
     if kind == "wide_smile":
         e = SMILE
+    elif kind in ("smile_weak", "smile_strong"):
+        x = 4.0 / 7.0 if kind == "smile_weak" else 10.0 / 7.0
+        e = {n: x * w for n, w in SMILE.items()}
     elif kind == "wide_jaw":
         e = {"jawOpen": 0.6}
     elif kind == "jaw_1.0":

@@ -6,15 +6,13 @@
 //! posed with the rig's jaw by a share of that opening and registered again
 //! (docs/dense-stage.md, "Session 24").
 
-use std::collections::BTreeMap;
-
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use super::PreparedPrototype;
 use crate::dense::SurfaceMatcher;
 use crate::mesh::TriMesh;
-use crate::rig::{Rig, TagKind};
+use crate::rig::Rig;
 
 /// Lips this much further apart than the prototype's (a share of the mouth's width)
 /// are the identity's, not an open jaw: the closed-mouth tune heads' lips measured up
@@ -141,26 +139,9 @@ pub fn target_lip_opening(
         .and_then(|(l, _)| opening(&l.points, a, b, DVec3::Y))
 }
 
-/// The name of the rig's jaw tag, if it has one.
-fn jaw_tag(proto: &PreparedPrototype) -> Option<&str> {
-    (proto.prototype.rig.tags.iter())
-        .find(|t| t.kind == TagKind::Jaw)
-        .map(|t| t.name.as_str())
-}
-
 /// The prototype's framed mesh with the rig's jaw at `jaw` (0..1).
 pub fn posed_template(proto: &PreparedPrototype, jaw: f64) -> Option<TriMesh> {
-    let name = jaw_tag(proto)?;
-    let contractions = BTreeMap::from([(name.to_string(), jaw.clamp(0.0, 1.0))]);
-    let posed = crate::muscle::deform(
-        &proto.prototype.mesh.positions,
-        &proto.prototype.rig,
-        &contractions,
-        1.0,
-    )
-    .ok()?;
-    let mesh = TriMesh::new(posed, proto.prototype.mesh.triangles.clone());
-    Some(proto.frame.to_frame_mesh(&mesh))
+    super::strain::posed_by(proto, "jaw", jaw.clamp(0.0, 1.0))
 }
 
 /// How far to open the template's jaw for a target whose first registration is
@@ -197,6 +178,7 @@ mod tests {
     use crate::mesh::Similarity;
     use crate::mesh::ellipse;
     use crate::rbf::RbfOptions;
+    use crate::rig::TagKind;
     use crate::rig::prototype::builtin_prototype;
 
     fn prepared() -> PreparedPrototype {

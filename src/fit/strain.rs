@@ -146,18 +146,17 @@ pub fn lower_face_strain(edges: &LowerFaceEdges, template: &[DVec3], registered:
     sum / edges.lower.len().max(1) as f64
 }
 
-/// The prototype's framed mesh posed with `name` (one of its rig's expressions, or a
-/// tag or muscle) at `contraction`; `None` where the rig has no such thing.
+/// The prototype's framed mesh posed with `name` at `contraction`: `jaw` for the rig's
+/// jaw tag, else one of its expressions at that intensity; `None` where the rig has no
+/// such thing.
 pub fn posed_by(proto: &PreparedPrototype, name: &str, contraction: f64) -> Option<TriMesh> {
     let rig = &proto.prototype.rig;
-    let (contractions, intensity) = match rig.expressions.iter().find(|e| e.name == name) {
-        Some(e) => (e.contractions.clone(), contraction),
-        None => {
-            let jaw = (name == "jaw")
-                .then(|| rig.tags.iter().find(|t| t.kind == TagKind::Jaw))
-                .flatten()?;
-            (BTreeMap::from([(jaw.name.clone(), contraction)]), 1.0)
-        }
+    let (contractions, intensity) = if name == "jaw" {
+        let jaw = rig.tags.iter().find(|t| t.kind == TagKind::Jaw)?;
+        (BTreeMap::from([(jaw.name.clone(), contraction)]), 1.0)
+    } else {
+        let e = rig.expressions.iter().find(|e| e.name == name)?;
+        (e.contractions.clone(), contraction)
     };
     let posed = crate::muscle::deform(
         &proto.prototype.mesh.positions,
