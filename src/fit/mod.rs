@@ -876,60 +876,66 @@ pub fn fit_prepared(
         let ears_seconds = t.elapsed().as_secs_f64();
         // One registration of `template` (the prototype as framed, or posed), again
         // with the reach pulls where it reaches too little.
-        let register = |template: &TriMesh| -> Result<Registration, FitError> {
-            let run = |dense: &DenseParams| {
-                register_nicp(
-                    template,
-                    &proto.lip_slit,
-                    &tgt.matcher,
-                    landmarks,
-                    &ears,
-                    tgt.points.breadth,
-                    dense,
-                )
-            };
-            let d = &params.dense_params;
-            let mut result = run(d)?;
-            let mut retry = None;
-            let mut reach_kept = None;
-            // `Auto`: again with the reach pulls where this run reaches too little of the
-            // target and what it misses would pull (REACH_RETRY, REACH_RETRY_PULL).
-            if d.reach_pulls == ReachPulls::Auto && d.reach_weight > 0.0 {
-                let registered = |r: &DenseResult| {
-                    TriMesh::new(r.positions.clone(), proto.framed.triangles.clone())
-                };
-                let tolerance = REACH_TOLERANCE * tgt.points.breadth;
-                let reached = |m: &TriMesh| reach(m, &tgt.framed, tolerance);
-                let fitted = registered(&result);
-                let first = reached(&fitted)?;
-                reach_kept = Some(first);
-                if first.within < REACH_RETRY
-                    && out_of_reach_pull(&fitted, &tgt.matcher, tgt.points.breadth, d)?
-                        >= REACH_RETRY_PULL
-                {
-                    let pulled = run(&DenseParams {
-                        reach_pulls: ReachPulls::Always,
-                        ..*d
-                    })?;
-                    let second = reached(&registered(&pulled))?;
-                    let kept = second.within > first.within;
-                    if kept {
-                        result = pulled;
-                        reach_kept = Some(second);
-                    }
-                    retry = Some(ReachRetry {
-                        first: first.within,
-                        second: second.within,
-                        kept,
-                    });
-                }
-            }
-            Ok(Registration {
-                result,
-                retry,
-                reach: reach_kept,
-            })
+        let run = |template: &TriMesh, dense: &DenseParams| {
+            register_nicp(
+                template,
+                &proto.lip_slit,
+                &tgt.matcher,
+                landmarks,
+                &ears,
+                tgt.points.breadth,
+                dense,
+            )
         };
+        // A first run's `result` from `template`, run again with the reach pulls where
+        // it reaches too little of the target (a pose tried is first run without them).
+        let finish =
+            |template: &TriMesh, mut result: DenseResult| -> Result<Registration, FitError> {
+                let d = &params.dense_params;
+                let mut retry = None;
+                let mut reach_kept = None;
+                // `Auto`: again with the reach pulls where this run reaches too little of the
+                // target and what it misses would pull (REACH_RETRY, REACH_RETRY_PULL).
+                if d.reach_pulls == ReachPulls::Auto && d.reach_weight > 0.0 {
+                    let registered = |r: &DenseResult| {
+                        TriMesh::new(r.positions.clone(), proto.framed.triangles.clone())
+                    };
+                    let tolerance = REACH_TOLERANCE * tgt.points.breadth;
+                    let reached = |m: &TriMesh| reach(m, &tgt.framed, tolerance);
+                    let fitted = registered(&result);
+                    let first = reached(&fitted)?;
+                    reach_kept = Some(first);
+                    if first.within < REACH_RETRY
+                        && out_of_reach_pull(&fitted, &tgt.matcher, tgt.points.breadth, d)?
+                            >= REACH_RETRY_PULL
+                    {
+                        let pulled = run(
+                            template,
+                            &DenseParams {
+                                reach_pulls: ReachPulls::Always,
+                                ..*d
+                            },
+                        )?;
+                        let second = reached(&registered(&pulled))?;
+                        let kept = second.within > first.within;
+                        if kept {
+                            result = pulled;
+                            reach_kept = Some(second);
+                        }
+                        retry = Some(ReachRetry {
+                            first: first.within,
+                            second: second.within,
+                            kept,
+                        });
+                    }
+                }
+                Ok(Registration {
+                    result,
+                    retry,
+                    reach: reach_kept,
+                })
+            };
+        let register = |template: &TriMesh| finish(template, run(template, &params.dense_params)?);
         let mut registration = register(&proto.framed)?;
         // Where the lips came out apart, again from the template with its jaw open.
         let jaw = match params.open_jaw {
@@ -950,7 +956,9 @@ pub fn fit_prepared(
             );
             if closed > strain::STRAIN_TRIGGER {
                 let mut tried = Vec::new();
-                let mut best: Option<(f64, String, Registration)> = None;
+                // Each pose's first run only: the reach pulls, where they are needed, only
+                // for the pose kept (a bust's shoulders need them every run, 3 s a run).
+                let mut best: Option<(f64, String, TriMesh, DenseResult)> = None;
                 let rimless =
                     target_lip_opening(proto, &registration.result.positions, &tgt.matcher)
                         .is_none();
@@ -959,18 +967,17 @@ pub fn fit_prepared(
                     let Some(posed) = strain::posed_by(proto, name, c) else {
                         continue;
                     };
-                    let r = register(&posed)?;
-                    let s =
-                        strain::lower_face_strain(&edges, &posed.positions, &r.result.positions);
+                    let r = run(&posed, &params.dense_params)?;
+                    let s = strain::lower_face_strain(&edges, &posed.positions, &r.positions);
                     let label = format!("{name}={c}");
                     tried.push((label.clone(), s));
                     if best.as_ref().is_none_or(|b| s < b.0) {
-                        best = Some((s, label, r));
+                        best = Some((s, label, posed, r));
                     }
                 }
                 let chosen = match best {
-                    Some((s, label, r)) if s < strain::STRAIN_RATIO * closed => {
-                        registration = r;
+                    Some((s, label, posed, r)) if s < strain::STRAIN_RATIO * closed => {
+                        registration = finish(&posed, r)?;
                         Some(label)
                     }
                     _ => None,
