@@ -186,8 +186,9 @@ pub struct FitParams {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum PoseTemplate {
-    /// Where the closed template's lower-face strain is over the trigger and a pose's is
-    /// under [`strain::STRAIN_RATIO`] of it (docs/dense-stage.md, "Session 25")
+    /// Where the closed template's lower-face strain is over 0.0125 and a pose's under 0.8
+    /// of it: on the held-out tune heads' smiles the face error went from 1.81 to 1.65 mm
+    /// (docs/dense-stage.md, "Session 25")
     #[default]
     Auto,
     /// The template as the prototype has it (or as the jaw's rule opened it)
