@@ -17,10 +17,7 @@ mod strain;
 
 pub use orient::{ORIENT_MARGIN, choose_axes};
 pub use outputs::{FitReport, write_outputs};
-pub use pose::{
-    JAW_MIN, JAW_SHARE, JawPose, LIPS_APART, jaw_pose, lip_opening, posed_template,
-    target_lip_opening,
-};
+pub use pose::{JAW_MIN, JAW_SHARE, JawPose, LIPS_APART, jaw_pose, lip_opening, posed_template};
 pub use prepare::{PreparedPrototype, PreparedTarget};
 pub use reach::{REACH_RETRY, REACH_RETRY_PULL, REACH_TOLERANCE, REACH_WARNING, Reach, reach};
 pub use strain::{
@@ -946,48 +943,18 @@ pub fn fit_prepared(
         let mut template = None;
         if let Some(posed) = jaw.and_then(|j| posed_template(proto, j.jaw)) {
             registration = register(&posed)?;
-        } else if params.pose_template == PoseTemplate::Auto
-            && let Some(edges) = strain::lower_face_edges(proto)
-        {
-            // Where the closed template stretched the lower face, from each pose too.
-            let closed = strain::lower_face_strain(
-                &edges,
-                &proto.framed.positions,
-                &registration.result.positions,
-            );
-            if closed > strain::STRAIN_TRIGGER {
-                let mut tried = Vec::new();
-                // Each pose's first run only: the reach pulls, where they are needed, only
-                // for the pose kept (a bust's shoulders need them every run, 3 s a run).
-                let mut best: Option<(f64, String, TriMesh, DenseResult)> = None;
-                let rimless =
-                    target_lip_opening(proto, &registration.result.positions, &tgt.matcher)
-                        .is_none();
-                for pose in strain::POSES.iter().filter(|p| rimless || !p.rimless_only) {
-                    let (name, c) = (pose.name, pose.contraction);
-                    let Some(posed) = strain::posed_by(proto, name, c) else {
-                        continue;
-                    };
-                    let r = run(&posed, &params.dense_params)?;
-                    let s = strain::lower_face_strain(&edges, &posed.positions, &r.positions);
-                    let label = format!("{name}={c}");
-                    tried.push((label.clone(), s));
-                    if best.as_ref().is_none_or(|b| s < b.0) {
-                        best = Some((s, label, posed, r));
-                    }
+        } else if params.pose_template == PoseTemplate::Auto {
+            // Where the closed template stretched the lower face, from each pose too; the
+            // reach pulls, where they are needed, only for the pose kept.
+            let trials =
+                strain::try_poses(proto, &registration.result.positions, &tgt.matcher, |t| {
+                    run(t, &params.dense_params)
+                })?;
+            if let Some(trials) = trials {
+                if let Some((posed, result)) = trials.kept {
+                    registration = finish(&posed, result)?;
                 }
-                let chosen = match best {
-                    Some((s, label, posed, r)) if s < strain::STRAIN_RATIO * closed => {
-                        registration = finish(&posed, r)?;
-                        Some(label)
-                    }
-                    _ => None,
-                };
-                template = Some(strain::TemplateChoice {
-                    closed_strain: closed,
-                    tried,
-                    chosen,
-                });
+                template = Some(trials.choice);
             }
         }
         Ok(DenseRun {

@@ -175,15 +175,12 @@ pub fn jaw_pose(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::fit::prepare::builtin_prepared as prepared;
     use crate::mesh::Similarity;
     use crate::mesh::ellipse;
     use crate::rbf::RbfOptions;
     use crate::rig::TagKind;
     use crate::rig::prototype::builtin_prototype;
-
-    fn prepared() -> PreparedPrototype {
-        PreparedPrototype::new(&builtin_prototype(), RbfOptions::default()).unwrap()
-    }
 
     #[test]
     fn a_mouth_opens_in_proportion_to_its_height_whichever_way_up_is_given() {

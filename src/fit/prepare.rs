@@ -226,3 +226,13 @@ impl PreparedTarget {
         })
     }
 }
+
+/// The built-in prototype prepared with the default RBF options, for the fit's tests.
+#[cfg(test)]
+pub(crate) fn builtin_prepared() -> PreparedPrototype {
+    PreparedPrototype::new(
+        &crate::rig::prototype::builtin_prototype(),
+        RbfOptions::default(),
+    )
+    .unwrap()
+}

@@ -12,7 +12,8 @@ use std::collections::BTreeMap;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use super::PreparedPrototype;
+use super::{FitError, PreparedPrototype};
+use crate::dense::{DenseError, DenseResult, SurfaceMatcher};
 use crate::mesh::TriMesh;
 use crate::rig::TagKind;
 
@@ -88,6 +89,62 @@ impl std::fmt::Display for TemplateChoice {
             ),
         }
     }
+}
+
+/// What [`try_poses`] found: the strains, and the pose kept with its registration's
+/// first run (without the reach pulls, which only the pose kept needs).
+pub(super) struct PoseTrials {
+    pub choice: TemplateChoice,
+    pub kept: Option<(TriMesh, DenseResult)>,
+}
+
+/// Where the closed template's registration `registered` stretched the lower face over
+/// [`STRAIN_TRIGGER`] (on the target behind `matcher`): each of [`POSES`] (the open jaw
+/// only where the target has no mouth rim) registered by `run`, and the one whose strain
+/// is lowest kept where it is under [`STRAIN_RATIO`] of the closed one's. `None` where
+/// nothing was tried: under the trigger, or no lower face in the rig.
+pub(super) fn try_poses(
+    proto: &PreparedPrototype,
+    registered: &[DVec3],
+    matcher: &SurfaceMatcher,
+    mut run: impl FnMut(&TriMesh) -> Result<DenseResult, DenseError>,
+) -> Result<Option<PoseTrials>, FitError> {
+    let Some(edges) = lower_face_edges(proto) else {
+        return Ok(None);
+    };
+    let closed = lower_face_strain(&edges, &proto.framed.positions, registered);
+    if closed <= STRAIN_TRIGGER {
+        return Ok(None);
+    }
+    let rimless = super::pose::target_lip_opening(proto, registered, matcher).is_none();
+    let mut tried = Vec::new();
+    let mut best: Option<(f64, String, TriMesh, DenseResult)> = None;
+    for pose in POSES.iter().filter(|p| rimless || !p.rimless_only) {
+        let Some(posed) = posed_by(proto, pose.name, pose.contraction) else {
+            continue;
+        };
+        let result = run(&posed)?;
+        let s = lower_face_strain(&edges, &posed.positions, &result.positions);
+        let label = format!("{}={}", pose.name, pose.contraction);
+        tried.push((label.clone(), s));
+        if best.as_ref().is_none_or(|b| s < b.0) {
+            best = Some((s, label, posed, result));
+        }
+    }
+    let (chosen, kept) = match best {
+        Some((s, label, posed, result)) if s < STRAIN_RATIO * closed => {
+            (Some(label), Some((posed, result)))
+        }
+        _ => (None, None),
+    };
+    Ok(Some(PoseTrials {
+        choice: TemplateChoice {
+            closed_strain: closed,
+            tried,
+            chosen,
+        },
+        kept,
+    }))
 }
 
 /// The prototype's edges (both ends' vertices), once each: those of the lower face, and
@@ -172,12 +229,9 @@ pub fn posed_by(proto: &PreparedPrototype, name: &str, contraction: f64) -> Opti
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::fit::prepare::builtin_prepared as prepared;
     use crate::rbf::RbfOptions;
     use crate::rig::prototype::builtin_prototype;
-
-    fn prepared() -> PreparedPrototype {
-        PreparedPrototype::new(&builtin_prototype(), RbfOptions::default()).unwrap()
-    }
 
     #[test]
     fn a_head_moved_turned_and_scaled_is_not_strained() {
