@@ -969,6 +969,8 @@ fn an_ict_smile_is_registered_from_the_prototype_smiling() {
         choice.closed_strain > facemorph::fit::STRAIN_TRIGGER,
         "{choice:?}"
     );
+    // Its mouth's corners, raised on its own rim, tell the smile too.
+    assert!(choice.corners_smile(), "{choice:?}");
     assert_eq!(
         choice.chosen.as_deref(),
         Some("happiness=0.8"),
@@ -986,6 +988,36 @@ fn an_ict_smile_is_registered_from_the_prototype_smiling() {
     let (p, neutral, _) = ict_expression_case(&dir, &[]);
     let (plain, _) = fit_posed_and_closed(&p, &neutral);
     assert!(plain.template.is_none(), "{:?}", plain.template);
+}
+
+#[test]
+fn an_ict_smile_too_slight_to_stretch_the_lips_past_the_line_is_told_by_its_corners() {
+    let Some(dir) = crate::support::ict_dir() else {
+        return;
+    };
+    // ICT's smile alone at 0.6: the closed template reaches it with the lower face's
+    // strain under the trigger, but the mouth's corners on its own rim are raised.
+    let smile = [("mouthSmile_L", 0.6), ("mouthSmile_R", 0.6)];
+    let (p, target, truth) = ict_expression_case(&dir, &smile);
+    let (posed, closed) = fit_posed_and_closed(&p, &target);
+    let choice = posed.template.clone().expect("the mouth's corners raised");
+    assert!(closed.template.is_none());
+    assert!(
+        choice.closed_strain < facemorph::fit::STRAIN_TRIGGER,
+        "{choice:?}"
+    );
+    assert!(choice.corners_smile(), "{choice:?}");
+    assert_eq!(
+        choice.chosen.as_deref(),
+        Some("happiness=0.8"),
+        "{choice:?}"
+    );
+    let (lp, lc) = (
+        lower_face_error(&p, &posed.morphed.positions, &truth),
+        lower_face_error(&p, &closed.morphed.positions, &truth),
+    );
+    eprintln!("slight smile: lower face {lp:.3} cm posed, {lc:.3} closed; {choice:?}");
+    assert!(lp < 0.85 * lc, "lower face: posed {lp} vs closed {lc}");
 }
 
 #[test]

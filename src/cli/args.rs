@@ -517,9 +517,9 @@ pub struct SearchArgs {
     #[arg(long, value_enum, default_value_t = crate::fit::OpenJaw::default())]
     pub open_jaw: crate::fit::OpenJaw,
     /// Dense stage: whether, where the closed template's registration stretches the lips
-    /// and chin far more than an identity's does, it registers again from the prototype
-    /// smiling and with its jaw open, and keeps the one that stretches them least (a smile,
-    /// an open mouth the scan has filled)
+    /// and chin far more than an identity's does, or the target's mouth has its corners
+    /// raised, it registers again from the prototype smiling and with its jaw open, and
+    /// keeps the one that stretches them least (a smile, an open mouth the scan has filled)
     #[arg(long, value_enum, default_value_t = crate::fit::PoseTemplate::default())]
     pub pose_template: crate::fit::PoseTemplate,
     /// Dense stage: when the reach pulls are used

@@ -21,5 +21,6 @@ pub use nicp::{
     DenseError, DenseParams, DenseResult, ReachPulls, SmoothTarget, StepStats, out_of_reach_pull,
     register_nicp,
 };
+pub use rims::{RimLoop, longest_chord};
 pub use system::{Pull, SolveState, StiffnessSystem};
 pub use unreached::UNREACHED_TOLERANCE;

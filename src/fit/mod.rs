@@ -17,12 +17,15 @@ mod strain;
 
 pub use orient::{ORIENT_MARGIN, choose_axes};
 pub use outputs::{FitReport, write_outputs};
-pub use pose::{JAW_MIN, JAW_SHARE, JawPose, LIPS_APART, jaw_pose, lip_opening, posed_template};
+pub use pose::{
+    JAW_MIN, JAW_SHARE, JawPose, LIPS_APART, corners_raised, jaw_pose, lip_heights, lip_opening,
+    posed_template,
+};
 pub use prepare::{PreparedPrototype, PreparedTarget};
 pub use reach::{REACH_RETRY, REACH_RETRY_PULL, REACH_TOLERANCE, REACH_WARNING, Reach, reach};
 pub use strain::{
-    LowerFaceEdges, POSES, Pose, STRAIN_RATIO, STRAIN_TRIGGER, TemplateChoice, lower_face_edges,
-    lower_face_strain, posed_by,
+    CORNERS_RAISED, LowerFaceEdges, POSES, Pose, STRAIN_RATIO, STRAIN_TRIGGER, TemplateChoice,
+    lower_face_edges, lower_face_strain, posed_by,
 };
 
 use std::sync::Arc;
@@ -179,13 +182,16 @@ pub struct FitParams {
 
 /// Whether the dense stage registers again from the prototype posed with the rig's
 /// expressions ([`strain::POSES`]) where the closed template's registration stretched
-/// the lower face ([`strain::STRAIN_TRIGGER`]), keeping the pose that stretches it least.
+/// the lower face ([`strain::STRAIN_TRIGGER`]) or the target's mouth corners are raised
+/// ([`strain::CORNERS_RAISED`]), keeping the pose that stretches it least.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum PoseTemplate {
     /// Where the closed template's lower-face strain is over 0.0125 and a pose's under 0.8
-    /// of it: on the held-out tune heads' smiles the face error went from 1.81 to 1.65 mm
-    /// (docs/dense-stage.md, "Session 25")
+    /// of it, or the target's mouth corners sit over 0.065 of its width higher than the
+    /// prototype's and the smile's strain is under the closed one's: on the held-out tune
+    /// heads' smiles the face error went from 1.81 to 1.64 mm (docs/dense-stage.md,
+    /// "Sessions 25 and 26")
     #[default]
     Auto,
     /// The template as the prototype has it (or as the jaw's rule opened it)

@@ -10,7 +10,7 @@ use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use super::PreparedPrototype;
-use crate::dense::SurfaceMatcher;
+use crate::dense::{RimLoop, SurfaceMatcher, longest_chord};
 use crate::mesh::TriMesh;
 use crate::rig::Rig;
 
@@ -52,12 +52,25 @@ impl std::fmt::Display for JawPose {
     }
 }
 
-/// How far apart the two sides of the loop `points` (in loop order) are between the
-/// corners `a` and `b` (a mouth's lips): the mean height, along `up` made square to the
-/// chord, of one side's points over the middle half of the chord above the other's, as
-/// a share of the chord's length. The sides part at the loop's points nearest the
-/// corners. `None` where a side has no point there.
+/// How high the two sides of the loop `points` (in loop order) lie between the corners
+/// `a` and `b` (a mouth's lips): each side's mean height, along `up` made square to the
+/// chord, over the middle half of the chord, as a share of the chord's length; the
+/// higher side first. The sides part at the loop's points nearest the corners. `None`
+/// where a side has no point there.
+pub fn lip_heights(points: &[DVec3], a: DVec3, b: DVec3, up: DVec3) -> Option<[f64; 2]> {
+    let ([upper, lower], length) = side_heights(points, a, b, up)?;
+    Some([upper / length, lower / length])
+}
+
+/// How far apart the two sides of the loop `points` are between the corners `a` and `b`:
+/// the upper side's [`lip_heights`] over the lower's.
 pub fn opening(points: &[DVec3], a: DVec3, b: DVec3, up: DVec3) -> Option<f64> {
+    let ([upper, lower], length) = side_heights(points, a, b, up)?;
+    Some((upper - lower) / length)
+}
+
+/// [`lip_heights`] in the loop's units, and the chord's length.
+fn side_heights(points: &[DVec3], a: DVec3, b: DVec3, up: DVec3) -> Option<([f64; 2], f64)> {
     let chord = b - a;
     let length2 = chord.length_squared();
     if points.len() < 3 || length2.is_nan() || length2 <= 0.0 {
@@ -86,7 +99,8 @@ pub fn opening(points: &[DVec3], a: DVec3, b: DVec3, up: DVec3) -> Option<f64> {
         }
         (count > 0).then(|| sum / count as f64)
     };
-    Some((side(i, j)? - side(j, i)?).abs() / length2.sqrt())
+    let (x, y) = (side(i, j)?, side(j, i)?);
+    Some(([x.max(y), x.min(y)], length2.sqrt()))
 }
 
 /// The lips' opening of `positions` (the prototype's vertex order): how far apart the
@@ -115,17 +129,14 @@ pub(super) fn mouth_corners(rig: &Rig, positions: &[DVec3]) -> Option<[DVec3; 2]
     Some([corner("left_mouth_corner")?, corner("right_mouth_corner")?])
 }
 
-/// The opening of the target's own mouth rim, between the corners of the first
-/// registration `registered`, where the target has a rim near its slit: the rim whose
-/// centre lies nearest the slit's, within half the mouth's width, and that reaches
-/// within a quarter of it of both corners. A first registration can leave a lower lip
-/// far below the upper one (a mouth wide open, its lip beyond the Welsch scale): its
-/// own slit then measures too little.
-pub fn target_lip_opening(
+/// The target's own mouth rim, found from the first registration `registered`: the rim
+/// whose centre lies nearest the registered slit's, within half the mouth's width, and
+/// that reaches within a quarter of it of both registered corners.
+fn target_mouth_rim<'m>(
     proto: &PreparedPrototype,
     registered: &[DVec3],
-    matcher: &SurfaceMatcher,
-) -> Option<f64> {
+    matcher: &'m SurfaceMatcher,
+) -> Option<(&'m RimLoop, [DVec3; 2])> {
     let [a, b] = mouth_corners(&proto.prototype.rig, registered)?;
     let slit = slit_at(proto, registered);
     let centre = |ps: &[DVec3]| ps.iter().sum::<DVec3>() / ps.len().max(1) as f64;
@@ -136,7 +147,42 @@ pub fn target_lip_opening(
         .map(|l| (l, centre(&l.points).distance(c)))
         .filter(|&(_, d)| d < 0.5 * width)
         .min_by(|x, y| x.1.total_cmp(&y.1))
-        .and_then(|(l, _)| opening(&l.points, a, b, DVec3::Y))
+        .map(|(l, _)| (l, [a, b]))
+}
+
+/// The opening of the target's own mouth rim ([`target_mouth_rim`]), between the
+/// corners of the first registration `registered`. A first registration can leave a
+/// lower lip far below the upper one (a mouth wide open, its lip beyond the Welsch
+/// scale): its own slit then measures too little.
+pub fn target_lip_opening(
+    proto: &PreparedPrototype,
+    registered: &[DVec3],
+    matcher: &SurfaceMatcher,
+) -> Option<f64> {
+    let (rim, [a, b]) = target_mouth_rim(proto, registered, matcher)?;
+    opening(&rim.points, a, b, DVec3::Y)
+}
+
+/// How much lower the middle of the target's upper lip lies against its mouth's
+/// corners than the prototype's does (a share of the mouth's width): a smile lifts the
+/// corners towards the upper lip. Each mouth is measured on its own rim between its own
+/// corners (the ends of the rim's longest chord): the target's mouth rim
+/// ([`target_mouth_rim`]) and the prototype's lip slit. `None` where the target has no
+/// mouth rim, or one under half as open as the prototype's (a rim a scan has closed to
+/// a slit has its upper lip on the corners' chord whatever the corners do).
+pub fn corners_raised(
+    proto: &PreparedPrototype,
+    registered: &[DVec3],
+    matcher: &SurfaceMatcher,
+) -> Option<f64> {
+    let heights = |points: &[DVec3], corners: [usize; 2]| {
+        lip_heights(points, points[corners[0]], points[corners[1]], DVec3::Y)
+    };
+    let (rim, _) = target_mouth_rim(proto, registered, matcher)?;
+    let [upper, lower] = heights(&rim.points, rim.corners)?;
+    let slit = slit_at(proto, &proto.framed.positions);
+    let [own_upper, own_lower] = heights(&slit, longest_chord(&slit))?;
+    (upper - lower >= 0.5 * (own_upper - own_lower)).then_some(own_upper - upper)
 }
 
 /// The prototype's framed mesh with the rig's jaw at `jaw` (0..1).
@@ -262,6 +308,73 @@ mod tests {
         // On a closed target, nothing: the closed slit's rim is the prototype's.
         let own = SurfaceMatcher::new(&proto.framed).unwrap();
         assert_eq!(jaw_pose(&proto, closed, &own), None);
+    }
+
+    #[test]
+    fn a_mouth_s_lips_are_measured_from_its_corners_chord() {
+        let (a, b) = (DVec3::new(-2.0, 0.0, 0.0), DVec3::new(2.0, 0.0, 0.0));
+        // An upper lip 0.5 high and a lower one 0.3 deep: 0.95 of each over the middle
+        // half, as shares of the width 4; moved up, both the same against the chord.
+        let mut mouth = ellipse(64, 2.0, 0.5, 0.0);
+        for p in mouth.iter_mut().filter(|p| p.y < 0.0) {
+            p.y *= 0.6;
+        }
+        let [upper, lower] = lip_heights(&mouth, a, b, DVec3::Y).unwrap();
+        assert!((upper - 0.95 * 0.5 / 4.0).abs() < 0.01, "{upper}");
+        assert!((lower + 0.95 * 0.3 / 4.0).abs() < 0.01, "{lower}");
+        let up = DVec3::new(0.0, 1.0, 0.0);
+        let lifted: Vec<DVec3> = mouth.iter().map(|&p| p + up).collect();
+        let there = lip_heights(&lifted, a + up, b + up, DVec3::Y).unwrap();
+        assert!((there[0] - upper).abs() < 1e-12 && (there[1] - lower).abs() < 1e-12);
+        let o = opening(&mouth, a, b, DVec3::Y).unwrap();
+        assert!((o - (upper - lower)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_smile_raises_the_mouth_s_corners_an_open_jaw_does_not() {
+        let proto = prepared();
+        // Each target's rim is found from the closed prototype as its registration.
+        let closed = &proto.framed.positions;
+        let raised = |m: &TriMesh| corners_raised(&proto, closed, &SurfaceMatcher::new(m).unwrap());
+        let own = raised(&proto.framed).expect("the built-in head's mouth rim");
+        assert!(own.abs() < 1e-9, "{own}");
+        // The built-in rig's smile lifts the corners less than ICT's (its muscles' pull):
+        // at full strength past the line, at half strength about half as far.
+        let smiling = crate::fit::strain::posed_by(&proto, "happiness", 1.0).unwrap();
+        let smile = raised(&smiling).unwrap();
+        let half =
+            raised(&crate::fit::strain::posed_by(&proto, "happiness", 0.5).unwrap()).unwrap();
+        let open = raised(&posed_template(&proto, 0.3).unwrap());
+        eprintln!("smile {smile}, half {half}, jaw 0.3 {open:?}");
+        assert!(smile > crate::fit::strain::CORNERS_RAISED, "smile {smile}");
+        assert!(
+            half > 0.3 * smile && half < 0.7 * smile,
+            "half {half}, full {smile}"
+        );
+        assert!(
+            open.is_none_or(|r| r < 0.5 * crate::fit::strain::CORNERS_RAISED),
+            "{open:?}"
+        );
+        // A share of the mouth's width: the same on the smile scaled and moved.
+        let moved = Similarity {
+            rotation: glam::DMat3::IDENTITY,
+            scale: 2.5,
+            translation: DVec3::new(3.0, -1.0, 7.0),
+        };
+        let far = |m: &TriMesh| {
+            TriMesh::new(
+                m.positions.iter().map(|&p| moved.apply(p)).collect(),
+                m.triangles.clone(),
+            )
+        };
+        let there: Vec<DVec3> = closed.iter().map(|&p| moved.apply(p)).collect();
+        let r = corners_raised(
+            &proto,
+            &there,
+            &SurfaceMatcher::new(&far(&smiling)).unwrap(),
+        )
+        .unwrap();
+        assert!((r - smile).abs() < 1e-9, "{r} vs {smile}");
     }
 
     #[test]

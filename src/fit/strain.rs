@@ -5,7 +5,10 @@
 //! same, but its edges there change length far more than an identity's do. Where they
 //! do, the template is posed with each of a few of the rig's expressions, registered
 //! again, and the pose whose registration stretches the lower face least is kept if it
-//! stretches it much less (docs/dense-stage.md, "Session 25").
+//! stretches it much less (docs/dense-stage.md, "Session 25"). A smile too slight to
+//! stretch it past the line still lifts the mouth's corners against the upper lip, which
+//! a target with a mouth rim of its own shows ([`super::pose::corners_raised`]; "Session
+//! 26").
 
 use std::collections::BTreeMap;
 
@@ -33,6 +36,15 @@ pub const STRAIN_TRIGGER: f64 = 0.0125;
 /// 0.36–0.86 of the closed one's (9 of 10 under 0.8), the other heads' 0.61 and 0.73 at
 /// the lowest (two heads, 0.08 mm worse each), then 0.88 and over.
 pub const STRAIN_RATIO: f64 = 0.8;
+
+/// A target whose mouth's corners sit this much higher against its upper lip than the
+/// prototype's ([`super::pose::corners_raised`], a share of the mouth's width) is
+/// smiling, whatever the strain. Measured on the first registrations of the ten held-out
+/// tune draws: the smiles 0.078–0.102, the other 150 heads with a mouth rim of their own
+/// (the open jaws aside, which the jaw's rule poses first) up to 0.055 (wide identities;
+/// σ = 1 identities up to 0.038); the line lies midway. A smile told this way keeps the
+/// smiling template unless it stretches the lower face more than the closed one.
+pub const CORNERS_RAISED: f64 = 0.065;
 
 /// A pose of the template to try.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -64,10 +76,21 @@ pub const POSES: [Pose; 2] = [
 pub struct TemplateChoice {
     /// The closed template's registration's lower-face strain ([`lower_face_strain`]).
     pub closed_strain: f64,
+    /// How much higher the target's mouth corners sit than the prototype's
+    /// ([`super::pose::corners_raised`]); `None` where the target has no open mouth rim.
+    #[serde(default)]
+    pub corners_raised: Option<f64>,
     /// Each pose tried (`name=contraction`) and its registration's strain.
     pub tried: Vec<(String, f64)>,
     /// The pose kept, where one was.
     pub chosen: Option<String>,
+}
+
+impl TemplateChoice {
+    /// Whether the mouth's corners say the target smiles ([`CORNERS_RAISED`]).
+    pub fn corners_smile(&self) -> bool {
+        self.corners_raised.is_some_and(|r| r > CORNERS_RAISED)
+    }
 }
 
 impl std::fmt::Display for TemplateChoice {
@@ -76,13 +99,26 @@ impl std::fmt::Display for TemplateChoice {
             .map(|(p, s)| format!("{p} {s:.4}"))
             .collect::<Vec<_>>()
             .join(", ");
-        write!(
-            f,
-            "the lips and chin stretched (strain {:.4}, over {STRAIN_TRIGGER}); registered again from the prototype posed ({tried}): ",
-            self.closed_strain
-        )?;
+        if self.corners_smile() {
+            write!(
+                f,
+                "the mouth's corners raised ({:.3} of its width over the prototype's), the lips and chin's strain {:.4}",
+                self.corners_raised.unwrap_or(0.0),
+                self.closed_strain
+            )?;
+        } else {
+            write!(
+                f,
+                "the lips and chin stretched (strain {:.4}, over {STRAIN_TRIGGER})",
+                self.closed_strain
+            )?;
+        }
+        write!(f, "; registered again from the prototype posed ({tried}): ")?;
         match &self.chosen {
             Some(p) => write!(f, "{p} kept"),
+            None if self.corners_smile() => {
+                write!(f, "it stretched them more, the closed one kept")
+            }
             None => write!(
                 f,
                 "none stretched them under {STRAIN_RATIO} as much, the closed one kept"
@@ -99,10 +135,12 @@ pub(super) struct PoseTrials {
 }
 
 /// Where the closed template's registration `registered` stretched the lower face over
-/// [`STRAIN_TRIGGER`] (on the target behind `matcher`): each of [`POSES`] (the open jaw
-/// only where the target has no mouth rim) registered by `run`, and the one whose strain
-/// is lowest kept where it is under [`STRAIN_RATIO`] of the closed one's. `None` where
-/// nothing was tried: under the trigger, or no lower face in the rig.
+/// [`STRAIN_TRIGGER`], or the target's mouth corners are raised over [`CORNERS_RAISED`]
+/// (on the target behind `matcher`): each of [`POSES`] (the open jaw only where the
+/// target has no mouth rim) registered by `run`, and the one whose strain is lowest kept
+/// where it is under [`STRAIN_RATIO`] of the closed one's (under the closed one's where
+/// the corners are raised). `None` where nothing was tried: neither sign, or no lower
+/// face in the rig.
 pub(super) fn try_poses(
     proto: &PreparedPrototype,
     registered: &[DVec3],
@@ -113,11 +151,17 @@ pub(super) fn try_poses(
         return Ok(None);
     };
     let closed = lower_face_strain(&edges, &proto.framed.positions, registered);
-    if closed <= STRAIN_TRIGGER {
+    let corners_raised = super::pose::corners_raised(proto, registered, matcher);
+    let mut choice = TemplateChoice {
+        closed_strain: closed,
+        corners_raised,
+        tried: Vec::new(),
+        chosen: None,
+    };
+    if closed <= STRAIN_TRIGGER && !choice.corners_smile() {
         return Ok(None);
     }
     let rimless = super::pose::target_lip_opening(proto, registered, matcher).is_none();
-    let mut tried = Vec::new();
     let mut best: Option<(f64, String, TriMesh, DenseResult)> = None;
     for pose in POSES.iter().filter(|p| rimless || !p.rimless_only) {
         let Some(posed) = posed_by(proto, pose.name, pose.contraction) else {
@@ -126,25 +170,24 @@ pub(super) fn try_poses(
         let result = run(&posed)?;
         let s = lower_face_strain(&edges, &posed.positions, &result.positions);
         let label = format!("{}={}", pose.name, pose.contraction);
-        tried.push((label.clone(), s));
+        choice.tried.push((label.clone(), s));
         if best.as_ref().is_none_or(|b| s < b.0) {
             best = Some((s, label, posed, result));
         }
     }
-    let (chosen, kept) = match best {
-        Some((s, label, posed, result)) if s < STRAIN_RATIO * closed => {
-            (Some(label), Some((posed, result)))
-        }
-        _ => (None, None),
+    let ratio = if choice.corners_smile() {
+        1.0
+    } else {
+        STRAIN_RATIO
     };
-    Ok(Some(PoseTrials {
-        choice: TemplateChoice {
-            closed_strain: closed,
-            tried,
-            chosen,
-        },
-        kept,
-    }))
+    let kept = match best {
+        Some((s, label, posed, result)) if s < ratio * closed => {
+            choice.chosen = Some(label);
+            Some((posed, result))
+        }
+        _ => None,
+    };
+    Ok(Some(PoseTrials { choice, kept }))
 }
 
 /// The prototype's edges (both ends' vertices), once each: those of the lower face, and
