@@ -950,6 +950,33 @@ fn fit_posed_and_closed(p: &facemorph::rig::Prototype, target: &TriMesh) -> (Fit
     (fit_with(PoseTemplate::Auto), fit_with(PoseTemplate::Never))
 }
 
+/// ICT's neutral head with `smile` (blendshape weights), fitted with and without the
+/// pose trials: the smiling prototype is kept, only it is tried (the head has its own
+/// mouth rim), and it fits the lips and jaw better. The trials' record, for what told
+/// the smile.
+fn a_smile_is_registered_from_the_prototype_smiling(
+    dir: &std::path::Path,
+    smile: &[(&str, f64)],
+) -> facemorph::fit::TemplateChoice {
+    let (p, target, truth) = ict_expression_case(dir, smile);
+    let (posed, closed) = fit_posed_and_closed(&p, &target);
+    let choice = posed.template.clone().expect("a pose tried");
+    assert!(closed.template.is_none());
+    assert_eq!(
+        choice.chosen.as_deref(),
+        Some("happiness=0.8"),
+        "{choice:?}"
+    );
+    assert_eq!(choice.tried.len(), 1, "{choice:?}");
+    let (lp, lc) = (
+        lower_face_error(&p, &posed.morphed.positions, &truth),
+        lower_face_error(&p, &closed.morphed.positions, &truth),
+    );
+    eprintln!("{smile:?}: lower face {lp:.3} cm posed, {lc:.3} closed; {choice:?}");
+    assert!(lp < 0.85 * lc, "lower face: posed {lp} vs closed {lc}");
+    choice
+}
+
 #[test]
 fn an_ict_smile_is_registered_from_the_prototype_smiling() {
     let Some(dir) = crate::support::ict_dir() else {
@@ -961,29 +988,13 @@ fn an_ict_smile_is_registered_from_the_prototype_smiling() {
         ("cheekSquint_L", 0.3),
         ("cheekSquint_R", 0.3),
     ];
-    let (p, target, truth) = ict_expression_case(&dir, &smile);
-    let (posed, closed) = fit_posed_and_closed(&p, &target);
-    let choice = posed.template.clone().expect("the lips and chin stretched");
-    assert!(closed.template.is_none());
+    let choice = a_smile_is_registered_from_the_prototype_smiling(&dir, &smile);
+    // Both signs: the lips and chin stretched, the mouth's corners raised on its rim.
     assert!(
         choice.closed_strain > facemorph::fit::STRAIN_TRIGGER,
         "{choice:?}"
     );
-    // Its mouth's corners, raised on its own rim, tell the smile too.
     assert!(choice.corners_smile(), "{choice:?}");
-    assert_eq!(
-        choice.chosen.as_deref(),
-        Some("happiness=0.8"),
-        "{choice:?}"
-    );
-    // The open jaw is not tried: the head has its own mouth rim.
-    assert_eq!(choice.tried.len(), 1, "{choice:?}");
-    let (lp, lc) = (
-        lower_face_error(&p, &posed.morphed.positions, &truth),
-        lower_face_error(&p, &closed.morphed.positions, &truth),
-    );
-    eprintln!("smile: lower face {lp:.3} cm posed, {lc:.3} closed; {choice:?}");
-    assert!(lp < 0.85 * lc, "lower face: posed {lp} vs closed {lc}");
     // The neutral head itself: not stretched, nothing tried.
     let (p, neutral, _) = ict_expression_case(&dir, &[]);
     let (plain, _) = fit_posed_and_closed(&p, &neutral);
@@ -998,26 +1009,12 @@ fn an_ict_smile_too_slight_to_stretch_the_lips_past_the_line_is_told_by_its_corn
     // ICT's smile alone at 0.6: the closed template reaches it with the lower face's
     // strain under the trigger, but the mouth's corners on its own rim are raised.
     let smile = [("mouthSmile_L", 0.6), ("mouthSmile_R", 0.6)];
-    let (p, target, truth) = ict_expression_case(&dir, &smile);
-    let (posed, closed) = fit_posed_and_closed(&p, &target);
-    let choice = posed.template.clone().expect("the mouth's corners raised");
-    assert!(closed.template.is_none());
+    let choice = a_smile_is_registered_from_the_prototype_smiling(&dir, &smile);
     assert!(
         choice.closed_strain < facemorph::fit::STRAIN_TRIGGER,
         "{choice:?}"
     );
     assert!(choice.corners_smile(), "{choice:?}");
-    assert_eq!(
-        choice.chosen.as_deref(),
-        Some("happiness=0.8"),
-        "{choice:?}"
-    );
-    let (lp, lc) = (
-        lower_face_error(&p, &posed.morphed.positions, &truth),
-        lower_face_error(&p, &closed.morphed.positions, &truth),
-    );
-    eprintln!("slight smile: lower face {lp:.3} cm posed, {lc:.3} closed; {choice:?}");
-    assert!(lp < 0.85 * lc, "lower face: posed {lp} vs closed {lc}");
 }
 
 #[test]
