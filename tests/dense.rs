@@ -937,17 +937,70 @@ fn lower_face_error(p: &facemorph::rig::Prototype, positions: &[DVec3], truth: &
         / vs.len() as f64
 }
 
+/// `target` fitted quickly with `pose_template`.
+fn fit_with(
+    p: &facemorph::rig::Prototype,
+    target: &TriMesh,
+    pose_template: facemorph::fit::PoseTemplate,
+) -> FitResult {
+    let params = facemorph::fit::FitParams {
+        pose_template,
+        ..crate::support::quick(3)
+    };
+    fit(p, target, &params, &Backend::Cpu, &mut |_| {}).unwrap()
+}
+
 /// `target` fitted with the template posed where its lower face stretched, and not.
 fn fit_posed_and_closed(p: &facemorph::rig::Prototype, target: &TriMesh) -> (FitResult, FitResult) {
     use facemorph::fit::PoseTemplate;
-    let fit_with = |pose_template: PoseTemplate| {
-        let params = facemorph::fit::FitParams {
-            pose_template,
-            ..crate::support::quick(3)
-        };
-        fit(p, target, &params, &Backend::Cpu, &mut |_| {}).unwrap()
-    };
-    (fit_with(PoseTemplate::Auto), fit_with(PoseTemplate::Never))
+    (
+        fit_with(p, target, PoseTemplate::Auto),
+        fit_with(p, target, PoseTemplate::Never),
+    )
+}
+
+#[test]
+fn a_smile_asked_for_is_registered_from_the_prototype_smiling_whatever_the_measures_say() {
+    use facemorph::fit::PoseTemplate;
+    // The built-in head smiling at half strength: under both of auto's signs.
+    let p = facemorph::rig::prototype::builtin_prototype();
+    let smile = (p.rig.expressions.iter())
+        .find(|e| e.name == "happiness")
+        .unwrap();
+    let truth =
+        facemorph::muscle::deform(&p.mesh.positions, &p.rig, &smile.contractions, 0.5).unwrap();
+    let target = TriMesh::new(truth.clone(), p.mesh.triangles.clone());
+    let told = fit_with(&p, &target, PoseTemplate::Auto);
+    let asked = fit_with(&p, &target, PoseTemplate::Smile);
+    assert!(told.template.is_none(), "{:?}", told.template);
+    let choice = kept_the_smile(&p, &asked, &told, &truth, 1.0);
+    assert!(choice.asked, "{choice:?}");
+}
+
+/// `smiling`'s pose trials tried the smiling prototype alone and kept it, and its lips
+/// and jaw lie nearer `truth` than `other`'s, under `factor` of their error. The trials'
+/// record.
+fn kept_the_smile(
+    p: &facemorph::rig::Prototype,
+    smiling: &FitResult,
+    other: &FitResult,
+    truth: &[DVec3],
+    factor: f64,
+) -> facemorph::fit::TemplateChoice {
+    let choice = smiling.template.clone().expect("a pose tried");
+    assert_eq!(
+        choice.chosen.as_deref(),
+        Some("happiness=0.8"),
+        "{choice:?}"
+    );
+    assert_eq!(choice.tried.len(), 1, "{choice:?}");
+    let (ls, lo) = (
+        lower_face_error(p, &smiling.morphed.positions, truth),
+        lower_face_error(p, &other.morphed.positions, truth),
+    );
+    eprintln!("lower face {ls:.4} smiling, {lo:.4} not; {choice}");
+    assert!(ls < factor * lo, "lower face: smiling {ls} vs {lo}");
+    choice
 }
 
 /// ICT's neutral head with `smile` (blendshape weights), fitted with and without the
@@ -960,21 +1013,8 @@ fn a_smile_is_registered_from_the_prototype_smiling(
 ) -> facemorph::fit::TemplateChoice {
     let (p, target, truth) = ict_expression_case(dir, smile);
     let (posed, closed) = fit_posed_and_closed(&p, &target);
-    let choice = posed.template.clone().expect("a pose tried");
     assert!(closed.template.is_none());
-    assert_eq!(
-        choice.chosen.as_deref(),
-        Some("happiness=0.8"),
-        "{choice:?}"
-    );
-    assert_eq!(choice.tried.len(), 1, "{choice:?}");
-    let (lp, lc) = (
-        lower_face_error(&p, &posed.morphed.positions, &truth),
-        lower_face_error(&p, &closed.morphed.positions, &truth),
-    );
-    eprintln!("{smile:?}: lower face {lp:.3} cm posed, {lc:.3} closed; {choice:?}");
-    assert!(lp < 0.85 * lc, "lower face: posed {lp} vs closed {lc}");
-    choice
+    kept_the_smile(&p, &posed, &closed, &truth, 0.85)
 }
 
 #[test]

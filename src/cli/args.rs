@@ -519,7 +519,8 @@ pub struct SearchArgs {
     /// Dense stage: whether, where the closed template's registration stretches the lips
     /// and chin far more than an identity's does, or the target's mouth has its corners
     /// raised, it registers again from the prototype smiling and with its jaw open, and
-    /// keeps the one that stretches them least (a smile, an open mouth the scan has filled)
+    /// keeps the one that stretches them least (a smile, an open mouth the scan has filled);
+    /// smile: always from the prototype smiling, for a smile the measures miss
     #[arg(long, value_enum, default_value_t = crate::fit::PoseTemplate::default())]
     pub pose_template: crate::fit::PoseTemplate,
     /// Dense stage: when the reach pulls are used

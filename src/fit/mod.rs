@@ -196,6 +196,10 @@ pub enum PoseTemplate {
     Auto,
     /// The template as the prototype has it (or as the jaw's rule opened it)
     Never,
+    /// The prototype smiling (its rig's `happiness` at 0.8), whatever the measures say,
+    /// where the jaw's rule did not open it: for a smile the measures miss (a closed mouth
+    /// smiling slightly)
+    Smile,
 }
 
 /// Whether the dense stage registers again from the prototype with its jaw open, where
@@ -949,13 +953,17 @@ pub fn fit_prepared(
         let mut template = None;
         if let Some(posed) = jaw.and_then(|j| posed_template(proto, j.jaw)) {
             registration = register(&posed)?;
-        } else if params.pose_template == PoseTemplate::Auto {
-            // Where the closed template stretched the lower face, from each pose too; the
-            // reach pulls, where they are needed, only for the pose kept.
-            let trials =
-                strain::try_poses(proto, &registration.result.positions, &tgt.matcher, |t| {
-                    run(t, &params.dense_params)
-                })?;
+        } else if params.pose_template != PoseTemplate::Never {
+            // Where the closed template stretched the lower face, from each pose too (or
+            // from the smile as asked); the reach pulls, where they are needed, only for
+            // the pose kept.
+            let trials = strain::try_poses(
+                proto,
+                &registration.result.positions,
+                &tgt.matcher,
+                params.pose_template == PoseTemplate::Smile,
+                |t| run(t, &params.dense_params),
+            )?;
             if let Some(trials) = trials {
                 if let Some((posed, result)) = trials.kept {
                     registration = finish(&posed, result)?;

@@ -84,6 +84,9 @@ pub struct TemplateChoice {
     pub tried: Vec<(String, f64)>,
     /// The pose kept, where one was.
     pub chosen: Option<String>,
+    /// Whether the smile was asked for (`--pose-template smile`), not told.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub asked: bool,
 }
 
 impl TemplateChoice {
@@ -99,7 +102,19 @@ impl std::fmt::Display for TemplateChoice {
             .map(|(p, s)| format!("{p} {s:.4}"))
             .collect::<Vec<_>>()
             .join(", ");
-        if self.corners_smile() {
+        if self.asked && self.tried.is_empty() {
+            return write!(
+                f,
+                "the smile asked for, but the rig has no `happiness` expression: the closed one kept"
+            );
+        }
+        if self.asked {
+            write!(
+                f,
+                "the smile asked for (the lips and chin's strain {:.4} closed)",
+                self.closed_strain
+            )?;
+        } else if self.corners_smile() {
             write!(
                 f,
                 "the mouth's corners raised ({:.3} of its width over the prototype's), the lips and chin's strain {:.4}",
@@ -139,12 +154,14 @@ pub(super) struct PoseTrials {
 /// (on the target behind `matcher`): each of [`POSES`] (the open jaw only where the
 /// target has no mouth rim) registered by `run`, and the one whose strain is lowest kept
 /// where it is under [`STRAIN_RATIO`] of the closed one's (under the closed one's where
-/// the corners are raised). `None` where nothing was tried: neither sign, or no lower
-/// face in the rig.
+/// the corners are raised). With `smile` asked for, the smiling pose alone, kept
+/// whatever the signs and strains. `None` where nothing was tried: neither sign (nor the
+/// smile asked for), or no lower face or smile in the rig.
 pub(super) fn try_poses(
     proto: &PreparedPrototype,
     registered: &[DVec3],
     matcher: &SurfaceMatcher,
+    smile: bool,
     mut run: impl FnMut(&TriMesh) -> Result<DenseResult, DenseError>,
 ) -> Result<Option<PoseTrials>, FitError> {
     let Some(edges) = lower_face_edges(proto) else {
@@ -157,13 +174,21 @@ pub(super) fn try_poses(
         corners_raised,
         tried: Vec::new(),
         chosen: None,
+        asked: smile,
     };
-    if closed <= STRAIN_TRIGGER && !choice.corners_smile() {
+    if closed <= STRAIN_TRIGGER && !choice.corners_smile() && !smile {
         return Ok(None);
     }
     let rimless = super::pose::target_lip_opening(proto, registered, matcher).is_none();
     let mut best: Option<(f64, String, TriMesh, DenseResult)> = None;
-    for pose in POSES.iter().filter(|p| rimless || !p.rimless_only) {
+    let poses = POSES.iter().filter(|p| {
+        if smile {
+            p.name == "happiness"
+        } else {
+            rimless || !p.rimless_only
+        }
+    });
+    for pose in poses {
         let Some(posed) = posed_by(proto, pose.name, pose.contraction) else {
             continue;
         };
@@ -175,7 +200,9 @@ pub(super) fn try_poses(
             best = Some((s, label, posed, result));
         }
     }
-    let ratio = if choice.corners_smile() {
+    let ratio = if smile {
+        f64::INFINITY
+    } else if choice.corners_smile() {
         1.0
     } else {
         STRAIN_RATIO
