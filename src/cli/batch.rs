@@ -291,7 +291,7 @@ fn fit_one(
         "reach_retry": result.reach_retry,
         // Registered again with the template's jaw open (the target's mouth was).
         "jaw": result.jaw,
-        // Registered again from the prototype posed (its lips and chin had stretched).
+        // Registered again from the prototype posed (a smile, a filled open mouth).
         "template": result.template,
         // Matched smoothed, being rough for its shape (a speckled scan).
         "target_smoothed": result.target_smoothed,

@@ -175,7 +175,8 @@ pub struct FitParams {
     /// Whether the dense stage opens the template's jaw where the target's mouth is open.
     #[serde(default)]
     pub open_jaw: OpenJaw,
-    /// Whether the dense stage poses the template where its lower face stretched.
+    /// Whether the dense stage poses the template where a smile or a filled open mouth
+    /// shows.
     #[serde(default)]
     pub pose_template: PoseTemplate,
 }
@@ -524,7 +525,7 @@ struct DenseRun {
     /// Where the first registration or the target's own mouth rim found the mouth
     /// open: how the template's jaw was opened for the registration kept.
     jaw: Option<JawPose>,
-    /// Where the closed template stretched the lower face: the poses tried, the one kept.
+    /// Where poses of the template were tried ([`strain::try_poses`]): why, and the one kept.
     template: Option<strain::TemplateChoice>,
 }
 
@@ -662,8 +663,9 @@ pub struct FitResult {
     /// Where the dense stage found the target's mouth open and registered again from
     /// the prototype with its jaw open ([`OpenJaw::Auto`]).
     pub jaw: Option<JawPose>,
-    /// Where the closed template's registration stretched the lower face: the poses
-    /// registered from and the one kept ([`PoseTemplate::Auto`]).
+    /// Where poses of the template were tried (the lower face stretched or the mouth's
+    /// corners raised, [`PoseTemplate::Auto`]; or [`PoseTemplate::Smile`]): the poses
+    /// registered from and the one kept.
     pub template: Option<strain::TemplateChoice>,
     /// What the dense stage found of each ear ([`crate::dense::place_ear`]; empty
     /// without the dense stage or `ear_weight`).

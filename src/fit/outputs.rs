@@ -157,9 +157,10 @@ pub struct FitReport {
     /// template was posed with for the registration kept.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub jaw: Option<super::JawPose>,
-    /// Where the closed template's registration stretched the lips and chin (its
-    /// lower-face strain over the trigger): that strain, each pose of the prototype
-    /// registered from and its strain, and the pose kept.
+    /// Where poses of the prototype were tried (the closed template's registration
+    /// stretched the lips and chin, the target's mouth corners are raised, or the smile
+    /// was asked for): that strain, the corners' rise, each pose registered from and its
+    /// strain, and the pose kept.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub template: Option<super::TemplateChoice>,
     /// What the dense stage found of each ear: the rigid pose's cost (lower fits

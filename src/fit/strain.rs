@@ -71,7 +71,8 @@ pub const POSES: [Pose; 2] = [
     },
 ];
 
-/// How a lower face the closed template had to stretch was met.
+/// Why poses of the template were tried (the lower face stretched, the mouth's corners
+/// raised, or the smile asked for), and which was kept.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TemplateChoice {
     /// The closed template's registration's lower-face strain ([`lower_face_strain`]).
@@ -94,6 +95,19 @@ impl TemplateChoice {
     pub fn corners_smile(&self) -> bool {
         self.corners_raised.is_some_and(|r| r > CORNERS_RAISED)
     }
+
+    /// The share of the closed registration's strain a pose's must be under to be kept:
+    /// any, for the smile asked for; the closed one's, for a smile the corners told;
+    /// [`STRAIN_RATIO`] of it otherwise.
+    fn keep_under(&self) -> f64 {
+        if self.asked {
+            f64::INFINITY
+        } else if self.corners_smile() {
+            1.0
+        } else {
+            STRAIN_RATIO
+        }
+    }
 }
 
 impl std::fmt::Display for TemplateChoice {
@@ -114,11 +128,10 @@ impl std::fmt::Display for TemplateChoice {
                 "the smile asked for (the lips and chin's strain {:.4} closed)",
                 self.closed_strain
             )?;
-        } else if self.corners_smile() {
+        } else if let Some(raised) = self.corners_raised.filter(|_| self.corners_smile()) {
             write!(
                 f,
-                "the mouth's corners raised ({:.3} of its width over the prototype's), the lips and chin's strain {:.4}",
-                self.corners_raised.unwrap_or(0.0),
+                "the mouth's corners raised ({raised:.3} of its width over the prototype's), the lips and chin's strain {:.4}",
                 self.closed_strain
             )?;
         } else {
@@ -200,15 +213,8 @@ pub(super) fn try_poses(
             best = Some((s, label, posed, result));
         }
     }
-    let ratio = if smile {
-        f64::INFINITY
-    } else if choice.corners_smile() {
-        1.0
-    } else {
-        STRAIN_RATIO
-    };
     let kept = match best {
-        Some((s, label, posed, result)) if s < ratio * closed => {
+        Some((s, label, posed, result)) if s < choice.keep_under() * closed => {
             choice.chosen = Some(label);
             Some((posed, result))
         }
