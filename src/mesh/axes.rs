@@ -345,6 +345,13 @@ fn detect_cues(
     }
     let extent = samples.extents();
     let longest = extent.max_element();
+    if longest <= 0.0 {
+        // A triangle or two: the area-weighted range of their centres is a point.
+        return Err(unclear(format!(
+            "its {} triangle(s) span no extent to tell a height from; a head has thousands",
+            mesh.triangles.len()
+        )));
+    }
     // The boundary edges (their two ends) of the loops long enough to count.
     let edges: Vec<(DVec3, DVec3)> = (topology.boundary_loops.iter())
         .map(|l| loop_edges(mesh, l).collect::<Vec<_>>())
@@ -814,6 +821,17 @@ mod tests {
             }
         }
         assert_eq!(tried, 48);
+    }
+
+    #[test]
+    fn a_lone_triangle_is_refused_for_its_size_not_for_a_ratio() {
+        // Its one sample is a point, so every extent is 0: the refusal says so rather
+        // than comparing two zero extents (it once read "within -100% of each other").
+        let mesh = TriMesh::new(vec![DVec3::ZERO, DVec3::X, DVec3::Y], vec![[0, 1, 2]]);
+        let err = detect_axes(&mesh, None, None, Path::new("t")).unwrap_err();
+        let text = format!("{err}");
+        assert!(text.contains("1 triangle(s) span no extent"), "{text}");
+        assert!(!text.contains('%'), "{text}");
     }
 
     #[test]
