@@ -249,7 +249,8 @@ def run_ours(fm, rig, case_dir, fit_dir, flags, build):
         return json.load(open(os.path.join(fit_dir, "report.json")))["timings_s"]["total"]
     os.makedirs(fit_dir, exist_ok=True)
     start = time.time()
-    p = subprocess.run([fm, "fit", "--prototype", rig, "--target", os.path.join(case_dir, "target.obj"),
+    prototype = ["--prototype", rig] if rig else []  # None: the built-in head
+    p = subprocess.run([fm, "fit"] + prototype + ["--target", os.path.join(case_dir, "target.obj"),
                         "--out", fit_dir] + shlex.split(flags), capture_output=True, text=True)
     secs = time.time() - start
     if p.returncode != 0:
