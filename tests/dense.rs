@@ -6,8 +6,9 @@
 //! out of reach makes the stage run again pulled by it, a speckled target is matched
 //! smoothed and fits closer for it, an ear moved away from where the overlay leaves it
 //! is found and followed, a part of the target far off does not drag the stiff steps,
-//! an open mouth is registered from the prototype with its jaw open, and the rig
-//! follows the final mesh.
+//! an open mouth is registered from the prototype with its jaw open, the prototype's
+//! rims match the surface where a scan filled the target's, and the rig follows the
+//! final mesh.
 
 use facemorph::dense::{DenseParams, SurfaceMatcher, register_nicp};
 use facemorph::eval::Backend;
@@ -879,6 +880,43 @@ fn an_open_mouth_is_registered_from_the_prototype_with_its_jaw_open() {
     assert!(ap < ac, "whole head: posed {ap} vs closed {ac}");
 }
 
+/// `target` with the boundary loops `pick` chooses (from all of them, lowest first)
+/// each closed by a fan to its centre set back into the head (along −z) by `setback`
+/// times its mean radius, as a scan's hole filling closes an eye or a mouth.
+fn filled(target: &TriMesh, setback: f64, pick: impl Fn(&[Vec<u32>]) -> Vec<Vec<u32>>) -> TriMesh {
+    let topology = facemorph::mesh::MeshTopology::build(target, std::path::Path::new("t")).unwrap();
+    let (mut positions, mut triangles) = (target.positions.clone(), target.triangles.clone());
+    let centre = |l: &Vec<u32>| {
+        l.iter()
+            .map(|&v| target.positions[v as usize])
+            .sum::<DVec3>()
+            / l.len() as f64
+    };
+    let mut loops = topology.boundary_loops.clone();
+    loops.sort_by(|a, b| centre(a).y.total_cmp(&centre(b).y));
+    for hole in pick(&loops) {
+        let c = centre(&hole);
+        let radius = (hole.iter())
+            .map(|&v| target.positions[v as usize].distance(c))
+            .sum::<f64>()
+            / hole.len() as f64;
+        positions.push(c - DVec3::Z * setback * radius);
+        let hub = (positions.len() - 1) as u32;
+        let holds = |a: u32, b: u32| {
+            (target.triangles.iter()).any(|t| (0..3).any(|i| t[i] == a && t[(i + 1) % 3] == b))
+        };
+        for k in 0..hole.len() {
+            let (a, b) = (hole[k], hole[(k + 1) % hole.len()]);
+            triangles.push(if holds(a, b) {
+                [b, a, hub]
+            } else {
+                [a, b, hub]
+            });
+        }
+    }
+    TriMesh::new(positions, triangles)
+}
+
 /// ICT's prototype rigged from its landmarks, and ICT's neutral head with the named
 /// expression shapes added at their weights: the head (its vertices, triangles) and
 /// where each prototype vertex belongs on it.
@@ -1062,44 +1100,11 @@ fn an_ict_open_mouth_the_scan_filled_is_registered_with_the_jaw_open() {
     let Some(dir) = crate::support::ict_dir() else {
         return;
     };
-    let (p, mut target, truth) = ict_expression_case(&dir, &[("jawOpen", 0.6)]);
-    // The mouth's opening closed by a fan to its rim's centre set back into the mouth,
-    // as a scan's hole filling would close it: no rim for the jaw's rule to measure.
-    let topology =
-        facemorph::mesh::MeshTopology::build(&target, std::path::Path::new("t")).unwrap();
-    let centre = |l: &Vec<u32>| {
-        l.iter()
-            .map(|&v| target.positions[v as usize])
-            .sum::<DVec3>()
-            / l.len() as f64
-    };
-    // The neck's opening is the lowest, then the mouth's (the eyes' are higher).
-    let mut loops = topology.boundary_loops.clone();
-    loops.sort_by(|a, b| centre(a).y.total_cmp(&centre(b).y));
-    let mouth = loops[1].clone();
-    let c = centre(&mouth);
-    let radius = mouth
-        .iter()
-        .map(|&v| target.positions[v as usize].distance(c))
-        .sum::<f64>()
-        / mouth.len() as f64;
-    target.positions.push(c - DVec3::Z * 0.3 * radius);
-    let hub = (target.positions.len() - 1) as u32;
-    let holds = |a: u32, b: u32| {
-        (target.triangles.iter()).any(|t| (0..3).any(|i| t[i] == a && t[(i + 1) % 3] == b))
-    };
-    let fan: Vec<[u32; 3]> = (0..mouth.len())
-        .map(|k| {
-            let (a, b) = (mouth[k], mouth[(k + 1) % mouth.len()]);
-            if holds(a, b) {
-                [b, a, hub]
-            } else {
-                [a, b, hub]
-            }
-        })
-        .collect();
-    target.triangles.extend(fan);
-    let target = TriMesh::new(target.positions, target.triangles);
+    let (p, target, truth) = ict_expression_case(&dir, &[("jawOpen", 0.6)]);
+    // The mouth's opening closed, as a scan's hole filling would close it: no rim for
+    // the jaw's rule to measure. The neck's opening is the lowest, then the mouth's (the
+    // eyes' are higher).
+    let target = filled(&target, 0.3, |loops| vec![loops[1].clone()]);
     // Here the jaw's rule finds the opening on the first registration's own lips; the
     // strain's way is what catches it where that registration glues them to the fill
     // (docs/dense-stage.md, "Session 25"), so the jaw's rule is off for this test.
@@ -1123,4 +1128,85 @@ fn an_ict_open_mouth_the_scan_filled_is_registered_with_the_jaw_open() {
     );
     eprintln!("filled open mouth: lower face {lp:.3} cm posed, {lc:.3} closed; {choice:?}");
     assert!(lp < 0.8 * lc, "lower face: posed {lp} vs closed {lc}");
+}
+
+#[test]
+fn where_a_scan_filled_the_eyes_and_the_mouth_the_prototypes_rims_match_the_fill() {
+    // The prototype's rims (its eyes' and mouth's holes) have no target rim to take
+    // here: they match the surface as every other vertex does, instead of floating
+    // wherever the stiffness leaves them (docs/dense-stage.md, session 27).
+    let Some(dir) = crate::support::ict_dir() else {
+        return;
+    };
+    let (p, target, truth) = ict_expression_case(&dir, &[("jawOpen", 0.6)]);
+    // Every opening but the neck's (the lowest).
+    let target = filled(&target, 0.3, |loops| loops[1..].to_vec());
+    let r = fit_with(&p, &target, facemorph::fit::PoseTemplate::Auto);
+    let region = |name: &str| {
+        let vs = &p.rig.region(name).unwrap().vertices;
+        (vs.iter())
+            .map(|&v| r.morphed.positions[v as usize].distance(truth[v as usize]))
+            .sum::<f64>()
+            / vs.len() as f64
+    };
+    // The prototype's rims but the neck's (its lowest), and how far they end from the fill.
+    let topology =
+        facemorph::mesh::MeshTopology::build(&p.mesh, std::path::Path::new("p")).unwrap();
+    let mut rims = topology.boundary_loops.clone();
+    let height = |l: &Vec<u32>| {
+        l.iter()
+            .map(|&v| p.mesh.positions[v as usize].y)
+            .sum::<f64>()
+    };
+    rims.sort_by(|a, b| (height(a) / a.len() as f64).total_cmp(&(height(b) / b.len() as f64)));
+    let matcher = SurfaceMatcher::new(&target).unwrap();
+    let on_rims: Vec<u32> = rims[1..].concat();
+    let off = (on_rims.iter())
+        .map(|&v| matcher.closest(r.morphed.positions[v as usize]).0.distance)
+        .fold(0.0f64, f64::max);
+    let (lower, upper) = (region("lower_lip"), region("upper_lip"));
+    let lids = [
+        "upper_eyelid_left",
+        "lower_eyelid_left",
+        "upper_eyelid_right",
+        "lower_eyelid_right",
+    ]
+    .map(region);
+    eprintln!(
+        "filled holes: {} rim vertices at most {off:.4} cm off the fill; lips {upper:.3} / {lower:.3} cm, lids {lids:?}",
+        on_rims.len()
+    );
+    assert!(off < 0.05, "a rim vertex {off} cm off the fill");
+    assert!(lower < 0.4 && upper < 0.3, "lips {upper} / {lower} cm");
+    assert!(lids.iter().all(|&e| e < 0.25), "lids {lids:?} cm");
+}
+
+#[test]
+fn the_built_in_heads_lip_slit_lies_on_a_target_without_a_mouth_rim() {
+    // The warped, remeshed built-in head with its lips' slit filled, as a scan's closed
+    // lips are: the prototype's slit has no target rim to take, so it matches the
+    // surface (docs/dense-stage.md, session 27).
+    let (p, t) = case();
+    let target = filled(&t.mesh, 0.0, |loops| loops[1..].to_vec());
+    let topology =
+        facemorph::mesh::MeshTopology::build(&target, std::path::Path::new("t")).unwrap();
+    assert_eq!(topology.boundary_loops.len(), 1, "only the neck is open");
+    let matcher = SurfaceMatcher::new(&target).unwrap();
+    let r = fit_case(&target, 8);
+    let slit = facemorph::fit::PreparedPrototype::new(p, Default::default())
+        .unwrap()
+        .lip_loop;
+    assert!(slit.len() > 10, "the built-in head has a lip slit");
+    let off = (slit.iter())
+        .map(|&v| matcher.closest(r.morphed.positions[v as usize]).0.distance)
+        .fold(0.0f64, f64::max);
+    let wrong = (slit.iter())
+        .map(|&v| r.morphed.positions[v as usize].distance(t.ground_truth[v as usize]))
+        .sum::<f64>()
+        / slit.len() as f64;
+    eprintln!(
+        "lip slit: {} vertices, at most {off:.4} off the target, {wrong:.4} from where they belong",
+        slit.len()
+    );
+    assert!(off < 0.02, "a slit vertex {off} off the target");
 }

@@ -395,39 +395,52 @@ pub fn register_nicp(
                 matcher,
                 max_distance,
             );
-            let matches: Vec<Option<super::Match>> = (current.par_iter().zip(normals.par_iter()))
+            // Each vertex's match, and whether it lies on a target rim.
+            let found: Vec<(Option<super::Match>, bool)> = (current.par_iter())
+                .zip(normals.par_iter())
                 .zip(rim_out.par_iter().zip(min_rim_span.par_iter()))
                 .zip(near.par_iter_mut())
                 .enumerate()
                 .map(|(i, (((p, n), (out, span)), near))| {
+                    let surface = |near: &mut (u32, u32)| {
+                        let (m, t) = matcher.trusted_near(*p, *n, max_distance, max_angle, near.0);
+                        near.0 = t;
+                        (m, false)
+                    };
                     if let (Some(q), Some(out)) = (pinned.get(i).copied().flatten(), out) {
-                        Some(super::Match {
+                        let pin = super::Match {
                             point: q,
                             normal: *out,
                             smooth_normal: *out,
                             distance: p.distance(q),
-                        })
+                        };
+                        (Some(pin), true)
                     } else if let Some(out) = out {
                         let (m, e) =
                             (matcher).nearest_rim(*p, *out, max_distance, max_angle, *span, near.1);
                         near.1 = e;
-                        m
+                        match m {
+                            Some(m) => (Some(m), true),
+                            // No target rim here (a scan that filled the eyes or the
+                            // mouth): the rim vertex matches the surface as any other
+                            // does, rather than float (docs/dense-stage.md, session 27).
+                            None => surface(near),
+                        }
                     } else {
-                        let (m, t) = matcher.trusted_near(*p, *n, max_distance, max_angle, near.0);
-                        near.0 = t;
-                        m
+                        surface(near)
                     }
                 })
                 .collect();
+            let matches: Vec<Option<super::Match>> = found.iter().map(|f| f.0).collect();
             let trusted = matches.iter().flatten().count();
             if trusted == 0 {
                 return Err(DenseError::NoMatches);
             }
-            let mut pulls: Vec<Pull> = (matches.iter().zip(&rim_out))
-                .map(|(m, rim)| match m {
+            let mut pulls: Vec<Pull> = (found.iter())
+                .map(|(m, on_rim)| match m {
                     None => Pull::point(DVec3::ZERO, 0.0),
                     // A rim point belongs on the target's rim, not anywhere on a plane.
-                    Some(m) if rim.is_some() || share == 0.0 => Pull::point(to_unit(m.point), 1.0),
+                    Some(m) if *on_rim || share == 0.0 => Pull::point(to_unit(m.point), 1.0),
                     Some(m) => {
                         let w = welsch(m.distance);
                         Pull {
