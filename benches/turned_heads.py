@@ -37,7 +37,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--set", default="test")
     ap.add_argument("--seed", type=int, default=31)
-    ap.add_argument("--upright-label", default="s26b", help="the set's heldout.py run to compare with")
+    ap.add_argument("--upright-label", default="s27", help="the set's heldout.py run to compare with")
     ap.add_argument("--only", default="", help="comma-separated kinds")
     ap.add_argument("--out", default=os.path.join(H.ROOT, "target", "heldout"))
     a = ap.parse_args()
