@@ -46,8 +46,10 @@ pub struct DenseParams {
     /// relative to the forward ones in total; 0 = forward matches only.
     pub backward_weight: f64,
     /// Match the prototype's own rims (mouth, eyes; not the neck) to the target's
-    /// nearest rim that runs out the same way, instead of its surface (where their closest points would lie on the rim and be
-    /// rejected, leaving the mouth corners to the stiffness).
+    /// nearest rim that runs out the same way, instead of its surface (where their
+    /// closest points would lie on the rim and be rejected, leaving the mouth corners to
+    /// the stiffness). A rim vertex with no target rim near (a scan that filled the eyes
+    /// or the mouth) matches the surface as any other vertex does.
     #[serde(default)]
     pub rims: bool,
     /// With `rims`, pin the two corners of each of the prototype's rims (the ends of its
