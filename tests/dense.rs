@@ -880,11 +880,22 @@ fn an_open_mouth_is_registered_from_the_prototype_with_its_jaw_open() {
     assert!(ap < ac, "whole head: posed {ap} vs closed {ac}");
 }
 
-/// `target` with the boundary loops `pick` chooses (from all of them, lowest first)
-/// each closed by a fan to its centre set back into the head (along −z) by `setback`
-/// times its mean radius, as a scan's hole filling closes an eye or a mouth.
+/// The boundary loops of `mesh`, the lowest (by its vertices' mean height) first: a
+/// head's neck, then its mouth, then its eyes.
+fn loops_lowest_first(mesh: &TriMesh) -> Vec<Vec<u32>> {
+    let topology = facemorph::mesh::MeshTopology::build(mesh, std::path::Path::new("m")).unwrap();
+    let height = |l: &Vec<u32>| {
+        l.iter().map(|&v| mesh.positions[v as usize].y).sum::<f64>() / l.len() as f64
+    };
+    let mut loops = topology.boundary_loops;
+    loops.sort_by(|a, b| height(a).total_cmp(&height(b)));
+    loops
+}
+
+/// `target` with the boundary loops `pick` chooses (from [`loops_lowest_first`]) each
+/// closed by a fan to its centre set back into the head (along −z) by `setback` times
+/// its mean radius, as a scan's hole filling closes an eye or a mouth.
 fn filled(target: &TriMesh, setback: f64, pick: impl Fn(&[Vec<u32>]) -> Vec<Vec<u32>>) -> TriMesh {
-    let topology = facemorph::mesh::MeshTopology::build(target, std::path::Path::new("t")).unwrap();
     let (mut positions, mut triangles) = (target.positions.clone(), target.triangles.clone());
     let centre = |l: &Vec<u32>| {
         l.iter()
@@ -892,8 +903,7 @@ fn filled(target: &TriMesh, setback: f64, pick: impl Fn(&[Vec<u32>]) -> Vec<Vec<
             .sum::<DVec3>()
             / l.len() as f64
     };
-    let mut loops = topology.boundary_loops.clone();
-    loops.sort_by(|a, b| centre(a).y.total_cmp(&centre(b).y));
+    let loops = loops_lowest_first(target);
     for hole in pick(&loops) {
         let c = centre(&hole);
         let radius = (hole.iter())
@@ -963,8 +973,19 @@ fn ict_expression_case(
 
 /// Mean distance of `positions` from `truth` over the rig's lips and jaw regions.
 fn lower_face_error(p: &facemorph::rig::Prototype, positions: &[DVec3], truth: &[DVec3]) -> f64 {
+    regions_error(p, positions, truth, &["upper_lip", "lower_lip", "jaw"])
+}
+
+/// Mean distance of `positions` from `truth` over the vertices of the rig's regions
+/// `names` (each vertex once).
+fn regions_error(
+    p: &facemorph::rig::Prototype,
+    positions: &[DVec3],
+    truth: &[DVec3],
+    names: &[&str],
+) -> f64 {
     let mut vs: Vec<usize> = (p.rig.regions.iter())
-        .filter(|r| ["upper_lip", "lower_lip", "jaw"].contains(&r.name.as_str()))
+        .filter(|r| names.contains(&r.name.as_str()))
         .flat_map(|r| r.vertices.iter().map(|&v| v as usize))
         .collect();
     vs.sort_unstable();
@@ -1142,23 +1163,9 @@ fn where_a_scan_filled_the_eyes_and_the_mouth_the_prototypes_rims_match_the_fill
     // Every opening but the neck's (the lowest).
     let target = filled(&target, 0.3, |loops| loops[1..].to_vec());
     let r = fit_with(&p, &target, facemorph::fit::PoseTemplate::Auto);
-    let region = |name: &str| {
-        let vs = &p.rig.region(name).unwrap().vertices;
-        (vs.iter())
-            .map(|&v| r.morphed.positions[v as usize].distance(truth[v as usize]))
-            .sum::<f64>()
-            / vs.len() as f64
-    };
+    let region = |name: &str| regions_error(&p, &r.morphed.positions, &truth, &[name]);
     // The prototype's rims but the neck's (its lowest), and how far they end from the fill.
-    let topology =
-        facemorph::mesh::MeshTopology::build(&p.mesh, std::path::Path::new("p")).unwrap();
-    let mut rims = topology.boundary_loops.clone();
-    let height = |l: &Vec<u32>| {
-        l.iter()
-            .map(|&v| p.mesh.positions[v as usize].y)
-            .sum::<f64>()
-    };
-    rims.sort_by(|a, b| (height(a) / a.len() as f64).total_cmp(&(height(b) / b.len() as f64)));
+    let rims = loops_lowest_first(&p.mesh);
     let matcher = SurfaceMatcher::new(&target).unwrap();
     let on_rims: Vec<u32> = rims[1..].concat();
     let off = (on_rims.iter())

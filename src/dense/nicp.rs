@@ -398,7 +398,7 @@ pub fn register_nicp(
                 max_distance,
             );
             // Each vertex's match, and whether it lies on a target rim.
-            let found: Vec<(Option<super::Match>, bool)> = (current.par_iter())
+            let matches: Vec<(Option<super::Match>, bool)> = (current.par_iter())
                 .zip(normals.par_iter())
                 .zip(rim_out.par_iter().zip(min_rim_span.par_iter()))
                 .zip(near.par_iter_mut())
@@ -433,12 +433,11 @@ pub fn register_nicp(
                     }
                 })
                 .collect();
-            let matches: Vec<Option<super::Match>> = found.iter().map(|f| f.0).collect();
-            let trusted = matches.iter().flatten().count();
+            let trusted = matches.iter().filter(|m| m.0.is_some()).count();
             if trusted == 0 {
                 return Err(DenseError::NoMatches);
             }
-            let mut pulls: Vec<Pull> = (found.iter())
+            let mut pulls: Vec<Pull> = (matches.iter())
                 .map(|(m, on_rim)| match m {
                     None => Pull::point(DVec3::ZERO, 0.0),
                     // A rim point belongs on the target's rim, not anywhere on a plane.
@@ -492,8 +491,12 @@ pub fn register_nicp(
             let moved = settled_move(&next, current);
             stats.iterations += 1;
             stats.trusted = trusted as f64 / next.len() as f64;
-            stats.mean_distance =
-                matches.iter().flatten().map(|m| m.distance).sum::<f64>() / trusted as f64;
+            stats.mean_distance = matches
+                .iter()
+                .filter_map(|m| m.0)
+                .map(|m| m.distance)
+                .sum::<f64>()
+                / trusted as f64;
             let converged = moved <= params.tolerance * breadth;
             if converged {
                 mesh.positions = next;
