@@ -21,7 +21,6 @@ in CI.
 import argparse
 import json
 import os
-import subprocess
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -64,15 +63,7 @@ def main():
     import trimesh
 
     fm, build = H.release_build()
-    base = os.path.join(os.path.abspath(a.out), a.set)
-    cases_dir = os.path.join(base, "cases")
-    os.makedirs(cases_dir, exist_ok=True)
-    rig = os.path.join(base, "ict.rig.json")
-    subprocess.check_call([fm, "rig", "--mesh", os.path.join(H.SHARED, "prototype_5k.obj"), "--landmarks",
-                           os.path.join(H.SHARED, "landmarks68.csv"), "--vertex-column", "prototype_vertex",
-                           "--out", rig], stdout=subprocess.DEVNULL)
-    if not os.path.exists(os.path.join(cases_dir, H.KINDS[-1], "case.json")):
-        H.make_cases(np, trimesh, cases_dir, H.SEEDS[a.set])
+    base, cases_dir, rig = H.prepare_set(np, trimesh, fm, a.out, a.set)
     head_vertex = np.loadtxt(os.path.join(H.SHARED, "landmarks68.csv"), delimiter=",", skiprows=1,
                              usecols=(2,)).astype(int)
     neutral = np.loadtxt([l for l in open(os.path.join(H.SHARED, "head_neutral.obj")) if l.startswith("v ")],

@@ -323,6 +323,21 @@ def tessellation(np, trimesh, fm, rig, base, cases_dir, flags, label):
         max(faces) - min(faces), min(faces), max(faces)))
 
 
+def prepare_set(np, trimesh, fm, out, name):
+    """The set's folder under `out`, its cases (made once, from the set's seed) and the
+    ICT prototype's rig (made afresh by this build): (base, cases_dir, rig)."""
+    base = os.path.join(os.path.abspath(out), name)
+    cases_dir = os.path.join(base, "cases")
+    os.makedirs(cases_dir, exist_ok=True)
+    rig = os.path.join(base, "ict.rig.json")
+    subprocess.check_call([fm, "rig", "--mesh", os.path.join(SHARED, "prototype_5k.obj"), "--landmarks",
+                           os.path.join(SHARED, "landmarks68.csv"), "--vertex-column", "prototype_vertex",
+                           "--out", rig], stdout=subprocess.DEVNULL)
+    if not os.path.exists(os.path.join(cases_dir, KINDS[-1], "case.json")):
+        make_cases(np, trimesh, cases_dir, SEEDS[name])
+    return base, cases_dir, rig
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--set", choices=sorted(SEEDS), default="test")
@@ -340,15 +355,7 @@ def main():
     import trimesh
 
     fm, build = release_build()
-    base = os.path.join(os.path.abspath(a.out), a.set)
-    cases_dir = os.path.join(base, "cases")
-    os.makedirs(cases_dir, exist_ok=True)
-    rig = os.path.join(base, "ict.rig.json")
-    subprocess.check_call([fm, "rig", "--mesh", os.path.join(SHARED, "prototype_5k.obj"), "--landmarks",
-                           os.path.join(SHARED, "landmarks68.csv"), "--vertex-column", "prototype_vertex",
-                           "--out", rig], stdout=subprocess.DEVNULL)
-    if not os.path.exists(os.path.join(cases_dir, KINDS[-1], "case.json")):
-        make_cases(np, trimesh, cases_dir, SEEDS[a.set])
+    base, cases_dir, rig = prepare_set(np, trimesh, fm, a.out, a.set)
     if a.tessellation:
         return tessellation(np, trimesh, fm, rig, base, cases_dir, a.flags, a.label)
     kinds = a.only.split(",") if a.only else KINDS
