@@ -11,9 +11,12 @@ scored with `facemorph score` against the ground truth, on ICT's face part (prot
 vertices whose ground-truth triangle has all corners below vertex 9409) and on the whole
 head, beside the baselines the fit writes (the GA's RBF morph before the dense stage, the
 prototype as overlaid) and the peer, trimesh's nricp_amberg with its defaults, run on the
-same target file as a user would.
+same target file as a user would; with --peer-from-overlay, also the peer started from our
+fit's overlay, so that the two dense stages start alike (the prototype's own frame is the
+generator's, which favours a start from it on these heads).
 
     python3 benches/heldout.py [--set test|tune] [--out DIR] [--flags "FIT FLAGS"] [--label NAME] [--no-peer]
+                               [--peer-from-overlay]
 
 Cases, fits and peer results are kept under DIR (default target/heldout) and reused;
 a fit is redone when its flags or the facemorph build differ (each label has its own
@@ -262,19 +265,28 @@ def run_ours(fm, rig, case_dir, fit_dir, flags, build):
     return secs
 
 
-def run_peer(np, trimesh, case_dir, out_obj):
+def run_peer(np, trimesh, case_dir, out_obj, source=None):
+    """trimesh's nricp_amberg with its defaults onto the case's target, from `source` (an
+    OBJ with the prototype's vertices and triangles; default the prototype where
+    prototype_5k.obj has it, as a user would run it), its result kept as `out_obj`."""
+    import hashlib
     meta = out_obj + ".json"
+    source = source or os.path.join(SHARED, "prototype_5k.obj")
+    start_id = hashlib.sha256(open(source, "rb").read()).hexdigest()
     if os.path.exists(meta):
-        return json.load(open(meta))
-    proto = trimesh.load(os.path.join(SHARED, "prototype_5k.obj"), process=False)
+        r = json.load(open(meta))
+        if r.get("start", start_id) == start_id:  # kept results from before this field: the prototype's
+            return r
+    proto = trimesh.load(source, process=False)
     target = trimesh.load(os.path.join(case_dir, "target.obj"), process=False)
     start = time.time()
     try:
         verts = trimesh.registration.nricp_amberg(proto.copy(), target.copy())
         trimesh.Trimesh(np.asarray(verts), proto.faces, process=False).export(out_obj)
-        r = {"ok": True, "seconds": time.time() - start}
+        r = {"ok": True, "seconds": time.time() - start, "start": start_id}
     except BaseException as e:  # MemoryError on metre-sized heads, among others
-        r = {"ok": False, "seconds": time.time() - start, "error": "%s: %s" % (type(e).__name__, str(e)[:200])}
+        r = {"ok": False, "seconds": time.time() - start, "start": start_id,
+             "error": "%s: %s" % (type(e).__name__, str(e)[:200])}
     json.dump(r, open(meta, "w"))
     return r
 
@@ -346,6 +358,9 @@ def main():
     ap.add_argument("--label", default="default")
     ap.add_argument("--no-peer", action="store_true")
     ap.add_argument("--only", default="", help="comma-separated kinds to run (default all)")
+    ap.add_argument("--peer-from-overlay", action="store_true",
+                    help="also run the peer from our fit's overlay (placed_prototype.obj) instead of the "
+                         "prototype's own frame: the same algorithm from the same start as our dense stage")
     ap.add_argument("--tessellation", action="store_true",
                     help="instead: fit the set's identity_a decimated to 6k and subdivided 1-3 times (to 1.4M "
                          "triangles) and print how far apart the fits of one surface land")
@@ -360,8 +375,9 @@ def main():
         return tessellation(np, trimesh, fm, rig, base, cases_dir, a.flags, a.label)
     kinds = a.only.split(",") if a.only else KINDS
     rows = []
-    print("| case | tris | ours face | ours p95 | ours whole | GA (paper) face | overlay face | peer face | peer whole | points | ours s | peer s |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| case | tris | ours face | ours p95 | ours whole | GA (paper) face | overlay face | peer face | peer whole "
+          "| peer from our overlay: face | whole | points | ours s | peer s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for kind in kinds:
         cd = os.path.join(cases_dir, kind)
         meta = json.load(open(os.path.join(cd, "case.json")))
@@ -377,23 +393,28 @@ def main():
             row["points"] = point_errors(np, trimesh, fit_dir, cd, mm)
         else:
             row["error"] = open(os.path.join(fit_dir, "error.txt")).read().strip().splitlines()[-1]
-        if not a.no_peer:
-            peer_obj = os.path.join(base, "peer", kind + ".obj")
+        peers = [] if a.no_peer else [("peer", os.path.join(base, "peer", kind + ".obj"), None)]
+        if a.peer_from_overlay and secs is not None:
+            peers.append(("peer_overlay", os.path.join(fit_dir, "peer_from_overlay.obj"),
+                          os.path.join(fit_dir, "placed_prototype.obj")))
+        for name, peer_obj, source in peers:
             os.makedirs(os.path.dirname(peer_obj), exist_ok=True)
-            p = run_peer(np, trimesh, cd, peer_obj)
-            row["peer_seconds"] = p["seconds"]
+            p = run_peer(np, trimesh, cd, peer_obj, source)
+            row[name + "_seconds"] = p["seconds"]
             if p["ok"]:
                 try:
-                    row["peer"] = score(fm, rig, peer_obj, cd, mm, quiet=True)
+                    row[name] = score(fm, rig, peer_obj, cd, mm, quiet=True)
                 except subprocess.CalledProcessError:
-                    row["peer_error"] = "its output is not a mesh (vertices collapsed)"
+                    row[name + "_error"] = "its output is not a mesh (vertices collapsed)"
             else:
-                row["peer_error"] = p["error"]
+                row[name + "_error"] = p["error"]
         rows.append(row)
         f = lambda m, k: ("%.2f" % row[m][k]) if m in row else "fails"
-        print("| %s | %d | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s |" % (
+        g = lambda m, k, on: f(m, k) if on else "-"
+        print("| %s | %d | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s |" % (
             kind, meta["triangles"], f("ours", "face"), f("ours", "face_p95"), f("ours", "whole"), f("ga", "face"),
-            f("overlay", "face"), f("peer", "face") if not a.no_peer else "-", f("peer", "whole") if not a.no_peer else "-",
+            f("overlay", "face"), g("peer", "face", not a.no_peer), g("peer", "whole", not a.no_peer),
+            g("peer_overlay", "face", a.peer_from_overlay), g("peer_overlay", "whole", a.peer_from_overlay),
             "%.2f" % row["points"]["all"] if "points" in row else "-", "%.1f" % secs if secs else "-",
             "%.1f" % row["peer_seconds"] if "peer_seconds" in row else "-"))
         sys.stdout.flush()
@@ -401,7 +422,7 @@ def main():
     print("| over %d cases (%s set) | metric | median | p95 | worst | cases |" % (len(rows), a.set))
     print("|---|---|---|---|---|---|")
     out = {"set": a.set, "seed": SEEDS[a.set], "flags": a.flags, "rows": rows, "summary": {}}
-    for method in ["ours", "ga", "overlay", "peer"]:
+    for method in ["ours", "ga", "overlay", "peer", "peer_overlay"]:
         for metric in ["face", "face_p95", "whole", "landmarks", "surface"]:
             s = summary(np, [r[method][metric] for r in rows if method in r])
             out["summary"]["%s.%s" % (method, metric)] = s
@@ -411,11 +432,13 @@ def main():
         s = summary(np, [r.get(key) for r in rows])
         if s:
             print("| %s | seconds | %.1f | %.1f | %.1f | %d |" % (name, s["median"], s["p95"], s["worst"], s["n"]))
-    wins = [r for r in rows if "ours" in r and "peer" in r]
-    if wins:
-        better = sum(r["ours"]["face"] < r["peer"]["face"] for r in wins)
-        print("\nours better than the peer on face: %d of %d cases where both ran; peer failed on %d" % (
-            better, len(wins), sum("peer_error" in r for r in rows)))
+    for peer, which in [("peer", "the peer"), ("peer_overlay", "the peer from our overlay")]:
+        wins = [r for r in rows if "ours" in r and peer in r]
+        if wins:
+            print("\nours better than %s: on face %d, on the whole head %d, of %d cases where both ran; "
+                  "it failed on %d" % (which, sum(r["ours"]["face"] < r[peer]["face"] for r in wins),
+                                       sum(r["ours"]["whole"] < r[peer]["whole"] for r in wins), len(wins),
+                                       sum(peer + "_error" in r for r in rows)))
     for g in ["all", "detected", "searched", "held"]:
         s = summary(np, [r["points"][g] for r in rows if "points" in r])
         if s:
