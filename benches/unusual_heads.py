@@ -7,7 +7,8 @@ gone), tilted by 25 degrees, in inches and moved, without the neck (cut 30% up t
 height), a wide head's front half, a head without 40% of its width on one side
 (session 18), the head turned 20 degrees on its neck, bowed 15 and rolled 12, the eyes' and
 mouth's holes filled as a scan has them, the jaw open 0.6 with those holes filled, and
-the held-out sets' smile at 4/7 and 10/7 of its strength (session 25). Every case is fitted with `facemorph fit`
+the held-out sets' smile at 4/7 and 10/7 of its strength (session 25), the eyes shut
+and the brows raised (session 28). Every case is fitted with `facemorph fit`
 defaults and no flags, scored like the held-out sets (ICT's face part and the whole
 head, mm), beside the prototype as overlaid and the peer (trimesh's nricp_amberg).
 
@@ -28,7 +29,7 @@ import heldout as H  # noqa: E402
 
 KINDS = ["wide_smile", "wide_jaw", "jaw_1.0", "expression_strong", "heavy_noise", "crown_missing", "tilted_25",
          "inches_moved", "no_neck", "wide_front_half", "side_missing", "neck_turned", "head_bowed", "head_rolled", "holes_filled", "open_mouth_filled",
-         "smile_weak", "smile_strong"]
+         "smile_weak", "smile_strong", "eyes_closed", "brows_raised"]
 # The head turned on its neck (session 25): (axis, degrees) of the turn above the neck's top, blended
 # to none over the neck, as a sitter who does not face the scanner square.
 NECK_TURNS = {"neck_turned": ((0.0, 1.0, 0.0), 20.0), "head_bowed": ((1.0, 0.0, 0.0), 15.0),
@@ -111,6 +112,10 @@ def make_case(np, rng, base, faces, ident, expr, names, kind):
         e = {"jawOpen": 1.0}
     elif kind == "open_mouth_filled":
         e = {"jawOpen": 0.6}
+    elif kind == "eyes_closed":  # many scans are taken with the eyes shut
+        e = {"eyeBlink_L": 1.0, "eyeBlink_R": 1.0}
+    elif kind == "brows_raised":
+        e = {n: 1.0 for n in ("browInnerUp_L", "browInnerUp_R", "browOuterUp_L", "browOuterUp_R")}
     elif kind == "expression_strong":
         e = {str(n): float(rng.uniform(0.6, 1.0)) for n in rng.choice(names, size=6, replace=False)}
     for n, x in e.items():
