@@ -57,6 +57,27 @@ fn a_bad_vertex_index_is_rejected_naming_the_field_and_value() {
 }
 
 #[test]
+fn a_mesh_given_as_the_rig_is_told_apart_from_a_broken_rig() {
+    let mesh = "# a prototype's mesh\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
+    let e = Rig::parse(mesh, Path::new("head.obj"))
+        .expect_err("an OBJ is no rig")
+        .to_string();
+    assert!(
+        e.starts_with("head.obj: not a rig (JSON)") && e.contains("facemorph rig --mesh"),
+        "{e}"
+    );
+    // A rig whose JSON is broken keeps serde's message alone, with where it broke.
+    let text = rig_json().to_string();
+    let e = Rig::parse(&text[..text.len() / 2], Path::new("cut.rig.json"))
+        .expect_err("half a rig")
+        .to_string();
+    assert!(
+        e.starts_with("cut.rig.json: ") && e.contains("line 1") && !e.contains("not a rig"),
+        "{e}"
+    );
+}
+
+#[test]
 fn a_missing_or_unknown_field_is_named() {
     let mut v = rig_json();
     v["feature_points"][0]

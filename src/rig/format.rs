@@ -253,7 +253,15 @@ impl Rig {
     pub fn parse(text: &str, path: &Path) -> Result<Rig, RigError> {
         let rig: Rig = serde_json::from_str(text).map_err(|e| RigError::Json {
             path: path.to_path_buf(),
-            message: e.to_string(),
+            message: if text.trim_start().starts_with('{') {
+                e.to_string()
+            } else {
+                // The likeliest mistake: the prototype's mesh given where its rig belongs.
+                format!(
+                    "not a rig (JSON): {e}; a rig names its mesh and is made from it by \
+                     `facemorph rig --mesh MESH.obj --landmarks LANDMARKS.csv --out RIG.json`"
+                )
+            },
         })?;
         rig.validate(path)?;
         Ok(rig)
