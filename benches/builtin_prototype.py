@@ -63,7 +63,7 @@ def main():
     import trimesh
 
     fm, build = H.release_build()
-    base, cases_dir, rig = H.prepare_set(np, trimesh, fm, a.out, a.set)
+    base, cases_dir, rig = H.prepare_set(np, trimesh, fm, a.out, a.set, H.SEEDS[a.set])
     head_vertex = np.loadtxt(os.path.join(H.SHARED, "landmarks68.csv"), delimiter=",", skiprows=1,
                              usecols=(2,)).astype(int)
     neutral = np.loadtxt([l for l in open(os.path.join(H.SHARED, "head_neutral.obj")) if l.startswith("v ")],

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The held-out evaluation (DESIGN §6): ICT heads drawn fresh from the identity and
 expression modes, in a *tune* set (seed 71, the only one defaults are chosen on) and a
-*test* set (seed 1009, reported), each with the same 15 kinds of case: identities at
+*test* set (seed 1009, reported), each with the same 17 kinds of case: identities at
 sigma 1 and 1.8, a smile, the jaw open 0.3 and 0.6, another expression, noise with holes,
 the front half only, mm and moved, m and tilted, tilted, remeshed coarser and finer, and
 the face only (the front quarter of its depth).
@@ -17,6 +17,11 @@ generator's, which favours a start from it on these heads).
 
     python3 benches/heldout.py [--set test|tune] [--out DIR] [--flags "FIT FLAGS"] [--label NAME] [--no-peer]
                                [--peer-from-overlay]
+    python3 benches/heldout.py --seed N ...   # a fresh draw of the same kinds, nobody's tune or test set
+
+`--seed N` draws the 17 kinds with a seed of your own, into DIR/seed-N: heads that no
+default was chosen on and no report has shown, to check that the test set's figures are
+not its luck.
 
 Cases, fits and peer results are kept under DIR (default target/heldout) and reused;
 a fit is redone when its flags or the facemorph build differ (each label has its own
@@ -245,9 +250,15 @@ def build_id(fm):
     return hashlib.sha256(open(fm, "rb").read()).hexdigest()
 
 
+def file_id(path):
+    """The file's SHA-256: kept fits and peer results are reused only for the same target."""
+    import hashlib
+    return hashlib.sha256(open(path, "rb").read()).hexdigest()
+
+
 def run_ours(fm, rig, case_dir, fit_dir, flags, build):
     stamp = os.path.join(fit_dir, "flags.txt")
-    made = flags + "\nbuild " + build
+    made = flags + "\nbuild " + build + "\ntarget " + file_id(os.path.join(case_dir, "target.obj"))
     if os.path.exists(stamp) and open(stamp).read() == made and os.path.exists(os.path.join(fit_dir, "report.json")):
         return json.load(open(os.path.join(fit_dir, "report.json")))["timings_s"]["total"]
     os.makedirs(fit_dir, exist_ok=True)
@@ -269,13 +280,14 @@ def run_peer(np, trimesh, case_dir, out_obj, source=None):
     """trimesh's nricp_amberg with its defaults onto the case's target, from `source` (an
     OBJ with the prototype's vertices and triangles; default the prototype where
     prototype_5k.obj has it, as a user would run it), its result kept as `out_obj`."""
-    import hashlib
     meta = out_obj + ".json"
     source = source or os.path.join(SHARED, "prototype_5k.obj")
-    start_id = hashlib.sha256(open(source, "rb").read()).hexdigest()
+    start_id = file_id(source)
+    target_id = file_id(os.path.join(case_dir, "target.obj"))
     if os.path.exists(meta):
         r = json.load(open(meta))
-        if r.get("start", start_id) == start_id:  # kept results from before this field: the prototype's
+        # Kept results from before the start's field were all from the prototype's.
+        if r.get("start", start_id) == start_id and r.get("target") == target_id:
             return r
     proto = trimesh.load(source, process=False)
     target = trimesh.load(os.path.join(case_dir, "target.obj"), process=False)
@@ -283,9 +295,9 @@ def run_peer(np, trimesh, case_dir, out_obj, source=None):
     try:
         verts = trimesh.registration.nricp_amberg(proto.copy(), target.copy())
         trimesh.Trimesh(np.asarray(verts), proto.faces, process=False).export(out_obj)
-        r = {"ok": True, "seconds": time.time() - start, "start": start_id}
+        r = {"ok": True, "seconds": time.time() - start, "start": start_id, "target": target_id}
     except BaseException as e:  # MemoryError on metre-sized heads, among others
-        r = {"ok": False, "seconds": time.time() - start, "start": start_id,
+        r = {"ok": False, "seconds": time.time() - start, "start": start_id, "target": target_id,
              "error": "%s: %s" % (type(e).__name__, str(e)[:200])}
     json.dump(r, open(meta, "w"))
     return r
@@ -335,9 +347,9 @@ def tessellation(np, trimesh, fm, rig, base, cases_dir, flags, label):
         max(faces) - min(faces), min(faces), max(faces)))
 
 
-def prepare_set(np, trimesh, fm, out, name):
-    """The set's folder under `out`, its cases (made once, from the set's seed) and the
-    ICT prototype's rig (made afresh by this build): (base, cases_dir, rig)."""
+def prepare_set(np, trimesh, fm, out, name, seed):
+    """The set's folder under `out`, its cases (made once, from `seed`) and the ICT
+    prototype's rig (made afresh by this build): (base, cases_dir, rig)."""
     base = os.path.join(os.path.abspath(out), name)
     cases_dir = os.path.join(base, "cases")
     os.makedirs(cases_dir, exist_ok=True)
@@ -346,13 +358,14 @@ def prepare_set(np, trimesh, fm, out, name):
                            os.path.join(SHARED, "landmarks68.csv"), "--vertex-column", "prototype_vertex",
                            "--out", rig], stdout=subprocess.DEVNULL)
     if not os.path.exists(os.path.join(cases_dir, KINDS[-1], "case.json")):
-        make_cases(np, trimesh, cases_dir, SEEDS[name])
+        make_cases(np, trimesh, cases_dir, seed)
     return base, cases_dir, rig
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--set", choices=sorted(SEEDS), default="test")
+    ap.add_argument("--seed", type=int, help="instead of --set: a fresh draw with this seed, in DIR/seed-N")
     ap.add_argument("--out", default=os.path.join(ROOT, "target", "heldout"))
     ap.add_argument("--flags", default="", help="extra flags for facemorph fit")
     ap.add_argument("--label", default="default")
@@ -369,8 +382,14 @@ def main():
     import numpy as np
     import trimesh
 
+    if a.seed is not None:
+        named = [n for n, s in SEEDS.items() if s == a.seed]
+        if named:
+            sys.exit("--seed %d is the %s set's seed: use --set %s" % (a.seed, named[0], named[0]))
+        a.set = "seed-%d" % a.seed
+    seed = SEEDS.get(a.set, a.seed)
     fm, build = release_build()
-    base, cases_dir, rig = prepare_set(np, trimesh, fm, a.out, a.set)
+    base, cases_dir, rig = prepare_set(np, trimesh, fm, a.out, a.set, seed)
     if a.tessellation:
         return tessellation(np, trimesh, fm, rig, base, cases_dir, a.flags, a.label)
     kinds = a.only.split(",") if a.only else KINDS
@@ -421,7 +440,7 @@ def main():
     print()
     print("| over %d cases (%s set) | metric | median | p95 | worst | cases |" % (len(rows), a.set))
     print("|---|---|---|---|---|---|")
-    out = {"set": a.set, "seed": SEEDS[a.set], "flags": a.flags, "rows": rows, "summary": {}}
+    out = {"set": a.set, "seed": seed, "flags": a.flags, "rows": rows, "summary": {}}
     for method in ["ours", "ga", "overlay", "peer", "peer_overlay"]:
         for metric in ["face", "face_p95", "whole", "landmarks", "surface"]:
             s = summary(np, [r[method][metric] for r in rows if method in r])
