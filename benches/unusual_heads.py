@@ -8,7 +8,9 @@ height), a wide head's front half, a head without 40% of its width on one side
 (session 18), the head turned 20 degrees on its neck, bowed 15 and rolled 12, the eyes' and
 mouth's holes filled as a scan has them, the jaw open 0.6 with those holes filled, and
 the held-out sets' smile at 4/7 and 10/7 of its strength (session 25), the eyes shut
-and the brows raised (session 28). Every case is fitted with `facemorph fit`
+and the brows raised (session 28), and three heads outside the modes' span, since the
+tool is for heads no model drew (session 29): 12 smooth bumps and dents, the head 10% narrower and 10% longer, and the chin shifted 4 mm to
+one side. Every case is fitted with `facemorph fit`
 defaults and no flags, scored like the held-out sets (ICT's face part and the whole
 head, mm), beside the prototype as overlaid and the peer (trimesh's nricp_amberg).
 
@@ -29,7 +31,7 @@ import heldout as H  # noqa: E402
 
 KINDS = ["wide_smile", "wide_jaw", "jaw_1.0", "expression_strong", "heavy_noise", "crown_missing", "tilted_25",
          "inches_moved", "no_neck", "wide_front_half", "side_missing", "neck_turned", "head_bowed", "head_rolled", "holes_filled", "open_mouth_filled",
-         "smile_weak", "smile_strong", "eyes_closed", "brows_raised"]
+         "smile_weak", "smile_strong", "eyes_closed", "brows_raised", "bumps", "narrow_long", "chin_shifted"]
 # The head turned on its neck (session 25): (axis, degrees) of the turn above the neck's top, blended
 # to none over the neck, as a sitter who does not face the scanner square.
 NECK_TURNS = {"neck_turned": ((0.0, 1.0, 0.0), 20.0), "head_bowed": ((1.0, 0.0, 0.0), 15.0),
@@ -95,6 +97,42 @@ def turn_on_neck(np, v, axis, degrees):
     return out
 
 
+def vertex_normals(np, v, faces):
+    """Area-weighted unit vertex normals."""
+    n = np.cross(v[faces[:, 1]] - v[faces[:, 0]], v[faces[:, 2]] - v[faces[:, 0]])
+    out = np.zeros_like(v)
+    for k in range(3):
+        np.add.at(out, faces[:, k], n)
+    return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-12)
+
+
+def out_of_span(np, rng, v, faces, kind):
+    """A head no mix of the modes makes (ICT's frame, cm), its vertices keeping their
+    identity, so the ground truth is the changed head itself. `bumps`: 12 Gaussian bumps
+    and dents (1.5-4 mm high, 2.5-4 cm wide), each moving the head along the normal at its
+    centre (a random vertex), so that thin parts (the lips, the eyelids) move as a whole
+    rather than into each other; `narrow_long`: 10% narrower and 10% taller about the
+    head's centre; `chin_shifted`: the lower face moved 4 mm towards +x, most at the chin
+    (a Gaussian 4 cm wide about it)."""
+    if kind == "bumps":
+        normals = vertex_normals(np, v, faces)
+        out = v.copy()
+        for c in rng.choice(len(v), size=12, replace=False):
+            height = rng.uniform(0.15, 0.4) * rng.choice([-1.0, 1.0])
+            width = rng.uniform(2.5, 4.0)
+            w = np.exp(-0.5 * (np.linalg.norm(v - v[c], axis=1) / width) ** 2)
+            out += height * w[:, None] * normals[c]
+        return out
+    if kind == "narrow_long":
+        c = 0.5 * (v.min(axis=0) + v.max(axis=0))
+        return c + (v - c) * np.array([0.9, 1.1, 1.0])
+    # chin_shifted: the chin is the face's lowest point in front of the neck.
+    front = v[:, 2] > np.percentile(v[:, 2], 90)
+    chin = v[front][np.argmin(v[front][:, 1])]
+    w = np.exp(-0.5 * (np.linalg.norm(v - chin, axis=1) / 4.0) ** 2)
+    return v + 0.4 * w[:, None] * np.array([1.0, 0.0, 0.0])
+
+
 def make_case(np, rng, base, faces, ident, expr, names, kind):
     """(target vertices, target faces, truth vertices, mm per unit) for one kind."""
     ex = {n: i for i, n in enumerate(names)}
@@ -122,6 +160,8 @@ def make_case(np, rng, base, faces, ident, expr, names, kind):
         v = v + x * expr[ex[n]]
     if kind in NECK_TURNS:
         v = turn_on_neck(np, v, *NECK_TURNS[kind])
+    if kind in ("bumps", "narrow_long", "chin_shifted"):
+        v = out_of_span(np, rng, v, faces, kind)
     scale, rot, shift = 1.0, np.eye(3), np.zeros(3)
     if kind == "tilted_25":
         rot = H.rotation(np, rng.normal(size=3), 25.0)
