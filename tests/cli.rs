@@ -202,6 +202,31 @@ fn fit_writes_its_outputs_and_refuses_a_mesh_that_is_no_head() {
     assert_eq!(report["seed"], 9);
     assert_eq!(report["params"]["ga"]["population"], 16);
     assert_eq!(report["history"].as_array().unwrap().len(), 4);
+    // Every step's seconds, those before the fit (reading, the axes) too: together
+    // within the total, which also counts what lies between them.
+    let secs = &report["timings_s"];
+    let steps = [
+        "read",
+        "axes",
+        "prepare_prototype",
+        "prepare_target",
+        "setup",
+        "reach",
+        "ga",
+        "polish",
+        "dense",
+        "finish",
+    ];
+    let sum: f64 = (steps.iter())
+        .map(|s| {
+            secs[s]
+                .as_f64()
+                .unwrap_or_else(|| panic!("no timings_s.{s}: {secs}"))
+        })
+        .inspect(|&x| assert!(x >= 0.0, "{secs}"))
+        .sum();
+    assert!(secs["read"].as_f64().unwrap() > 0.0, "{secs}");
+    assert!(sum <= secs["total"].as_f64().unwrap(), "{secs}");
     // The dense stage reaches the whole warped head, and says so.
     let within = report["reach"]["within"].as_f64().unwrap();
     assert!(within > 0.97 && within <= 1.0, "{}", report["reach"]);

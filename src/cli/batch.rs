@@ -178,6 +178,8 @@ struct Ready {
     target: LoadedTarget,
     axes: FoundAxes,
     prepared: PreparedTarget,
+    /// The seconds reading it and finding its axes took ([`FitNames::before`]).
+    before: Vec<(&'static str, f64)>,
 }
 
 /// Reads and prepares one entry (CPU work only: it may run beside another target's fit).
@@ -191,10 +193,13 @@ fn prepare(
         up: e.up.clone().unwrap_or_else(|| a.frame.up.clone()),
         front: e.front.clone().unwrap_or_else(|| a.frame.front.clone()),
     };
+    let start = std::time::Instant::now();
     let target = load_target(&e.target, a.keep_stray_pieces)?;
+    let t_read = start.elapsed().as_secs_f64();
     let axes = fit_axes(&frame, &target.mesh, &e.target, || {
         Ok(Cow::Borrowed(prepared))
     })?;
+    let t_axes = start.elapsed().as_secs_f64() - t_read;
     let mut params = FitParams {
         target_convention: axes.convention(),
         target_turn: axes.turn,
@@ -210,6 +215,7 @@ fn prepare(
         target,
         axes,
         prepared: tgt,
+        before: vec![("read", t_read), ("axes", t_axes)],
     })
 }
 
@@ -230,6 +236,7 @@ fn fit_one(
         target,
         axes,
         prepared: tgt,
+        before,
     } = ready;
     let result = fit_prepared(prepared, &tgt, &params, backend, &mut |_| {})
         .with_context(|| format!("fitting {}", e.target.display()))?;
@@ -244,6 +251,7 @@ fn fit_one(
         target: e.target.display().to_string(),
         axes: Some(axes),
         stray: target.stray,
+        before,
     };
     let rep = write_fit(
         &partial,

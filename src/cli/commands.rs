@@ -512,12 +512,14 @@ fn fit_command(a: &FitArgs) -> Result<()> {
         stray,
         ..
     } = load_target(&a.target, a.keep_stray_pieces)?;
+    let t_read = start.elapsed().as_secs_f64();
     let axes = fit_axes(&a.frame, &target, &a.target, || {
         Ok(Cow::Owned(PreparedPrototype::new(
             &proto,
             Default::default(),
         )?))
     })?;
+    let t_axes = start.elapsed().as_secs_f64() - t_read;
     if axes.how != "given" {
         eprintln!(
             "axes: up {}, front {} ({}; --up and --front fix them)",
@@ -540,6 +542,7 @@ fn fit_command(a: &FitArgs) -> Result<()> {
         target: a.target.display().to_string(),
         axes: Some(axes),
         stray,
+        before: vec![("read", t_read), ("axes", t_axes)],
     };
     let rep = write_fit(
         &a.out,
@@ -599,6 +602,7 @@ fn demo(a: &DemoArgs) -> Result<()> {
         target: "demo target (built-in head remeshed and warped)".into(),
         axes: None,
         stray: None,
+        before: Vec::new(),
     };
     let rep = write_fit(
         &a.out,

@@ -423,6 +423,9 @@ pub(super) struct FitNames<'a> {
     pub axes: Option<crate::mesh::FoundAxes>,
     /// What was left out of the target as stray pieces.
     pub stray: Option<StrayPieces>,
+    /// Seconds the command spent before the fit: reading the meshes (`read`) and
+    /// laying the prototype over the target each way its shape leaves open (`axes`).
+    pub before: Vec<(&'static str, f64)>,
 }
 
 /// Writes a fit's outputs into `out`, with its expressions and figures where `search`
@@ -456,6 +459,9 @@ pub(super) fn write_fit(
     let mut rep = FitReport::new(result, params, names.prototype, &names.target);
     rep.target_axes = names.axes;
     rep.target_stray_pieces = names.stray;
+    for (step, seconds) in names.before {
+        rep.timings_s.insert(step.into(), seconds);
+    }
     if let Some(start) = start {
         rep.timings_s
             .insert("total".into(), start.elapsed().as_secs_f64());

@@ -75,6 +75,17 @@ impl PointIndex {
         });
         // Every point looked at where the tree cannot be built.
         let (d2, i) = match tree {
+            // A bounded search prunes every branch beyond the radius: a query far from
+            // the set (a way of laying the prototype over a scan that is wrong) ends at
+            // once instead of descending to its nearest leaf.
+            Some(tree) if radius.is_finite() => {
+                let n = (tree.query(&q.to_array()))
+                    .nearest_n::<SquaredEuclidean<f64>>(std::num::NonZeroUsize::MIN)
+                    .within(radius * radius)
+                    .execute();
+                let first = n.first()?;
+                (first.distance, first.item as usize)
+            }
             Some(tree) => {
                 let n = (tree.query(&q.to_array()))
                     .nearest_one::<SquaredEuclidean<f64>>()
@@ -201,6 +212,41 @@ mod tests {
             // under: none.
             assert_eq!(grid.nearest_index_within(q, d * 1.01 + 1e-9), Some(nearest));
             assert_eq!(grid.nearest_index_within(q, d * 0.99), None);
+        }
+    }
+
+    #[test]
+    fn the_bounded_search_agrees_with_brute_force_near_and_far() {
+        // Queries from inside the set to far outside it, each against radii from under
+        // to over its nearest distance: the bounded search (a finite radius) finds the
+        // brute-force nearest exactly when it lies within the radius.
+        let pts: Vec<DVec3> = (0..2000)
+            .map(|i| {
+                let t = i as f64 * 0.173;
+                DVec3::new(
+                    t.sin() * 6.0,
+                    (t * 0.61).cos() * 4.0,
+                    (t * 1.37).sin() * 3.0,
+                )
+            })
+            .collect();
+        let grid = PointIndex::new(pts.clone(), 0.2);
+        for k in 0..500 {
+            let t = k as f64 * 0.731;
+            let q = DVec3::new(t.cos(), (t * 1.9).sin(), (t * 0.3).cos()) * (0.5 + 0.04 * k as f64);
+            let (brute, d) = (0..pts.len())
+                .map(|i| (i, pts[i].distance(q)))
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .unwrap();
+            for radius in [0.05, 0.3, 1.0, 4.0, 15.0] {
+                let want = (d <= radius).then_some(brute);
+                assert_eq!(
+                    grid.nearest_index_within(q, radius),
+                    want,
+                    "{q} within {radius}"
+                );
+            }
+            assert_eq!(grid.nearest_index(q), Some(brute));
         }
     }
 
