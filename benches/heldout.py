@@ -26,7 +26,8 @@ not its luck.
 Cases, fits and peer results are kept under DIR (default target/heldout) and reused;
 a fit is redone when its flags or the facemorph build differ (each label has its own
 folder; the build is the binary's SHA-256, so any rebuild refits). Prints a table
-per case and the median, p95 and worst over the set, and writes DIR/SET/LABEL.json.
+per case, the partial scans' face part split into what they cover and the rest, and the
+median, p95 and worst over the set, and writes DIR/SET/LABEL.json.
 Needs ../shared; installs trimesh into target/peer-venv the first time; never run in CI.
 """
 import argparse
@@ -187,8 +188,11 @@ def score(fm, rig, morphed, case_dir, mm_per_unit, quiet=False):
         "--correspondence", os.path.join(SHARED, "prototype_5k_correspondence.csv"),
         "--truth-mesh", os.path.join(case_dir, "truth.obj"), "--face-part-vertices", str(FACE_PART),
         "--mm-per-unit", str(mm_per_unit)], stderr=subprocess.DEVNULL if quiet else None))
+    c = s["face_part_coverage"]  # of a partial scan: the face part it covers, and the rest
     return {"face": s["face_part_mean_mm"], "face_p95": s["face_part_p95_mm"], "whole": s["all_mean_mm"],
-            "whole_p95": s["all_p95_mm"], "landmarks": s["landmark_mean_mm"], "surface": s["surface_mean_mm"]}
+            "whole_p95": s["all_p95_mm"], "landmarks": s["landmark_mean_mm"], "surface": s["surface_mean_mm"],
+            "face_covered": c["covered_mean_mm"], "face_uncovered": c["uncovered_mean_mm"],
+            "face_covered_share": c["covered"] / c["total"]}
 
 
 def point_errors(np, trimesh, fit_dir, case_dir, mm_per_unit):
@@ -437,6 +441,17 @@ def main():
             "%.2f" % row["points"]["all"] if "points" in row else "-", "%.1f" % secs if secs else "-",
             "%.1f" % row["peer_seconds"] if "peer_seconds" in row else "-"))
         sys.stdout.flush()
+    partial = [r for r in rows if "ours" in r and r["ours"].get("face_covered_share", 1.0) < 0.99]
+    if partial:
+        print()
+        print("| partial case | face part covered | ours there | ours, the rest | peer there | peer, the rest |")
+        print("|---|---|---|---|---|---|")
+        for r in partial:
+            o, p = r["ours"], r.get("peer")
+            cell = lambda m, k: "%.2f" % m[k] if m and m.get(k) is not None else "-"
+            print("| %s | %.0f%% | %s | %s | %s | %s |" % (r["case"], 100 * o["face_covered_share"], cell(o, "face_covered"),
+                                                          cell(o, "face_uncovered"), cell(p, "face_covered"),
+                                                          cell(p, "face_uncovered")))
     print()
     print("| over %d cases (%s set) | metric | median | p95 | worst | cases |" % (len(rows), a.set))
     print("|---|---|---|---|---|---|")

@@ -65,6 +65,52 @@ pub fn score(
     }
 }
 
+/// The error of one set of vertices split by whether the target shows where they belong:
+/// a partial scan's fit is judged on what the scan covers, and what it lacks follows
+/// the prototype's shape.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Coverage {
+    /// Vertices of the set whose true place lies within the tolerance of the target.
+    pub covered: usize,
+    /// Vertices in the set.
+    pub total: usize,
+    /// Mean error over the covered ones (NaN where there are none).
+    pub covered_mean: f64,
+    /// Mean error over the others (NaN where there are none).
+    pub uncovered_mean: f64,
+}
+
+/// [`Coverage`] of the vertices `set` marks: covered where `truth_to_target` (each
+/// true position's distance to the target's surface, [`surface_distances`]) is within
+/// `within`.
+pub fn coverage(
+    morphed: &[DVec3],
+    truth: &[DVec3],
+    set: &[bool],
+    truth_to_target: &[f64],
+    within: f64,
+) -> Coverage {
+    let (mut sums, mut counts) = ([0.0; 2], [0usize; 2]);
+    for i in (0..morphed.len()).filter(|&i| set[i]) {
+        let k = usize::from(truth_to_target[i] > within);
+        sums[k] += morphed[i].distance(truth[i]);
+        counts[k] += 1;
+    }
+    let mean = |k: usize| {
+        if counts[k] == 0 {
+            f64::NAN
+        } else {
+            sums[k] / counts[k] as f64
+        }
+    };
+    Coverage {
+        covered: counts[0],
+        total: counts[0] + counts[1],
+        covered_mean: mean(0),
+        uncovered_mean: mean(1),
+    }
+}
+
 /// Mean correspondence error per rig region (face, scalp, back of head, neck, ears, …):
 /// where on the head the error is.
 pub fn region_errors(
@@ -218,6 +264,27 @@ mod tests {
         for (p, d) in points.iter().zip(&fast) {
             assert!((d - distance_to_mesh(*p, &mesh)).abs() < 1e-9, "{p}: {d}");
         }
+    }
+
+    #[test]
+    fn coverage_splits_the_error_by_what_the_target_shows() {
+        // Five vertices; the fifth outside the set. Errors 1, 2, 3, 4 (and 100);
+        // the first and third truly lie on the target, the second just beyond the
+        // tolerance, the fourth far off.
+        let truth = vec![DVec3::ZERO; 5];
+        let morphed: Vec<DVec3> = [1.0, 2.0, 3.0, 4.0, 100.0]
+            .iter()
+            .map(|&e| DVec3::new(e, 0.0, 0.0))
+            .collect();
+        let set = [true, true, true, true, false];
+        let to_target = [0.0, 0.51, 0.5, 9.0, 0.0];
+        let c = coverage(&morphed, &truth, &set, &to_target, 0.5);
+        assert_eq!((c.covered, c.total), (2, 4));
+        assert_eq!((c.covered_mean, c.uncovered_mean), (2.0, 3.0));
+        // All covered: nothing to average over the rest.
+        let c = coverage(&morphed, &truth, &set, &[0.0; 5], 0.5);
+        assert_eq!((c.covered, c.total, c.covered_mean), (4, 4, 2.5));
+        assert!(c.uncovered_mean.is_nan());
     }
 
     #[test]

@@ -1500,3 +1500,75 @@ fn stray_pieces_of_a_target_are_left_out_and_the_fit_is_the_clean_targets() {
         assert!(kept.get("target_stray_pieces").is_none());
     }
 }
+
+#[test]
+fn score_splits_the_error_by_what_a_partial_target_covers() {
+    // The built-in head as the truth, its front half as the target, and a "fit" off by
+    // 0.05 units everywhere: `score` counts as covered exactly the vertices whose truth
+    // lies within 2 mm of the half (brute force here), and both parts are 0.5 mm off.
+    use facemorph::mesh::{TriMesh, write_obj};
+    use facemorph::rig::prototype::builtin_prototype;
+    use facemorph::score::distance_to_mesh;
+    let dir = tempfile::tempdir().unwrap();
+    let head = builtin_prototype().mesh;
+    let b = head.bbox();
+    let mid = 0.5 * (b.min.z + b.max.z);
+    let front: Vec<[u32; 3]> = (head.triangles.iter())
+        .filter(|t| t.iter().all(|&v| head.positions[v as usize].z > mid))
+        .copied()
+        .collect();
+    let half = TriMesh::new(head.positions.clone(), front);
+    let shift = glam::DVec3::new(0.05, 0.0, 0.0);
+    let moved = TriMesh::new(
+        head.positions.iter().map(|p| *p + shift).collect(),
+        head.triangles.clone(),
+    );
+    write_obj(&dir.path().join("truth.obj"), &head, &[]).unwrap();
+    write_obj(&dir.path().join("half.obj"), &half, &[]).unwrap();
+    write_obj(&dir.path().join("m.obj"), &moved, &[]).unwrap();
+    let (code, out, err) = facemorph(
+        &[
+            "score",
+            "--morphed",
+            "m.obj",
+            "--target",
+            "half.obj",
+            "--ground-truth",
+            "truth.obj",
+            "--json",
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, 0, "{err}");
+    let s: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let c = &s["all_coverage"];
+    // 2 mm at the default 10 mm a unit.
+    let want = (head.positions.iter())
+        .filter(|p| distance_to_mesh(**p, &half) <= 0.2)
+        .count();
+    assert!(want > 1000 && want < head.vertex_count() - 300, "{want}");
+    assert_eq!(c["covered"], want, "{c}");
+    assert_eq!(c["total"], head.vertex_count(), "{c}");
+    for k in ["covered_mean_mm", "uncovered_mean_mm"] {
+        assert!((c[k].as_f64().unwrap() - 0.5).abs() < 1e-9, "{c}");
+    }
+    // Said in words too, where part of the head is not covered.
+    let (code, out, _) = facemorph(
+        &[
+            "score",
+            "--morphed",
+            "m.obj",
+            "--target",
+            "half.obj",
+            "--ground-truth",
+            "truth.obj",
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, 0);
+    let line = format!(
+        "whole head: the target covers {want} of {}",
+        head.vertex_count()
+    );
+    assert!(out.contains(&line), "{out}");
+}

@@ -671,6 +671,9 @@ fn demo(a: &DemoArgs) -> Result<()> {
 
 /// `score`'s reach: the share of the target within this distance of the morphed face.
 const REACH_MM: f64 = 3.0;
+/// How near the target a vertex's true place must lie for `score` to count it covered:
+/// over the held-out noise's 0.4 mm (five standard deviations), under a hole's radius.
+const COVERED_MM: f64 = 2.0;
 
 fn score_command(a: &ScoreArgs) -> Result<()> {
     let (proto, _) = load_prototype(a.prototype.as_deref())?;
@@ -735,8 +738,24 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
         target,
     );
     let regions = crate::score::region_errors(&morphed.positions, &truth, &proto.rig);
-    let part = face_part.map(|f| crate::score::score(&morphed.positions, &truth, &f, None, target));
+    let part = (face_part.as_ref())
+        .map(|f| crate::score::score(&morphed.positions, &truth, f, None, target));
     let mm = |x: f64| x * a.mm_per_unit;
+    // What the target covers: of a partial scan, the part it shows.
+    let truth_to_target = crate::score::surface_distances(&truth, target);
+    let coverage = |set: &[bool]| {
+        let c = crate::score::coverage(
+            &morphed.positions,
+            &truth,
+            set,
+            &truth_to_target,
+            COVERED_MM / a.mm_per_unit,
+        );
+        serde_json::json!({"covered": c.covered, "total": c.total,
+            "covered_mean_mm": mm(c.covered_mean), "uncovered_mean_mm": mm(c.uncovered_mean)})
+    };
+    let all_coverage = coverage(&vec![true; n]);
+    let part_coverage = face_part.as_deref().map(coverage);
     // How much of the target the morphed face reaches, within 3 mm.
     let reach = crate::fit::reach(&morphed, target, REACH_MM / a.mm_per_unit)
         .with_context(|| format!("{} is not a surface", a.morphed.display()))?;
@@ -750,6 +769,7 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
                 "face_part_mean_mm": part.map(|p| mm(p.face_mean)), "face_part_p95_mm": part.map(|p| mm(p.face_p95)),
                 "region_mean_mm": regions.iter().map(|(n, e)| (n.clone(), serde_json::json!(mm(*e)))).collect::<serde_json::Map<_, _>>(),
                 "reach_within_3mm": reach.within, "reach_p99_mm": mm(reach.p99),
+                "covered_within_mm": COVERED_MM, "all_coverage": all_coverage, "face_part_coverage": part_coverage,
                 "target_stray_pieces": loaded.stray,
             })
         );
@@ -769,6 +789,21 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
                 a.face_part_vertices.unwrap_or_default(),
                 mm(p.face_mean),
                 mm(p.face_p95)
+            );
+        }
+        for (what, c) in [
+            ("face part", part_coverage.as_ref()),
+            ("whole head", Some(&all_coverage)),
+        ] {
+            let Some(c) = c.filter(|c| c["covered"] != c["total"]) else {
+                continue;
+            };
+            println!(
+                "{what}: the target covers {} of {} vertices (their truth within {COVERED_MM} mm of it): those {:.2} mm, the rest {:.2} mm",
+                c["covered"],
+                c["total"],
+                c["covered_mean_mm"].as_f64().unwrap_or(f64::NAN),
+                c["uncovered_mean_mm"].as_f64().unwrap_or(f64::NAN)
             );
         }
         let parts: Vec<String> = regions
