@@ -1526,21 +1526,25 @@ fn score_splits_the_error_by_what_a_partial_target_covers() {
     write_obj(&dir.path().join("truth.obj"), &head, &[]).unwrap();
     write_obj(&dir.path().join("half.obj"), &half, &[]).unwrap();
     write_obj(&dir.path().join("m.obj"), &moved, &[]).unwrap();
-    let (code, out, err) = facemorph(
-        &[
-            "score",
-            "--morphed",
-            "m.obj",
-            "--target",
-            "half.obj",
-            "--ground-truth",
-            "truth.obj",
-            "--json",
-        ],
-        dir.path(),
-    );
-    assert_eq!(code, 0, "{err}");
-    let s: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let score = |extra: &[&str]| {
+        let args = [
+            &[
+                "score",
+                "--morphed",
+                "m.obj",
+                "--target",
+                "half.obj",
+                "--ground-truth",
+                "truth.obj",
+            ],
+            extra,
+        ]
+        .concat();
+        let (code, out, err) = facemorph(&args, dir.path());
+        assert_eq!(code, 0, "{err}");
+        out
+    };
+    let s: serde_json::Value = serde_json::from_str(&score(&["--json"])).unwrap();
     let c = &s["all_coverage"];
     // 2 mm at the default 10 mm a unit.
     let want = (head.positions.iter())
@@ -1553,19 +1557,7 @@ fn score_splits_the_error_by_what_a_partial_target_covers() {
         assert!((c[k].as_f64().unwrap() - 0.5).abs() < 1e-9, "{c}");
     }
     // Said in words too, where part of the head is not covered.
-    let (code, out, _) = facemorph(
-        &[
-            "score",
-            "--morphed",
-            "m.obj",
-            "--target",
-            "half.obj",
-            "--ground-truth",
-            "truth.obj",
-        ],
-        dir.path(),
-    );
-    assert_eq!(code, 0);
+    let out = score(&[]);
     let line = format!(
         "whole head: the target covers {want} of {}",
         head.vertex_count()
