@@ -133,6 +133,56 @@ fn a_missing_file_is_named() {
 }
 
 #[test]
+fn other_mesh_formats_are_named_for_what_they_are() {
+    // A scan saved as PLY, STL, OFF or glTF read as OBJ would be "empty": each is
+    // named, and a way to convert it given.
+    let dir = tempfile::tempdir().unwrap();
+    let mut binary_stl = vec![0u8; 80];
+    binary_stl.extend(1u32.to_le_bytes());
+    binary_stl.extend([0u8; 50]);
+    let cases: [(&str, Vec<u8>, &str); 6] = [
+        (
+            "scan.ply",
+            b"ply\nformat binary_little_endian 1.0\nelement vertex 3\n".to_vec(),
+            "a PLY file",
+        ),
+        (
+            "scan.stl",
+            b"solid scan\n facet normal 0 0 1\n  outer loop\n".to_vec(),
+            "an STL file",
+        ),
+        ("bin.stl", binary_stl, "a binary file"),
+        ("scan.off", b"OFF\n3 1 0\n0 0 0\n".to_vec(), "an OFF file"),
+        ("scan.glb", b"glTF\x02\x00\x00\x00".to_vec(), "binary glTF"),
+        // A PLY named .obj is still a PLY.
+        (
+            "renamed.obj",
+            b"ply\r\nformat ascii 1.0\r\n".to_vec(),
+            "a PLY file",
+        ),
+    ];
+    for (name, bytes, says) in cases {
+        let path = dir.path().join(name);
+        std::fs::write(&path, bytes).unwrap();
+        let e = load_obj(&path, &LoadOptions::default()).unwrap_err();
+        assert!(matches!(e, MeshError::NotObj { .. }), "{name}: {e}");
+        let text = e.to_string();
+        assert!(text.contains(name) && text.contains(says), "{text}");
+        assert!(
+            text.contains("reads Wavefront OBJ") && text.contains("export"),
+            "{text}"
+        );
+    }
+    // An OBJ whose comment is Latin-1, not UTF-8, is still an OBJ.
+    let (_d, path) = temp_file("x.obj", "");
+    let mut latin1 = b"# caf\xe9 d\xe9j\xe0\n".to_vec();
+    latin1.extend(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+    std::fs::write(&path, latin1).unwrap();
+    let (mesh, _) = load_obj(&path, &LoadOptions::default()).unwrap();
+    assert_eq!((mesh.vertex_count(), mesh.triangle_count()), (3, 1));
+}
+
+#[test]
 fn empty_and_faceless_files_are_rejected() {
     let (_d, path) = temp_file("empty.obj", "");
     let e = load_obj(&path, &LoadOptions::default()).unwrap_err();

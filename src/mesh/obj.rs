@@ -54,11 +54,54 @@ pub struct LoadReport {
 /// non-finite coordinates, out-of-range indices, degenerate triangles, or non-manifold
 /// or inconsistently wound edges.
 pub fn load_obj(path: &Path, options: &LoadOptions) -> Result<(TriMesh, LoadReport), MeshError> {
-    let text = std::fs::read_to_string(path).map_err(|source| MeshError::Io {
+    let bytes = std::fs::read(path).map_err(|source| MeshError::Io {
         path: path.to_path_buf(),
         source,
     })?;
+    if let Some(format) = other_format(&bytes) {
+        return Err(MeshError::NotObj {
+            path: path.to_path_buf(),
+            format,
+        });
+    }
+    // A byte no text has (in a binary STL's header and floats): not an OBJ.
+    if bytes.iter().take(4096).any(|&b| b == 0) {
+        return Err(MeshError::NotObj {
+            path: path.to_path_buf(),
+            format: "a binary file (a binary STL, say; an OBJ is text)",
+        });
+    }
+    let text = match String::from_utf8(bytes) {
+        Ok(text) => text,
+        // Text in another encoding (a Latin-1 comment or name): what an OBJ's
+        // geometry says is ASCII, so the rest may be read loosely.
+        Err(e) => String::from_utf8_lossy(e.as_bytes()).into_owned(),
+    };
     parse_obj(&text, path, options)
+}
+
+/// The mesh format other than OBJ that a file's first bytes name, where they name one:
+/// scans come as PLY and STL as often as OBJ, and read as OBJ they would only be
+/// "empty".
+fn other_format(bytes: &[u8]) -> Option<&'static str> {
+    let head = &bytes[..bytes.len().min(512)];
+    let starts = |magic: &[u8]| {
+        head.starts_with(magic)
+            && head
+                .get(magic.len())
+                .is_none_or(|c| c.is_ascii_whitespace())
+    };
+    if starts(b"ply") {
+        Some("a PLY file")
+    } else if starts(b"solid") && head.windows(5).any(|w| w == b"facet") {
+        Some("an STL file")
+    } else if starts(b"OFF") || starts(b"COFF") || starts(b"NOFF") {
+        Some("an OFF file")
+    } else if head.starts_with(b"glTF") {
+        Some("a binary glTF file (.glb)")
+    } else {
+        None
+    }
 }
 
 /// Drops triangles that repeat another's three corners, keeping file order: of copies
