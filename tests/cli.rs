@@ -1564,3 +1564,41 @@ fn score_splits_the_error_by_what_a_partial_target_covers() {
     );
     assert!(out.contains(&line), "{out}");
 }
+
+#[test]
+fn outputs_that_cannot_be_written_and_empty_batches_are_refused_before_any_work() {
+    // `--out` naming a file: refused at once (not after the fit), the file untouched;
+    // a batch folder with no OBJ in it says so.
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("taken"), "mine").unwrap();
+    let start = std::time::Instant::now();
+    let (code, _, err) = facemorph(
+        &["fit", "--target", "head.obj", "--out", "taken"],
+        dir.path(),
+    );
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("--out taken: a file is there, not a folder"),
+        "{err}"
+    );
+    assert!(start.elapsed().as_secs_f64() < 5.0, "{:?}", start.elapsed());
+    assert_eq!(
+        std::fs::read_to_string(dir.path().join("taken")).unwrap(),
+        "mine"
+    );
+    std::fs::create_dir(dir.path().join("none")).unwrap();
+    std::fs::write(dir.path().join("none/notes.txt"), "no heads here").unwrap();
+    let (code, _, err) = facemorph(&["batch", "--targets", "none", "--out", "b"], dir.path());
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("no targets: the folder holds no .obj files"),
+        "{err}"
+    );
+    // A time limit that is not a number is named as the user wrote it.
+    let (code, _, err) = facemorph(&["demo", "--out", "d", "--time-limit", "nan"], dir.path());
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("--time-limit = NaN: must be 0 seconds or more"),
+        "{err}"
+    );
+}

@@ -98,7 +98,11 @@ pub fn read_targets(path: &Path) -> Result<Vec<Entry>, BatchError> {
         entries
     };
     if entries.is_empty() {
-        return Err(err("no targets".into()));
+        return Err(err(if path.is_dir() {
+            "no targets: the folder holds no .obj files".into()
+        } else {
+            "no targets: the manifest lists none".into()
+        }));
     }
     let mut seen = std::collections::HashMap::<String, usize>::new();
     for e in &mut entries {

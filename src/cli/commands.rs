@@ -506,6 +506,13 @@ fn animate(a: &AnimateArgs) -> Result<()> {
 fn fit_command(a: &FitArgs) -> Result<()> {
     let start = std::time::Instant::now();
     axis_flags(&a.frame)?;
+    // Said before the fit, not after it, when the outputs cannot be written.
+    if a.out.exists() && !a.out.is_dir() {
+        bail!(
+            "--out {}: a file is there, not a folder (the outputs go into a folder, made where missing)",
+            a.out.display()
+        );
+    }
     let (proto, proto_name) = load_prototype(a.prototype.as_deref())?;
     let LoadedTarget {
         mesh: target,

@@ -376,7 +376,7 @@ impl FitParams {
             (
                 g.time_limit.is_none_or(|t| fine(t) && t >= 0.0),
                 "--time-limit",
-                format!("{:?}", g.time_limit),
+                g.time_limit.map_or_else(String::new, |t| t.to_string()),
                 "0 seconds or more",
             ),
             (
