@@ -59,15 +59,17 @@ pub enum Command {
     Prototype(PrototypeArgs),
     /// Make a rig for a prototype mesh from its 68 iBUG landmarks.
     Rig(RigArgs),
-    /// Fit the prototype onto a target head: detect the easy feature points, search
-    /// the others with the GA, morph, and write morphed.obj, feature_points.json,
-    /// rig.json, report.json and convergence.csv.
+    /// Fit the prototype onto a target head: lay it over the target, register it
+    /// densely (non-rigid ICP), refine the feature points with the GA, carry the rig
+    /// over, and write morphed.obj, feature_points.json, rig.json, report.json and
+    /// convergence.csv.
     Fit(FitArgs),
     /// Fit the built-in prototype onto a built-in synthetic target (the prototype
     /// remeshed and warped by a known deformation) and print how close it got.
     Demo(DemoArgs),
     /// Score a morphed face against ground truth: correspondence error (face and
-    /// whole head, mean and 95th percentile), landmark error and surface distance.
+    /// whole head, mean and 95th percentile, per rig region, and of a partial target
+    /// the part it covers and the rest), landmark error and surface distance.
     Score(ScoreArgs),
     /// Report the GPU adapter and check a GPU kernel against the CPU.
     Gpu,
