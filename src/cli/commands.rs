@@ -750,6 +750,7 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
     let mm = |x: f64| x * a.mm_per_unit;
     // What the target covers: of a partial scan, the part it shows.
     let truth_to_target = crate::score::surface_distances(&truth, target);
+    // Its means in mm.
     let coverage = |set: &[bool]| {
         let c = crate::score::coverage(
             &morphed.positions,
@@ -758,11 +759,18 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
             &truth_to_target,
             COVERED_MM / a.mm_per_unit,
         );
-        serde_json::json!({"covered": c.covered, "total": c.total,
-            "covered_mean_mm": mm(c.covered_mean), "uncovered_mean_mm": mm(c.uncovered_mean)})
+        crate::score::Coverage {
+            covered_mean: mm(c.covered_mean),
+            uncovered_mean: mm(c.uncovered_mean),
+            ..c
+        }
     };
     let all_coverage = coverage(&vec![true; n]);
     let part_coverage = face_part.as_deref().map(coverage);
+    let coverage_json = |c: &crate::score::Coverage| {
+        serde_json::json!({"covered": c.covered, "total": c.total,
+            "covered_mean_mm": c.covered_mean, "uncovered_mean_mm": c.uncovered_mean})
+    };
     // How much of the target the morphed face reaches, within 3 mm.
     let reach = crate::fit::reach(&morphed, target, REACH_MM / a.mm_per_unit)
         .with_context(|| format!("{} is not a surface", a.morphed.display()))?;
@@ -776,7 +784,8 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
                 "face_part_mean_mm": part.map(|p| mm(p.face_mean)), "face_part_p95_mm": part.map(|p| mm(p.face_p95)),
                 "region_mean_mm": regions.iter().map(|(n, e)| (n.clone(), serde_json::json!(mm(*e)))).collect::<serde_json::Map<_, _>>(),
                 "reach_within_3mm": reach.within, "reach_p99_mm": mm(reach.p99),
-                "covered_within_mm": COVERED_MM, "all_coverage": all_coverage, "face_part_coverage": part_coverage,
+                "covered_within_mm": COVERED_MM, "all_coverage": coverage_json(&all_coverage),
+                "face_part_coverage": part_coverage.as_ref().map(coverage_json),
                 "target_stray_pieces": loaded.stray,
             })
         );
@@ -802,15 +811,12 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
             ("face part", part_coverage.as_ref()),
             ("whole head", Some(&all_coverage)),
         ] {
-            let Some(c) = c.filter(|c| c["covered"] != c["total"]) else {
+            let Some(c) = c.filter(|c| c.covered != c.total) else {
                 continue;
             };
             println!(
                 "{what}: the target covers {} of {} vertices (their truth within {COVERED_MM} mm of it): those {:.2} mm, the rest {:.2} mm",
-                c["covered"],
-                c["total"],
-                c["covered_mean_mm"].as_f64().unwrap_or(f64::NAN),
-                c["uncovered_mean_mm"].as_f64().unwrap_or(f64::NAN)
+                c.covered, c.total, c.covered_mean, c.uncovered_mean
             );
         }
         let parts: Vec<String> = regions
