@@ -1602,3 +1602,150 @@ fn outputs_that_cannot_be_written_and_empty_batches_are_refused_before_any_work(
         "{err}"
     );
 }
+
+#[test]
+fn a_prototype_with_uvs_seams_and_quads_comes_back_as_its_own_file_moved() {
+    // The built-in head as a user's prototype would come: texture coordinates on every
+    // corner, a group and a material, two of its triangles as one quad, and one vertex
+    // repeated along a UV seam. Every mesh the fit and `animate` write is that file with
+    // its vertices moved: the same lines but the coordinates, the seam's copy at its
+    // vertex's place.
+    use facemorph::mesh::{LoadOptions, TriMesh, load_obj, write_obj};
+    let dir = tempfile::tempdir().unwrap();
+    let (code, _, err) = facemorph(&["prototype", "--out", "p"], dir.path());
+    assert_eq!(code, 0, "{err}");
+    let plain = dir.path().join("p/prototype.obj");
+    let (head, _) = load_obj(&plain, &LoadOptions::default()).unwrap();
+    let n = head.vertex_count();
+    let mut tris = head.triangles.clone();
+    // The triangle across the first one's edge (c, a), turned to start at a: with the
+    // first as (a, b, c), the quad (a, b, c, d) is split back into exactly those two.
+    let [a, b, c] = tris[0];
+    let k = (1..tris.len())
+        .find(|&k| (0..3).any(|i| tris[k][i] == a && tris[k][(i + 1) % 3] == c))
+        .unwrap();
+    let t = tris.remove(k);
+    let i = (0..3).find(|&i| t[i] == a).unwrap();
+    assert_eq!(t[(i + 1) % 3], c);
+    let d = t[(i + 2) % 3];
+    let seam = (
+        tris.iter().skip(1).position(|t| t.contains(&a)).unwrap() + 1,
+        a,
+    );
+    let mut text = String::from("# a user's head\nmtllib head.mtl\n");
+    for p in &head.positions {
+        text += &format!("v {} {} {}\n", p.x, p.y, p.z);
+    }
+    let pa = head.positions[a as usize];
+    text += &format!("v {} {} {}\n", pa.x, pa.y, pa.z);
+    for (v, p) in head.positions.iter().enumerate() {
+        text += &format!("vt {} {}\n", 0.5 + p.x / 40.0, v as f64 / n as f64);
+    }
+    text += "vt 0.25 0.75\ng head\nusemtl skin\ns 1\n";
+    let corner = |v: u32, t: usize| format!("{}/{}", v + 1, t);
+    text += &format!(
+        "f {} {} {} {}\n",
+        corner(a, a as usize + 1),
+        corner(b, b as usize + 1),
+        corner(c, c as usize + 1),
+        corner(d, d as usize + 1)
+    );
+    for (j, t) in tris.iter().enumerate().skip(1) {
+        let corners: Vec<String> = (t.iter())
+            .map(|&v| {
+                if (j, v) == seam {
+                    format!("{}/{}", n + 1, n + 1)
+                } else {
+                    corner(v, v as usize + 1)
+                }
+            })
+            .collect();
+        text += &format!("f {}\n", corners.join(" "));
+    }
+    std::fs::write(&plain, &text).unwrap();
+    // The target: the head larger and moved.
+    let target = TriMesh::new(
+        (head.positions.iter())
+            .map(|p| *p * 1.05 + glam::DVec3::new(1.0, 2.0, 0.5))
+            .collect(),
+        head.triangles.clone(),
+    );
+    write_obj(&dir.path().join("t.obj"), &target, &[]).unwrap();
+    let fit = [
+        &[
+            "fit",
+            "--prototype",
+            "p/prototype.rig.json",
+            "--target",
+            "t.obj",
+            "--out",
+            "o",
+            "--expressions",
+        ][..],
+        &QUICK_FIT,
+    ]
+    .concat();
+    let (code, _, err) = facemorph(&fit, dir.path());
+    assert_eq!(code, 0, "{err}");
+    let (code, _, err) = facemorph(
+        &[
+            "animate",
+            "--rig",
+            "o/rig.json",
+            "--expression",
+            "happiness",
+            "--out",
+            "h.obj",
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, 0, "{err}");
+    // Every line that is not a vertex or a comment, as in the prototype's file.
+    let layout = |text: &str| -> Vec<String> {
+        (text.lines())
+            .filter(|l| !l.starts_with("v ") && !l.starts_with('#') && !l.starts_with("mtllib"))
+            .map(str::to_string)
+            .collect()
+    };
+    let vertices = |text: &str| -> Vec<String> {
+        (text.lines())
+            .filter(|l| l.starts_with("v "))
+            .map(str::to_string)
+            .collect()
+    };
+    let want = layout(&text);
+    assert!(
+        want.iter().any(|l| l.split_whitespace().count() == 5),
+        "a quad"
+    );
+    for file in [
+        "o/morphed.obj",
+        "o/ga_morph.obj",
+        "o/placed_prototype.obj",
+        "o/expressions/happiness.obj",
+        "h.obj",
+    ] {
+        let out = std::fs::read_to_string(dir.path().join(file)).unwrap();
+        assert_eq!(layout(&out), want, "{file}");
+        let v = vertices(&out);
+        assert_eq!(v.len(), n + 1, "{file}");
+        assert_eq!(v[n], v[a as usize], "{file}: the seam's copy");
+        assert_ne!(v, vertices(&text), "{file}: moved");
+        // Read back, it welds to the prototype's surface.
+        let (mesh, _) = load_obj(&dir.path().join(file), &LoadOptions::default()).unwrap();
+        assert_eq!(mesh.vertex_count(), n, "{file}");
+    }
+    // The fit's happiness and `animate`'s from the fit's own files agree.
+    let read = |f: &str| {
+        load_obj(&dir.path().join(f), &LoadOptions::default())
+            .unwrap()
+            .0
+    };
+    let (fitted, animated) = (read("o/expressions/happiness.obj"), read("h.obj"));
+    let most = (fitted.positions.iter())
+        .zip(&animated.positions)
+        .map(|(p, q)| p.distance(*q))
+        .fold(0.0, f64::max);
+    assert!(most < 1e-9, "{most}");
+    assert_eq!(fitted.triangles, animated.triangles);
+}

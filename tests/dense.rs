@@ -968,7 +968,15 @@ fn ict_expression_case(
                 .sum()
         })
         .collect();
-    (facemorph::rig::Prototype { mesh, rig }, head, truth)
+    (
+        facemorph::rig::Prototype {
+            mesh,
+            rig,
+            layout: None,
+        },
+        head,
+        truth,
+    )
 }
 
 /// Mean distance of `positions` from `truth` over the rig's lips and jaw regions.

@@ -245,7 +245,7 @@ fn outputs_are_written_and_the_rig_loads_with_the_morphed_face() {
     let r = run(&params);
     let dir = tempfile::tempdir().unwrap();
     let report = facemorph::fit::FitReport::new(&r, &params, "built-in", "synthetic");
-    write_outputs(dir.path(), &r, &report).unwrap();
+    write_outputs(dir.path(), &r, &report, None).unwrap();
     for f in [
         "morphed.obj",
         "feature_points.json",

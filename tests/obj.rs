@@ -119,6 +119,15 @@ fn a_w_coordinate_divides_the_position() {
     assert_eq!(m.positions[0], DVec3::new(1.0, 2.0, 3.0));
 }
 
+#[test]
+fn vertex_colours_on_some_vertices_only_are_read_past() {
+    // tobj refuses a file whose vertices carry colours on some lines and not others
+    // ("face vertex color index out of bounds"); facemorph reads no colours.
+    let m = parse("v 0 0 0 1 0 0\nv 1 0 0\nv 0 1 0 0 0 1\nf 1 2 3\n").unwrap();
+    assert_eq!(m.positions[2], DVec3::new(0.0, 1.0, 0.0));
+    assert_eq!(m.triangles, vec![[0, 1, 2]]);
+}
+
 fn error_text(text: &str) -> String {
     parse(text)
         .expect_err("this input must be rejected")

@@ -486,9 +486,10 @@ fn animate(a: &AnimateArgs) -> Result<()> {
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    crate::mesh::write_obj(
+    crate::mesh::write_prototype_obj(
         out,
         &mesh,
+        proto.layout.as_ref(),
         &[&format!(
             "facemorph animate: {} at intensity {}",
             e.name, a.intensity

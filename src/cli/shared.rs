@@ -266,16 +266,21 @@ pub(super) fn load_prototype(path: Option<&Path>) -> Result<(Prototype, String)>
 
 /// With `--expressions`, the morphed face with each expression of its rig, as
 /// `DIR/expressions/NAME.obj`.
-pub(super) fn write_expressions(dir: &Path, result: &FitResult) -> Result<()> {
+pub(super) fn write_expressions(
+    dir: &Path,
+    result: &FitResult,
+    layout: Option<&crate::mesh::ObjLayout>,
+) -> Result<()> {
     let out = dir.join("expressions");
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     for e in &result.rig.expressions {
         let posed =
             crate::muscle::deform(&result.morphed.positions, &result.rig, &e.contractions, 1.0)?;
         let mesh = crate::mesh::TriMesh::new(posed, result.morphed.triangles.clone());
-        crate::mesh::write_obj(
+        crate::mesh::write_prototype_obj(
             &out.join(format!("{}.obj", e.name)),
             &mesh,
+            layout,
             &[&format!(
                 "facemorph fit --expressions: the morphed face, {}",
                 e.name
@@ -466,9 +471,9 @@ pub(super) fn write_fit(
         rep.timings_s
             .insert("total".into(), start.elapsed().as_secs_f64());
     }
-    write_outputs(out, result, &rep)?;
+    write_outputs(out, result, &rep, proto.layout.as_ref())?;
     if search.expressions {
-        write_expressions(out, result)?;
+        write_expressions(out, result, proto.layout.as_ref())?;
     }
     if search.render {
         write_figures(out, proto, target, result, params)?;

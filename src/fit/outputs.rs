@@ -11,7 +11,7 @@ use serde::Serialize;
 use super::{FitParams, FitResult, PreparedPrototype, PreparedTarget, Start};
 use crate::detect::DETECTED;
 use crate::ga::{GenerationStats, StopReason};
-use crate::mesh::{HeadFrame, write_obj};
+use crate::mesh::{HeadFrame, ObjLayout, write_prototype_obj};
 use crate::rig::detector_name;
 use crate::rig::{Muscle, Rig};
 
@@ -246,16 +246,23 @@ impl FitReport {
     }
 }
 
-/// Writes the five outputs into `dir` (created if needed).
+/// Writes the five outputs into `dir` (created if needed), each mesh laid out as the
+/// prototype's file where `layout` gives it ([`ObjLayout`]).
 ///
 /// # Errors
 /// The I/O error, naming the file.
-pub fn write_outputs(dir: &Path, result: &FitResult, report: &FitReport) -> anyhow::Result<()> {
+pub fn write_outputs(
+    dir: &Path,
+    result: &FitResult,
+    report: &FitReport,
+    layout: Option<&ObjLayout>,
+) -> anyhow::Result<()> {
     use anyhow::Context;
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    write_obj(
+    write_prototype_obj(
         &dir.join("morphed.obj"),
         &result.morphed,
+        layout,
         &["facemorph: the prototype morphed onto the target, in the target's coordinates"],
     )?;
     let fp: BTreeMap<&str, [f64; 3]> = result
@@ -308,7 +315,12 @@ pub fn write_outputs(dir: &Path, result: &FitResult, report: &FitReport) -> anyh
         ),
     ] {
         let mesh = crate::mesh::TriMesh::new(positions.clone(), result.morphed.triangles.clone());
-        write_obj(&dir.join(file), &mesh, &[&format!("facemorph: {what}")])?;
+        write_prototype_obj(
+            &dir.join(file),
+            &mesh,
+            layout,
+            &[&format!("facemorph: {what}")],
+        )?;
     }
     Ok(())
 }

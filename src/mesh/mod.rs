@@ -6,6 +6,7 @@ mod error;
 mod frame;
 mod nearest;
 mod obj;
+mod obj_layout;
 mod pieces;
 mod raycast;
 mod smoothing;
@@ -22,7 +23,10 @@ pub use frame::{
     Axis, AxisConvention, HeadFrame, REFERENCE_HEIGHT, Similarity, rotation_from_vector,
 };
 pub use nearest::PointIndex;
-pub use obj::{LoadOptions, LoadReport, load_obj, parse_obj, write_obj, write_obj_to};
+pub use obj::{
+    LoadOptions, LoadReport, load_obj, load_obj_with_layout, parse_obj, write_obj, write_obj_to,
+};
+pub use obj_layout::{ObjLayout, write_prototype_obj};
 pub use pieces::{STRAY_PIECE_SHARE, StrayPieces, without_stray_pieces};
 pub use raycast::{RayHit, cast_ray};
 pub use smoothing::{ROUGH_ABOVE, SMOOTHING_ROUNDS, roughness, taubin_smoothed};

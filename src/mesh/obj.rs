@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use glam::DVec3;
 
 use super::trimesh::coordinate_error;
-use super::{MeshError, TriMesh};
+use super::{MeshError, ObjLayout, TriMesh};
 
 /// How to read an OBJ file.
 #[derive(Debug, Clone)]
@@ -54,6 +54,26 @@ pub struct LoadReport {
 /// non-finite coordinates, out-of-range indices, degenerate triangles, or non-manifold
 /// or inconsistently wound edges.
 pub fn load_obj(path: &Path, options: &LoadOptions) -> Result<(TriMesh, LoadReport), MeshError> {
+    parse_obj(&read_text(path)?, path, options)
+}
+
+/// [`load_obj`], with the file's layout: what writing a moved copy of it as the same
+/// file needs ([`ObjLayout`], for a prototype).
+///
+/// # Errors
+/// As [`load_obj`].
+pub fn load_obj_with_layout(
+    path: &Path,
+    options: &LoadOptions,
+) -> Result<(TriMesh, LoadReport, ObjLayout), MeshError> {
+    let text = read_text(path)?;
+    let (mesh, report, vertex_of_line) = parse(&text, path, options)?;
+    let layout = ObjLayout::new(&text, &vertex_of_line, path);
+    Ok((mesh, report, layout))
+}
+
+/// The file's text, refused where it is another mesh format or binary.
+fn read_text(path: &Path) -> Result<String, MeshError> {
     let bytes = std::fs::read(path).map_err(|source| MeshError::Io {
         path: path.to_path_buf(),
         source,
@@ -71,13 +91,12 @@ pub fn load_obj(path: &Path, options: &LoadOptions) -> Result<(TriMesh, LoadRepo
             format: "a binary file (a binary STL, say; an OBJ is text)",
         });
     }
-    let text = match String::from_utf8(bytes) {
+    Ok(match String::from_utf8(bytes) {
         Ok(text) => text,
         // Text in another encoding (a Latin-1 comment or name): what an OBJ's
         // geometry says is ASCII, so the rest may be read loosely.
         Err(e) => String::from_utf8_lossy(e.as_bytes()).into_owned(),
-    };
-    parse_obj(&text, path, options)
+    })
 }
 
 /// The mesh format other than OBJ that a file's first bytes name, where they name one:
@@ -161,6 +180,15 @@ pub fn parse_obj(
     path: &Path,
     options: &LoadOptions,
 ) -> Result<(TriMesh, LoadReport), MeshError> {
+    parse(text, path, options).map(|(mesh, report, _)| (mesh, report))
+}
+
+/// [`parse_obj`], with the mesh vertex each `v` line was read into.
+fn parse(
+    text: &str,
+    path: &Path,
+    options: &LoadOptions,
+) -> Result<(TriMesh, LoadReport, Vec<u32>), MeshError> {
     let scan = scan_file(text, path)?;
     if scan.positions.is_empty() {
         return Err(MeshError::Empty {
@@ -174,6 +202,7 @@ pub fn parse_obj(
     let key = |p: &DVec3| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()];
     let mut first_index: HashMap<[u64; 3], u32> = HashMap::default();
     let mut positions = Vec::with_capacity(scan.positions.len());
+    let mut vertex_of_line = Vec::with_capacity(scan.positions.len());
     for (i, p) in scan.positions.iter().enumerate() {
         if let Some(e) = coordinate_error(*p, path, Some(scan.lines[i]), i) {
             return Err(e);
@@ -185,6 +214,11 @@ pub fn parse_obj(
         if new {
             first_index.insert(key(p), (positions.len() - 1) as u32);
         }
+        vertex_of_line.push(if options.weld {
+            first_index[&key(p)]
+        } else {
+            (positions.len() - 1) as u32
+        });
     }
 
     let load = tobj::LoadOptions {
@@ -273,17 +307,33 @@ pub fn parse_obj(
             .count(),
         repeated_triangles: repeated,
     };
-    Ok((mesh, report))
+    Ok((mesh, report, vertex_of_line))
 }
 
-/// `text` with only its `v`, `f`, `o` and `g` lines, each face corner cut to its
-/// vertex index (`7/3/2` → `7`); every other line blank, so line numbers hold.
+/// `text` with only its `v`, `f`, `o` and `g` lines, each vertex cut to its
+/// coordinates and each face corner to its vertex index (`7/3/2` → `7`); every other
+/// line blank, so line numbers hold.
 fn geometry_only(text: &str) -> String {
     let mut out = String::with_capacity(text.len());
     for line in text.lines() {
         let mut words = line.split_whitespace();
         match words.next() {
-            Some("v" | "o" | "g") => out.push_str(line),
+            Some("o" | "g") => out.push_str(line),
+            // x y z, or x y z w: a colour after x y z (on some vertices and not others,
+            // which tobj refuses) is not geometry.
+            Some("v") => {
+                let values: Vec<&str> = words.collect();
+                let kept = if values.len() == 4 {
+                    4
+                } else {
+                    values.len().min(3)
+                };
+                out.push('v');
+                for v in &values[..kept] {
+                    out.push(' ');
+                    out.push_str(v);
+                }
+            }
             Some("f") => {
                 out.push('f');
                 for w in words {

@@ -20,7 +20,10 @@ use serde::{Deserialize, Serialize};
 use super::RigError;
 use glam::{DMat3, DVec3};
 
-use crate::mesh::{AxisConvention, LoadOptions, TriMesh, UprightTurn, load_obj, write_obj};
+use crate::mesh::{
+    AxisConvention, LoadOptions, ObjLayout, TriMesh, UprightTurn, load_obj_with_layout,
+    write_prototype_obj,
+};
 
 /// The `format` value every rig file carries.
 pub const RIG_FORMAT: &str = "facemorph-rig";
@@ -174,6 +177,10 @@ pub struct Expression {
 pub struct Prototype {
     pub mesh: TriMesh,
     pub rig: Rig,
+    /// How the mesh's file lays it out, where it came from one: every mesh with the
+    /// prototype's vertices (a fit, a pose) is written as that file with its vertices
+    /// moved ([`ObjLayout`]).
+    pub layout: Option<ObjLayout>,
 }
 
 impl Prototype {
@@ -185,13 +192,19 @@ impl Prototype {
     pub fn load(rig_path: &Path) -> Result<Prototype, RigError> {
         let rig = Rig::load(rig_path)?;
         let mesh_path = rig_path.parent().unwrap_or(Path::new(".")).join(&rig.mesh);
-        let (mesh, _) =
-            load_obj(&mesh_path, &LoadOptions::default()).map_err(|source| RigError::Mesh {
-                rig: rig_path.to_path_buf(),
-                source,
+        let (mesh, _, layout) =
+            load_obj_with_layout(&mesh_path, &LoadOptions::default()).map_err(|source| {
+                RigError::Mesh {
+                    rig: rig_path.to_path_buf(),
+                    source,
+                }
             })?;
         rig.check_against(&mesh, rig_path)?;
-        Ok(Prototype { mesh, rig })
+        Ok(Prototype {
+            mesh,
+            rig,
+            layout: Some(layout),
+        })
     }
 
     /// Writes `DIR/STEM.obj` and `DIR/STEM.rig.json` (the rig's `mesh` set to match)
@@ -205,9 +218,10 @@ impl Prototype {
             source,
         })?;
         let obj = format!("{stem}.obj");
-        write_obj(
+        write_prototype_obj(
             &dir.join(&obj),
             &self.mesh,
+            self.layout.as_ref(),
             &["facemorph prototype mesh; rig in the .rig.json beside it"],
         )
         .map_err(|e| RigError::Write {

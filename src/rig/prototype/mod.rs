@@ -28,5 +28,6 @@ pub fn builtin_prototype() -> Prototype {
     Prototype {
         mesh: head.mesh.clone(),
         rig,
+        layout: None,
     }
 }
