@@ -10,11 +10,12 @@ mouth's holes filled as a scan has them, the jaw open 0.6 with those holes fille
 the held-out sets' smile at 4/7 and 10/7 of its strength (session 25), the eyes shut
 and the brows raised (session 28), and three heads outside the modes' span, since the
 tool is for heads no model drew (session 29): 12 smooth bumps and dents, the head 10% narrower and 10% longer, and the chin shifted 4 mm to
-one side. Every case is fitted with `facemorph fit`
+one side; and two things real scans carry (session 30): shoulders below the neck, short
+hair over the cranium (the truth the skin under it), and the hair cut away from such a scan. Every case is fitted with `facemorph fit`
 defaults and no flags, scored like the held-out sets (ICT's face part and the whole
 head, mm), beside the prototype as overlaid and the peer (trimesh's nricp_amberg).
 
-    python3 benches/unusual_heads.py [--seed N] [--out DIR] [--flags "FIT FLAGS"] [--no-peer] [--only KINDS]
+    python3 benches/unusual_heads.py [--seed N] [--out DIR] [--flags "FIT FLAGS"] [--no-peer] [--only KINDS] [--bare]
 
 Never tune on these: they exist to catch failures (a refusal, a head taken upside down),
 each of which is then understood and fixed for every head. Needs ../shared and the
@@ -31,7 +32,8 @@ import heldout as H  # noqa: E402
 
 KINDS = ["wide_smile", "wide_jaw", "jaw_1.0", "expression_strong", "heavy_noise", "crown_missing", "tilted_25",
          "inches_moved", "no_neck", "wide_front_half", "side_missing", "neck_turned", "head_bowed", "head_rolled", "holes_filled", "open_mouth_filled",
-         "smile_weak", "smile_strong", "eyes_closed", "brows_raised", "bumps", "narrow_long", "chin_shifted"]
+         "smile_weak", "smile_strong", "eyes_closed", "brows_raised", "bumps", "narrow_long", "chin_shifted",
+         "shoulders", "hair", "hair_cut"]
 # The head turned on its neck (session 25): (axis, degrees) of the turn above the neck's top, blended
 # to none over the neck, as a sitter who does not face the scanner square.
 NECK_TURNS = {"neck_turned": ((0.0, 1.0, 0.0), 20.0), "head_bowed": ((1.0, 0.0, 0.0), 15.0),
@@ -133,8 +135,74 @@ def out_of_span(np, rng, v, faces, kind):
     return v + 0.4 * w[:, None] * np.array([1.0, 0.0, 0.0])
 
 
+def smoothstep(np, t):
+    t = np.clip(t, 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def add_shoulders(np, v, faces):
+    """What a bust scan carries below the head (ICT's frame, cm): the neck's open foot
+    carried on by 8 rings flaring to shoulders 38 cm across and 22 deep, 6 cm lower,
+    then 4 rings straight down 12 cm more, open at the bottom. No prototype vertex
+    belongs there."""
+    loop = sorted(boundary_loops(faces), key=lambda l: v[l][:, 1].mean())[0]
+    p = v[loop]
+    c = p.mean(axis=0)
+    phi = np.arctan2(p[:, 2] - c[2], p[:, 0] - c[0])
+    ellipse_x, ellipse_z = c[0] + 19.0 * np.cos(phi), c[2] - 2.0 + 11.0 * np.sin(phi)
+    rings = []
+    for k in range(1, 9):
+        s = smoothstep(np, k / 8.0)
+        q = p.copy()
+        q[:, 0] += s * (ellipse_x - p[:, 0])
+        q[:, 2] += s * (ellipse_z - p[:, 2])
+        q[:, 1] -= k / 8.0 + 5.0 * s
+        rings.append(q)
+    for k in range(1, 5):
+        q = rings[7].copy()
+        q[:, 1] -= 3.0 * k
+        rings.append(q)
+    verts, tris, prev, n = list(v), [list(f) for f in faces], loop, len(loop)
+    for q in rings:
+        ring = list(range(len(verts), len(verts) + n))
+        verts.extend(q)
+        for i in range(n):
+            a, b, a2, b2 = prev[i], prev[(i + 1) % n], ring[i], ring[(i + 1) % n]
+            tris += [[b, a, a2], [b, a2, b2]]
+        prev = ring
+    return np.array(verts), np.array(tris)
+
+
+def hair_share(np, v):
+    """How much of a short haircut covers each vertex (ICT's frame, cm): none below a
+    hairline 9.5 cm up the forehead, 5.5 over the ears and 4 below the eyes' level at
+    the nape, all of it 2 cm above, smoothly between."""
+    hairline = np.interp(v[:, 2], [-6.0, 0.0, 6.0], [-4.0, 5.5, 9.5])
+    return smoothstep(np, (v[:, 1] - hairline) / 2.0)
+
+
+def add_hair(np, rng, v, faces):
+    """Short hair over the cranium, as a scanner sees it: the skin moved out along its
+    (smoothed) normal by 1.3 cm, give or take 30 smooth tufts of up to 3 mm, where
+    `hair_share` says. The ground truth stays the skin, which the scan does not show
+    under the hair."""
+    normals = vertex_normals(np, v, faces)
+    for _ in range(3):
+        acc = np.zeros_like(normals)
+        for k in range(3):
+            np.add.at(acc, faces[:, k], normals[faces].sum(axis=1))
+        normals = acc / np.linalg.norm(acc, axis=1, keepdims=True)
+    w = hair_share(np, v)
+    tufts = np.zeros(len(v))
+    for c in rng.choice(len(v), size=30, replace=False):
+        tufts += rng.uniform(-0.3, 0.3) * np.exp(-0.5 * (np.linalg.norm(v - v[c], axis=1) / 3.0) ** 2)
+    return v + (w * (1.3 + tufts))[:, None] * normals
+
+
 def make_case(np, rng, base, faces, ident, expr, names, kind):
-    """(target vertices, target faces, truth vertices, mm per unit) for one kind."""
+    """(target vertices, target faces, truth vertices, mm per unit, the head as drawn) for
+    one kind: the last is the head before anything was added, cut, covered or changed
+    beyond the modes' span, moved as the truth is."""
     ex = {n: i for i, n in enumerate(names)}
     sigma = {"wide_smile": 1.8, "wide_front_half": 1.8, "wide_jaw": 1.5}.get(kind, 1.0)
     v = base + np.tensordot(rng.normal(0.0, sigma, len(ident)), ident, axes=1)
@@ -160,6 +228,7 @@ def make_case(np, rng, base, faces, ident, expr, names, kind):
         v = v + x * expr[ex[n]]
     if kind in NECK_TURNS:
         v = turn_on_neck(np, v, *NECK_TURNS[kind])
+    drawn = v  # before a change no mix of the modes makes
     if kind in ("bumps", "narrow_long", "chin_shifted"):
         v = out_of_span(np, rng, v, faces, kind)
     scale, rot, shift = 1.0, np.eye(3), np.zeros(3)
@@ -168,6 +237,7 @@ def make_case(np, rng, base, faces, ident, expr, names, kind):
     elif kind == "inches_moved":
         scale, shift = 1 / 2.54, rng.uniform(-20, 20, 3)
     truth = scale * v @ rot.T + shift
+    drawn = scale * drawn @ rot.T + shift
     tv, tf = truth, faces
     lo, hi = v.min(axis=0), v.max(axis=0)
     keep = None
@@ -182,13 +252,32 @@ def make_case(np, rng, base, faces, ident, expr, names, kind):
         keep = (v[faces][:, :, 1] > lo[1] + 0.30 * (hi[1] - lo[1])).all(axis=1)
     elif kind == "wide_front_half":
         keep = (v[faces][:, :, 2] > 0.5 * (lo[2] + hi[2])).all(axis=1)
+    elif kind == "hair_cut":  # the hair cut away from the scan, as README advises
+        keep = (hair_share(np, v)[faces] < 0.01).all(axis=1)
     elif kind == "side_missing":
         keep = (v[faces][:, :, 0] > lo[0] + 0.4 * (hi[0] - lo[0])).all(axis=1)
     if keep is not None:
         tv, tf = H.compact(np, tv, faces[keep])
     if kind in ("holes_filled", "open_mouth_filled"):
         tv, tf = fill_holes(np, tv, faces, 0.25 if kind == "holes_filled" else -0.3)
-    return tv, tf, truth, 10.0 / scale
+    elif kind == "shoulders":
+        tv, tf = add_shoulders(np, tv, faces)
+    elif kind == "hair":
+        tv = add_hair(np, rng, tv, faces)
+    return tv, tf, truth, 10.0 / scale, drawn
+
+
+def bare_fit(fm, rig, case_dir, drawn, faces, mm, flags, build):
+    """The kind's head as drawn (`make_case`), as the target and as its own truth,
+    fitted and scored: the face and whole-head cells, for what the kind's change costs."""
+    d = os.path.join(case_dir, "bare")
+    os.makedirs(d, exist_ok=True)
+    for name in ("target.obj", "truth.obj"):
+        H.write_obj(os.path.join(d, name), drawn, faces, "the unusual head's draw, unchanged")
+    if H.run_ours(fm, rig, d, os.path.join(d, "fit"), flags, build) is None:
+        return ["refused", ""]
+    s = H.score(fm, rig, os.path.join(d, "fit", "morphed.obj"), d, mm)
+    return ["%.2f" % s["face"], "%.2f" % s["whole"]]
 
 
 def main():
@@ -199,6 +288,8 @@ def main():
     ap.add_argument("--no-peer", action="store_true")
     ap.add_argument("--only", default="", help="comma-separated kinds to fit (the others are still drawn, "
                     "so each kind's head is the same)")
+    ap.add_argument("--bare", action="store_true", help="also fit each kind's head as drawn, before it was "
+                    "changed, cut, covered or added to, for what the change costs")
     a = ap.parse_args()
     H.in_venv(__file__)
     import numpy as np
@@ -215,10 +306,12 @@ def main():
     neutral = trimesh.load(os.path.join(H.SHARED, "head_neutral.obj"), process=False)
     base, faces = np.asarray(neutral.vertices, float), np.asarray(neutral.faces)
     ident, expr, names = H.load_modes(np)
-    print("| case | tris | ours face | ours whole | overlay face | peer face | peer whole | ours s | axes |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    bare_cols = (" bare face | bare whole |", "---|---|") if a.bare else ("", "")
+    print("| case | tris | ours face | ours whole | overlay face | peer face | peer whole |%s ours s | axes |"
+          % bare_cols[0])
+    print("|---|---|---|---|---|---|---|%s---|---|" % bare_cols[1])
     for kind in KINDS:
-        tv, tf, truth, mm = make_case(np, rng, base, faces, ident, expr, names, kind)
+        tv, tf, truth, mm, drawn = make_case(np, rng, base, faces, ident, expr, names, kind)
         if a.only and kind not in a.only.split(","):
             continue
         d = os.path.join(out, kind)
@@ -246,6 +339,8 @@ def main():
                 except subprocess.CalledProcessError:  # its output is not a mesh (vertices collapsed)
                     s = None
                 cells += ["%.2f" % s["face"], "%.2f" % s["whole"]] if s else ["fails", "fails"]
+            if a.bare:
+                cells += bare_fit(fm, rig, d, drawn, faces, mm, a.flags, build)
             tried = len(axes.get("trials", []))
             cells += ["%.1f" % secs, "up %s front %s%s" % (axes.get("up"), axes.get("front"),
                                                             ", %d ways tried" % tried if tried else "")]
