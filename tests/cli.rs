@@ -1591,7 +1591,7 @@ fn outputs_that_cannot_be_written_and_empty_batches_are_refused_before_any_work(
     let (code, _, err) = facemorph(&["batch", "--targets", "none", "--out", "b"], dir.path());
     assert_eq!(code, 1, "{err}");
     assert!(
-        err.contains("no targets: the folder holds no .obj files"),
+        err.contains("no targets: the folder holds no .obj, .ply or .stl files"),
         "{err}"
     );
     // A time limit that is not a number is named as the user wrote it.
@@ -1748,4 +1748,86 @@ fn a_prototype_with_uvs_seams_and_quads_comes_back_as_its_own_file_moved() {
         .fold(0.0, f64::max);
     assert!(most < 1e-9, "{most}");
     assert_eq!(fitted.triangles, animated.triangles);
+}
+
+#[test]
+fn a_target_as_ply_or_stl_fits_as_its_obj_does() {
+    // The built-in head written as an ASCII PLY in double precision (the same bits as
+    // its OBJ) and as a binary STL (f32, one triangle at a time): `inspect` reads the
+    // same surface from each, and a fit onto the PLY is the fit onto the OBJ, byte for
+    // byte; a folder of them is a batch of three.
+    use facemorph::mesh::{TriMesh, write_obj};
+    use facemorph::rig::prototype::builtin_prototype;
+    let dir = tempfile::tempdir().unwrap();
+    let head = builtin_prototype().mesh;
+    let target = TriMesh::new(
+        (head.positions.iter())
+            .map(|p| *p * 1.05 + glam::DVec3::new(0.5, -1.0, 0.25))
+            .collect(),
+        head.triangles.clone(),
+    );
+    std::fs::create_dir(dir.path().join("scans")).unwrap();
+    write_obj(&dir.path().join("scans/head.obj"), &target, &[]).unwrap();
+    let mut ply = format!(
+        "ply\nformat ascii 1.0\nelement vertex {}\nproperty double x\nproperty double y\nproperty double z\nelement face {}\nproperty list uchar int vertex_indices\nend_header\n",
+        target.vertex_count(),
+        target.triangle_count()
+    );
+    for p in &target.positions {
+        ply += &format!("{} {} {}\n", p.x, p.y, p.z);
+    }
+    for t in &target.triangles {
+        ply += &format!("3 {} {} {}\n", t[0], t[1], t[2]);
+    }
+    std::fs::write(dir.path().join("scans/head.ply"), ply).unwrap();
+    let mut stl = vec![0u8; 80];
+    stl.extend((target.triangle_count() as u32).to_le_bytes());
+    for t in &target.triangles {
+        stl.extend([0u8; 12]);
+        for &v in t {
+            for x in target.positions[v as usize].to_array() {
+                stl.extend((x as f32).to_le_bytes());
+            }
+        }
+        stl.extend([0u8; 2]);
+    }
+    std::fs::write(dir.path().join("scans/head.stl"), stl).unwrap();
+    let counts = |file: &str| {
+        let (code, out, err) = facemorph(&["inspect", file], dir.path());
+        assert_eq!(code, 0, "{file}: {err}");
+        (out.lines())
+            .filter(|l| {
+                l.starts_with("vertices")
+                    || l.starts_with("triangles")
+                    || l.starts_with("boundaries")
+            })
+            .map(|l| l.split_whitespace().take(2).collect::<Vec<_>>().join(" "))
+            .collect::<Vec<_>>()
+    };
+    let obj = counts("scans/head.obj");
+    assert_eq!(obj.len(), 3, "{obj:?}");
+    assert_eq!(counts("scans/head.ply"), obj);
+    assert_eq!(counts("scans/head.stl"), obj, "the STL's corners welded");
+    let fit = |file: &str, out: &str| {
+        let args = [&["fit", "--target", file, "--out", out][..], &QUICK_FIT].concat();
+        let (code, _, err) = facemorph(&args, dir.path());
+        assert_eq!(code, 0, "{file}: {err}");
+        std::fs::read(dir.path().join(out).join("morphed.obj")).unwrap()
+    };
+    assert_eq!(fit("scans/head.ply", "p"), fit("scans/head.obj", "o"));
+    let (code, _, err) = facemorph(
+        &[
+            &["batch", "--targets", "scans", "--out", "b"][..],
+            &QUICK_FIT,
+        ]
+        .concat(),
+        dir.path(),
+    );
+    assert_eq!(code, 0, "{err}");
+    for name in ["head", "head-2", "head-3"] {
+        assert!(
+            dir.path().join("b").join(name).join("morphed.obj").exists(),
+            "{name}: {err}"
+        );
+    }
 }

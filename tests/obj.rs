@@ -144,12 +144,12 @@ fn a_missing_file_is_named() {
 #[test]
 fn other_mesh_formats_are_named_for_what_they_are() {
     // A scan saved as PLY, STL, OFF or glTF read as OBJ would be "empty": each is
-    // named, and a way to convert it given.
+    // named, and a way to convert it given (`load_mesh` reads a target's PLY and STL).
     let dir = tempfile::tempdir().unwrap();
     let mut binary_stl = vec![0u8; 80];
     binary_stl.extend(1u32.to_le_bytes());
     binary_stl.extend([0u8; 50]);
-    let cases: [(&str, Vec<u8>, &str); 6] = [
+    let cases: [(&str, Vec<u8>, &str); 7] = [
         (
             "scan.ply",
             b"ply\nformat binary_little_endian 1.0\nelement vertex 3\n".to_vec(),
@@ -160,7 +160,8 @@ fn other_mesh_formats_are_named_for_what_they_are() {
             b"solid scan\n facet normal 0 0 1\n  outer loop\n".to_vec(),
             "an STL file",
         ),
-        ("bin.stl", binary_stl, "a binary file"),
+        ("bin.stl", binary_stl, "an STL file"),
+        ("blob.obj", b"v 0 0 0\n\x00\x01".to_vec(), "a binary file"),
         ("scan.off", b"OFF\n3 1 0\n0 0 0\n".to_vec(), "an OFF file"),
         ("scan.glb", b"glTF\x02\x00\x00\x00".to_vec(), "binary glTF"),
         // A PLY named .obj is still a PLY.
@@ -178,7 +179,7 @@ fn other_mesh_formats_are_named_for_what_they_are() {
         let text = e.to_string();
         assert!(text.contains(name) && text.contains(says), "{text}");
         assert!(
-            text.contains("reads Wavefront OBJ") && text.contains("export"),
+            text.contains("a prototype as OBJ") && text.contains("export"),
             "{text}"
         );
     }

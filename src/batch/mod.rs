@@ -38,7 +38,7 @@ pub enum BatchError {
     Shard(String),
 }
 
-/// The targets of `path`: every `.obj` in a folder (sorted by name), or a manifest,
+/// The targets of `path`: every `.obj`, `.ply` and `.stl` in a folder (sorted by name), or a manifest,
 /// CSV with a header (`target` and any of `name, up, front, seed, correspondence`) or
 /// JSON lines (`.jsonl`, one [`Entry`] per line). Relative paths are relative to the
 /// manifest's folder. Names are made unique (`-2`, `-3`, … on repeats).
@@ -54,7 +54,13 @@ pub fn read_targets(path: &Path) -> Result<Vec<Entry>, BatchError> {
         let mut objs: Vec<PathBuf> = std::fs::read_dir(path)
             .map_err(|e| err(e.to_string()))?
             .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("obj")))
+            .filter(|p| {
+                p.extension().is_some_and(|x| {
+                    ["obj", "ply", "stl"]
+                        .iter()
+                        .any(|e| x.eq_ignore_ascii_case(e))
+                })
+            })
             .collect();
         objs.sort();
         objs.into_iter()
@@ -99,7 +105,7 @@ pub fn read_targets(path: &Path) -> Result<Vec<Entry>, BatchError> {
     };
     if entries.is_empty() {
         return Err(err(if path.is_dir() {
-            "no targets: the folder holds no .obj files".into()
+            "no targets: the folder holds no .obj, .ply or .stl files".into()
         } else {
             "no targets: the manifest lists none".into()
         }));

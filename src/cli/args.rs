@@ -103,7 +103,7 @@ pub struct BatchArgs {
     /// Prototype rig; the built-in head when omitted.
     #[arg(long)]
     pub prototype: Option<PathBuf>,
-    /// A folder of OBJ files, or a manifest: CSV with a header (`target`, and any of
+    /// A folder of OBJ, PLY and STL files, or a manifest: CSV with a header (`target`, and any of
     /// `name`, `up`, `front`, `seed`, `correspondence`) or JSON lines (one object with
     /// those keys per line). Relative paths are relative to the manifest.
     #[arg(long)]
@@ -138,7 +138,7 @@ pub struct SweepArgs {
     /// Prototype rig; the built-in head when omitted.
     #[arg(long)]
     pub prototype: Option<PathBuf>,
-    /// The target head (OBJ); the demo's synthetic target when omitted.
+    /// The target head (OBJ, PLY or STL); the demo's synthetic target when omitted.
     #[arg(long)]
     pub target: Option<PathBuf>,
     /// Ground truth for --target as an ICT-style correspondence CSV: runs.csv then has
@@ -200,7 +200,7 @@ pub enum RenderView {
 
 #[derive(Debug, Args)]
 pub struct RenderArgs {
-    /// The meshes (OBJ), drawn left to right, each in every view.
+    /// The meshes (OBJ, PLY or STL), drawn left to right, each in every view.
     #[arg(required = true)]
     pub meshes: Vec<PathBuf>,
     /// The PNG to write.
@@ -278,7 +278,7 @@ pub struct BenchArgs {
     /// Prototype rig; the built-in head when omitted.
     #[arg(long)]
     pub prototype: Option<PathBuf>,
-    /// Target head (OBJ); the demo's synthetic target when omitted.
+    /// Target head (OBJ, PLY or STL); the demo's synthetic target when omitted.
     #[arg(long)]
     pub target: Option<PathBuf>,
     #[command(flatten)]
@@ -587,7 +587,8 @@ pub struct SearchArgs {
 
 #[derive(Debug, Args)]
 pub struct FitArgs {
-    /// The target head (OBJ).
+    /// The target head: OBJ, PLY (ASCII or binary) or STL (ASCII or binary), told apart
+    /// by content.
     #[arg(long)]
     pub target: PathBuf,
     /// Output folder.
@@ -635,7 +636,7 @@ pub struct FrameArgs {
 
 #[derive(Debug, Args)]
 pub struct InspectArgs {
-    /// The mesh (OBJ; polygons are triangulated).
+    /// The mesh (OBJ, PLY or STL; polygons are triangulated).
     pub mesh: PathBuf,
     #[command(flatten)]
     pub frame: FrameArgs,

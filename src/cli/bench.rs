@@ -9,7 +9,7 @@ use super::shared::{convention, load_prototype};
 use crate::bench::{BenchCase, BenchOptions, BenchReport, run_bench};
 use crate::fit::FitParams;
 use crate::gpu::{GpuContext, GpuOptions};
-use crate::mesh::{LoadOptions, load_obj};
+use crate::mesh::{LoadOptions, load_mesh};
 
 pub fn bench(a: &BenchArgs) -> Result<()> {
     let case = match (&a.target, &a.prototype) {
@@ -19,7 +19,7 @@ pub fn bench(a: &BenchArgs) -> Result<()> {
             let Some(target) = target else {
                 anyhow::bail!("--prototype needs a --target to fit it onto");
             };
-            let (t, _) = load_obj(target, &LoadOptions::default())
+            let (t, _) = load_mesh(target, &LoadOptions::default())
                 .with_context(|| format!("reading target mesh {}", target.display()))?;
             let axes = convention(&a.frame, &t, target)?;
             let params = FitParams {

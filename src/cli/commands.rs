@@ -17,7 +17,9 @@ use super::shared::{
 use crate::fit::{PreparedPrototype, fit};
 use crate::ga::GenerationStats;
 use crate::gpu::{GpuContext, GpuOptions, transform_points};
-use crate::mesh::{Axis, AxisConvention, HeadFrame, LoadOptions, MeshError, Similarity, load_obj};
+use crate::mesh::{
+    Axis, AxisConvention, HeadFrame, LoadOptions, MeshError, Similarity, load_mesh, load_obj,
+};
 use crate::rig::Prototype;
 use crate::rig::prototype::builtin_prototype;
 use crate::rig::{RigOptions, read_landmarks_csv, rig_from_landmarks};
@@ -45,7 +47,7 @@ fn fmt_v(v: DVec3) -> String {
 
 fn inspect(a: &InspectArgs) -> Result<()> {
     axis_flags(&a.frame)?;
-    let (mesh, report) = load_obj(&a.mesh, &LoadOptions { weld: !a.no_weld })
+    let (mesh, report) = load_mesh(&a.mesh, &LoadOptions { weld: !a.no_weld })
         .with_context(|| format!("reading mesh {}", a.mesh.display()))?;
     let topo = mesh.check(&a.mesh)?;
     let axes = match convention(&a.frame, &mesh, &a.mesh) {
@@ -377,7 +379,7 @@ fn render(a: &RenderArgs) -> Result<()> {
     };
     let mut images = Vec::new();
     for path in &a.meshes {
-        let (mesh, _) = load_obj(path, &LoadOptions::default())
+        let (mesh, _) = load_mesh(path, &LoadOptions::default())
             .with_context(|| format!("reading mesh {}", path.display()))?;
         // Each mesh in its own axes (given, or found from its shape).
         let turn = Similarity {
@@ -685,7 +687,7 @@ const COVERED_MM: f64 = 2.0;
 
 fn score_command(a: &ScoreArgs) -> Result<()> {
     let (proto, _) = load_prototype(a.prototype.as_deref())?;
-    let (morphed, _) = load_obj(&a.morphed, &LoadOptions { weld: false })
+    let (morphed, _) = load_mesh(&a.morphed, &LoadOptions { weld: false })
         .with_context(|| format!("reading {}", a.morphed.display()))?;
     // The surface the fit saw: without stray pieces, unless kept.
     let loaded = load_target(&a.target, a.keep_stray_pieces)?;
@@ -701,7 +703,7 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
     let mut face_part: Option<Vec<bool>> = None;
     let truth = match (&a.ground_truth, &a.correspondence) {
         (Some(g), None) => {
-            let (gt, _) = load_obj(g, &LoadOptions { weld: false })
+            let (gt, _) = load_mesh(g, &LoadOptions { weld: false })
                 .with_context(|| format!("reading {}", g.display()))?;
             if gt.vertex_count() != n {
                 bail!(
@@ -715,7 +717,7 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
         (None, Some(c)) => {
             let truth_mesh = match &a.truth_mesh {
                 Some(p) => {
-                    load_obj(p, &LoadOptions { weld: false })
+                    load_mesh(p, &LoadOptions { weld: false })
                         .with_context(|| format!("reading {}", p.display()))?
                         .0
                 }

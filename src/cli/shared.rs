@@ -16,7 +16,7 @@ use crate::fit::{FitParams, FitReport, FitResult, PreparedPrototype, write_outpu
 use crate::ga::GaParams;
 use crate::gpu::{GpuContext, GpuEvaluatorOptions, GpuOptions};
 use crate::mesh::{
-    Axis, AxisConvention, LoadOptions, Similarity, StrayPieces, TriMesh, UprightTurn, load_obj,
+    Axis, AxisConvention, LoadOptions, Similarity, StrayPieces, TriMesh, UprightTurn, load_mesh,
 };
 use crate::rbf::RbfOptions;
 use crate::rig::Prototype;
@@ -215,7 +215,7 @@ impl LoadedTarget {
 /// Reads a target mesh, without its stray pieces ([`crate::mesh::without_stray_pieces`])
 /// unless `keep_stray` says, saying on stderr what loading dropped from it.
 pub(super) fn load_target(path: &Path, keep_stray: bool) -> Result<LoadedTarget> {
-    let (target, report) = load_obj(path, &LoadOptions::default())
+    let (target, report) = load_mesh(path, &LoadOptions::default())
         .with_context(|| format!("reading target mesh {}", path.display()))?;
     let stray = if keep_stray {
         None

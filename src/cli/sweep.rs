@@ -14,7 +14,7 @@ use super::shared::{
 };
 use crate::fit::{FitParams, PreparedPrototype, PreparedTarget, fit_prepared};
 use crate::ga::{Projection, Selection};
-use crate::mesh::{LoadOptions, Similarity, load_obj};
+use crate::mesh::{LoadOptions, Similarity, load_mesh};
 use crate::render::{Curve, lines_plot};
 
 /// Sets one option from its text, or says why the text is no value for it.
@@ -163,7 +163,7 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
     let (proto, _) = load_prototype(a.prototype.as_deref())?;
     let (target, target_name) = match &a.target {
         Some(t) => (
-            load_obj(t, &LoadOptions::default())
+            load_mesh(t, &LoadOptions::default())
                 .with_context(|| format!("reading target mesh {}", t.display()))?
                 .0,
             t.display().to_string(),

@@ -29,7 +29,7 @@ pub enum MeshError {
     },
     /// The file is another mesh format (its first bytes say which), or not text at all.
     #[error(
-        "{path}: this is {format}, and facemorph reads Wavefront OBJ: convert it first (in Blender or MeshLab, or `python3 -c \"import trimesh; trimesh.load('IN').export('OUT.obj')\"`)"
+        "{path}: this is {format}, and facemorph reads a target as OBJ, PLY or STL and a prototype as OBJ: convert it first (in Blender or MeshLab, or `python3 -c \"import trimesh; trimesh.load('IN').export('OUT.obj')\"`)"
     )]
     NotObj { path: PathBuf, format: &'static str },
     /// The file holds no vertices at all (an empty or non-OBJ file).

@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use glam::DVec3;
 
 use super::trimesh::coordinate_error;
-use super::{MeshError, ObjLayout, TriMesh};
+use super::{MeshError, MeshFormat, ObjLayout, TriMesh};
 
 /// How to read an OBJ file.
 #[derive(Debug, Clone)]
@@ -78,7 +78,13 @@ fn read_text(path: &Path) -> Result<String, MeshError> {
         path: path.to_path_buf(),
         source,
     })?;
-    if let Some(format) = other_format(&bytes) {
+    let format = match MeshFormat::sniff(&bytes[..bytes.len().min(512)], bytes.len() as u64) {
+        MeshFormat::Obj => None,
+        MeshFormat::Ply => Some("a PLY file"),
+        MeshFormat::Stl => Some("an STL file"),
+        MeshFormat::Other(format) => Some(format),
+    };
+    if let Some(format) = format {
         return Err(MeshError::NotObj {
             path: path.to_path_buf(),
             format,
@@ -97,30 +103,6 @@ fn read_text(path: &Path) -> Result<String, MeshError> {
         // geometry says is ASCII, so the rest may be read loosely.
         Err(e) => String::from_utf8_lossy(e.as_bytes()).into_owned(),
     })
-}
-
-/// The mesh format other than OBJ that a file's first bytes name, where they name one:
-/// scans come as PLY and STL as often as OBJ, and read as OBJ they would only be
-/// "empty".
-fn other_format(bytes: &[u8]) -> Option<&'static str> {
-    let head = &bytes[..bytes.len().min(512)];
-    let starts = |magic: &[u8]| {
-        head.starts_with(magic)
-            && head
-                .get(magic.len())
-                .is_none_or(|c| c.is_ascii_whitespace())
-    };
-    if starts(b"ply") {
-        Some("a PLY file")
-    } else if starts(b"solid") && head.windows(5).any(|w| w == b"facet") {
-        Some("an STL file")
-    } else if starts(b"OFF") || starts(b"COFF") || starts(b"NOFF") {
-        Some("an OFF file")
-    } else if head.starts_with(b"glTF") {
-        Some("a binary glTF file (.glb)")
-    } else {
-        None
-    }
 }
 
 /// Drops triangles that repeat another's three corners, keeping file order: of copies
@@ -196,30 +178,11 @@ fn parse(
         });
     }
 
-    // First file vertex at each coordinate triple, and its number in our list: with
-    // welding, later copies are dropped (file order kept); without, every `v` line
-    // stays a vertex so indices are the file's own, and faces use the first copy.
-    let key = |p: &DVec3| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()];
-    let mut first_index: HashMap<[u64; 3], u32> = HashMap::default();
-    let mut positions = Vec::with_capacity(scan.positions.len());
-    let mut vertex_of_line = Vec::with_capacity(scan.positions.len());
-    for (i, p) in scan.positions.iter().enumerate() {
-        if let Some(e) = coordinate_error(*p, path, Some(scan.lines[i]), i) {
-            return Err(e);
-        }
-        let new = !first_index.contains_key(&key(p));
-        if new || !options.weld {
-            positions.push(*p);
-        }
-        if new {
-            first_index.insert(key(p), (positions.len() - 1) as u32);
-        }
-        vertex_of_line.push(if options.weld {
-            first_index[&key(p)]
-        } else {
-            (positions.len() - 1) as u32
-        });
-    }
+    let Welded {
+        positions,
+        vertex_of_file: vertex_of_line,
+        first_index,
+    } = weld(&scan.positions, Some(&scan.lines), path, options)?;
 
     let load = tobj::LoadOptions {
         triangulate: true,
@@ -246,7 +209,7 @@ fn parse(
             .map(|c| {
                 let p = DVec3::new(c[0], c[1], c[2]);
                 first_index
-                    .get(&key(&p))
+                    .get(&position_key(&p))
                     .copied()
                     .ok_or_else(|| MeshError::Parse {
                         path: path.to_path_buf(),
@@ -260,11 +223,83 @@ fn parse(
         }
     }
 
+    let (mesh, report) = checked_mesh(
+        positions,
+        triangles,
+        scan.positions.len(),
+        scan.polygons,
+        path,
+    )?;
+    Ok((mesh, report, vertex_of_line))
+}
+
+/// The bits of a position, for welding by exact coordinates.
+fn position_key(p: &DVec3) -> [u64; 3] {
+    [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()]
+}
+
+/// A file's vertices, welded.
+pub(super) struct Welded {
+    /// The mesh's positions.
+    pub positions: Vec<DVec3>,
+    /// The mesh vertex each file vertex was read into.
+    pub vertex_of_file: Vec<u32>,
+    /// The mesh vertex at each coordinate triple (its bits).
+    pub first_index: HashMap<[u64; 3], u32>,
+}
+
+/// A file's vertices checked (finite, within range; `lines` names each one's line where
+/// the format has lines) and welded. With welding, later copies are dropped (file order
+/// kept); without, every file vertex stays a vertex so indices are the file's own, and
+/// faces use the first copy.
+pub(super) fn weld(
+    file_positions: &[DVec3],
+    lines: Option<&[usize]>,
+    path: &Path,
+    options: &LoadOptions,
+) -> Result<Welded, MeshError> {
+    let mut first_index: HashMap<[u64; 3], u32> = HashMap::default();
+    let mut positions = Vec::with_capacity(file_positions.len());
+    let mut vertex_of_line = Vec::with_capacity(file_positions.len());
+    for (i, p) in file_positions.iter().enumerate() {
+        if let Some(e) = coordinate_error(*p, path, lines.map(|l| l[i]), i) {
+            return Err(e);
+        }
+        let new = !first_index.contains_key(&position_key(p));
+        if new || !options.weld {
+            positions.push(*p);
+        }
+        if new {
+            first_index.insert(position_key(p), (positions.len() - 1) as u32);
+        }
+        vertex_of_line.push(if options.weld {
+            first_index[&position_key(p)]
+        } else {
+            (positions.len() - 1) as u32
+        });
+    }
+    Ok(Welded {
+        positions,
+        vertex_of_file: vertex_of_line,
+        first_index,
+    })
+}
+
+/// The mesh of welded `positions` and `triangles`, with triangles that repeat another's
+/// corners dropped and every check made, and what reading it did; `file_vertices` and
+/// `polygons` are the file's counts.
+pub(super) fn checked_mesh(
+    positions: Vec<DVec3>,
+    triangles: Vec<[u32; 3]>,
+    file_vertices: usize,
+    polygons: usize,
+    path: &Path,
+) -> Result<(TriMesh, LoadReport), MeshError> {
     let before = triangles.len();
     let triangles = drop_repeated_triangles(triangles);
     let repeated = before - triangles.len();
     let mesh = TriMesh::new(positions, triangles);
-    let welded = scan.positions.len() - mesh.positions.len();
+    let welded = file_vertices - mesh.positions.len();
     // One check (the manifold test builds the whole adjacency): a degenerate
     // triangle's error says whether welding made it.
     match mesh.check(path) {
@@ -298,16 +333,16 @@ fn parse(
 
     let used = mesh.referenced_vertices();
     let report = LoadReport {
-        file_vertices: scan.positions.len(),
+        file_vertices,
         welded_vertices: welded,
-        polygons_triangulated: scan.polygons,
+        polygons_triangulated: polygons,
         unreferenced_vertices: used.iter().filter(|u| !**u).count(),
         zero_area_triangles: (0..mesh.triangle_count())
             .filter(|&t| mesh.triangle_normal(t).length_squared() == 0.0)
             .count(),
         repeated_triangles: repeated,
     };
-    Ok((mesh, report, vertex_of_line))
+    Ok((mesh, report))
 }
 
 /// `text` with only its `v`, `f`, `o` and `g` lines, each vertex cut to its
