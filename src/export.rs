@@ -16,7 +16,7 @@ use glam::{DMat3, DQuat, DVec3};
 use gltf::json;
 use json::validation::{Checked, USize64};
 
-use crate::mesh::TriMesh;
+use crate::mesh::{ObjLayout, TexturedCorners, TriMesh};
 use crate::muscle::{MuscleError, deform};
 use crate::rig::Rig;
 
@@ -114,11 +114,15 @@ pub struct FaceScene {
     /// Metres per mesh unit, and how it was found.
     pub metres_per_unit: f64,
     pub units_note: String,
+    /// The prototype's texture coordinates, where its file has them: the glTF's
+    /// vertices are then its (vertex, uv) pairs ([`TexturedCorners`]).
+    pub uv: Option<TexturedCorners>,
 }
 
 impl FaceScene {
     /// `mesh` (the rig's mesh, at rest) with one morph target per expression of `rig`,
-    /// and with `muscles` one per muscle and tag at full contraction.
+    /// and with `muscles` one per muscle and tag at full contraction; textured as the
+    /// prototype's file is where `layout` has texture coordinates.
     ///
     /// # Errors
     /// [`ExportError::Pose`] when the rig does not fit the mesh or names a muscle it
@@ -127,6 +131,7 @@ impl FaceScene {
         name: &str,
         rig: &Rig,
         mesh: &TriMesh,
+        layout: Option<&ObjLayout>,
         muscles: bool,
         units: Units,
     ) -> Result<FaceScene, ExportError> {
@@ -170,6 +175,7 @@ impl FaceScene {
             to_gltf,
             metres_per_unit,
             units_note,
+            uv: layout.and_then(ObjLayout::textured_corners),
         })
     }
 
@@ -180,7 +186,17 @@ impl FaceScene {
     pub fn to_glb(&self) -> Result<Vec<u8>, ExportError> {
         let mut b = GlbBuilder::default();
         let rest_normals = unit_normals(&self.mesh, self.to_gltf.transpose() * DVec3::Y);
-        let indices: Vec<u32> = self.mesh.triangles.iter().flatten().copied().collect();
+        // Per glTF vertex: the mesh's own vertices, or its (vertex, uv) pairs.
+        let expand = |v: &[DVec3]| -> Vec<DVec3> {
+            match &self.uv {
+                Some(uv) => uv.corners.iter().map(|&(i, _)| v[i as usize]).collect(),
+                None => v.to_vec(),
+            }
+        };
+        let indices: Vec<u32> = match &self.uv {
+            Some(uv) => uv.triangles.iter().flatten().copied().collect(),
+            None => self.mesh.triangles.iter().flatten().copied().collect(),
+        };
         let idx = b.accessor(
             bytemuck::cast_slice(&indices),
             json::accessor::ComponentType::U32,
@@ -189,8 +205,22 @@ impl FaceScene {
             None,
             Some(json::buffer::Target::ElementArrayBuffer),
         );
-        let pos = b.vec3(&self.mesh.positions, true);
-        let nrm = b.vec3(&rest_normals, false);
+        let pos = b.vec3(&expand(&self.mesh.positions), true);
+        let nrm = b.vec3(&expand(&rest_normals), false);
+        // OBJ's v runs up from the image's bottom, glTF's down from its top.
+        let tex = (self.uv.as_ref()).map(|uv| {
+            let flat: Vec<f32> = (uv.corners.iter())
+                .flat_map(|&(_, [u, v])| [u, 1.0 - v])
+                .collect();
+            b.accessor(
+                bytemuck::cast_slice(&flat),
+                json::accessor::ComponentType::F32,
+                json::accessor::Type::Vec2,
+                uv.corners.len(),
+                None,
+                Some(json::buffer::Target::ArrayBuffer),
+            )
+        });
         let mut targets = Vec::with_capacity(self.targets.len());
         for (_, posed) in &self.targets {
             let deltas: Vec<DVec3> = posed
@@ -206,8 +236,8 @@ impl FaceScene {
                 .map(|(p, q)| *p - *q)
                 .collect();
             targets.push(json::mesh::MorphTarget {
-                positions: Some(b.vec3(&deltas, true)),
-                normals: Some(b.vec3(&normal_deltas, false)),
+                positions: Some(b.vec3(&expand(&deltas), true)),
+                normals: Some(b.vec3(&expand(&normal_deltas), false)),
                 tangents: None,
             });
         }
@@ -224,10 +254,14 @@ impl FaceScene {
             ..Default::default()
         });
         let primitive = json::mesh::Primitive {
-            attributes: BTreeMap::from([
-                (Checked::Valid(json::mesh::Semantic::Positions), pos),
-                (Checked::Valid(json::mesh::Semantic::Normals), nrm),
-            ]),
+            attributes: BTreeMap::from_iter(
+                [
+                    (Checked::Valid(json::mesh::Semantic::Positions), pos),
+                    (Checked::Valid(json::mesh::Semantic::Normals), nrm),
+                ]
+                .into_iter()
+                .chain(tex.map(|t| (Checked::Valid(json::mesh::Semantic::TexCoords(0)), t))),
+            ),
             extensions: None,
             extras: None,
             indices: Some(idx),
@@ -448,7 +482,7 @@ mod tests {
     #[test]
     fn base_plus_each_target_is_the_posed_face() {
         let p = builtin_prototype();
-        let scene = FaceScene::from_rig("head", &p.rig, &p.mesh, true, Units::Guess).unwrap();
+        let scene = FaceScene::from_rig("head", &p.rig, &p.mesh, None, true, Units::Guess).unwrap();
         let (g, base, deltas, names) = read_back(&scene.to_glb().unwrap());
         let expected: Vec<String> = (p.rig.expressions.iter().map(|e| e.name.clone()))
             .chain(p.rig.muscles.iter().map(|m| m.name().to_string()))
@@ -493,7 +527,7 @@ mod tests {
         let mut rig = p.rig.clone();
         rig.frame = AxisConvention::new(Axis::PosZ, Axis::NegY).unwrap();
         let scene =
-            FaceScene::from_rig("z-up", &rig, &p.mesh, false, Units::Metres(0.001)).unwrap();
+            FaceScene::from_rig("z-up", &rig, &p.mesh, None, false, Units::Metres(0.001)).unwrap();
         let (g, _, deltas, _) = read_back(&scene.to_glb().unwrap());
         assert_eq!(deltas.len(), rig.expressions.len());
         let (_, r, s) = g.nodes().next().unwrap().transform().decomposed();
@@ -528,7 +562,7 @@ mod tests {
         }
         let empty = TriMesh::new(p.mesh.positions.clone(), Vec::new());
         assert!(matches!(
-            FaceScene::from_rig("e", &p.rig, &empty, false, Units::Guess),
+            FaceScene::from_rig("e", &p.rig, &empty, None, false, Units::Guess),
             Err(ExportError::Empty)
         ));
     }

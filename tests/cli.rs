@@ -1681,6 +1681,7 @@ fn a_prototype_with_uvs_seams_and_quads_comes_back_as_its_own_file_moved() {
             "--out",
             "o",
             "--expressions",
+            "--gltf",
         ][..],
         &QUICK_FIT,
     ]
@@ -1748,6 +1749,41 @@ fn a_prototype_with_uvs_seams_and_quads_comes_back_as_its_own_file_moved() {
         .fold(0.0, f64::max);
     assert!(most < 1e-9, "{most}");
     assert_eq!(fitted.triangles, animated.triangles);
+    // The glTF carries the file's texture coordinates: a vertex per (vertex, uv) pair,
+    // one more than the mesh's (the seam's), each at its vertex's fitted place. Each
+    // uv says its vertex here: v = k / n for vertex k, (0.25, 0.75) for the seam's copy.
+    let glb = dir.path().join("o/morphed.glb");
+    let g = gltf::Gltf::open(&glb).unwrap();
+    let blob = g.blob.clone().unwrap();
+    let prim = g.meshes().next().unwrap().primitives().next().unwrap();
+    let reader = prim.reader(|_| Some(&blob));
+    let uv: Vec<[f32; 2]> = (reader.read_tex_coords(0))
+        .expect("TEXCOORD_0")
+        .into_f32()
+        .collect();
+    let at: Vec<[f32; 3]> = reader.read_positions().unwrap().collect();
+    assert_eq!((uv.len(), at.len()), (n + 1, n + 1));
+    let morphed = read("o/morphed.obj");
+    for (t, p) in uv.iter().zip(&at) {
+        // glTF's v runs down from the top, the file's up from the bottom.
+        let v = if (t[0], 1.0 - t[1]) == (0.25, 0.75) {
+            a as usize
+        } else {
+            ((1.0 - t[1]) * n as f32).round() as usize
+        };
+        let want = morphed.positions[v].as_vec3();
+        assert!(
+            glam::Vec3::from_array(*p).distance(want) < 1e-4,
+            "{v}: {p:?} {want}"
+        );
+    }
+    if let Some(validate) = crate::support::gltf_validator().as_mut() {
+        let run = validate.arg(&glb).output().unwrap();
+        let report = String::from_utf8_lossy(&run.stdout);
+        let issues: serde_json::Value = serde_json::from_str(&report).unwrap();
+        assert_eq!(issues["numErrors"], 0, "{report}");
+        assert_eq!(issues["numWarnings"], 0, "{report}");
+    }
 }
 
 #[test]

@@ -457,7 +457,12 @@ fn animate(a: &AnimateArgs) -> Result<()> {
             .rig
             .file_stem()
             .map_or("face".into(), |s| s.to_string_lossy());
-        let (targets, units) = write_glb(path, &name, &proto.rig, &proto.mesh, &a.gltf_options)?;
+        let (targets, units) = write_glb(
+            path,
+            &name,
+            (&proto.rig, &proto.mesh, proto.layout.as_ref()),
+            &a.gltf_options,
+        )?;
         println!(
             "wrote {}: the face and {targets} morph targets ({units})",
             path.display()

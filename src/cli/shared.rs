@@ -482,8 +482,7 @@ pub(super) fn write_fit(
         write_glb(
             &out.join("morphed.glb"),
             "morphed",
-            &result.rig,
-            &result.morphed,
+            (&result.rig, &result.morphed, proto.layout.as_ref()),
             &search.gltf_options,
         )?;
     }
@@ -496,14 +495,14 @@ pub(super) fn write_fit(
 pub(super) fn write_glb(
     path: &Path,
     name: &str,
-    rig: &crate::rig::Rig,
-    mesh: &TriMesh,
+    (rig, mesh, layout): (&crate::rig::Rig, &TriMesh, Option<&crate::mesh::ObjLayout>),
     options: &super::args::GltfArgs,
 ) -> Result<(usize, String)> {
     let scene = crate::export::FaceScene::from_rig(
         name,
         rig,
         mesh,
+        layout,
         options.gltf_muscles,
         options.gltf_units,
     )

@@ -27,7 +27,7 @@ pub use nearest::PointIndex;
 pub use obj::{
     LoadOptions, LoadReport, load_obj, load_obj_with_layout, parse_obj, write_obj, write_obj_to,
 };
-pub use obj_layout::{ObjLayout, write_prototype_obj};
+pub use obj_layout::{ObjLayout, TexturedCorners, write_prototype_obj};
 pub use pieces::{STRAY_PIECE_SHARE, StrayPieces, without_stray_pieces};
 pub use raycast::{RayHit, cast_ray};
 pub use scans::{MeshFormat, load_mesh};

@@ -150,6 +150,75 @@ impl ObjLayout {
     }
 }
 
+/// The texture coordinates of a prototype's file per triangle corner
+/// ([`ObjLayout::textured_corners`]): what a glTF needs, one vertex per distinct
+/// (vertex, texture coordinate) pair, so a UV seam splits a vertex in two.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TexturedCorners {
+    /// Each glTF vertex: the mesh vertex it is and its (u, v) as the file gives them.
+    pub corners: Vec<(u32, [f32; 2])>,
+    /// The file's faces split into fans (as reading split them), over `corners`.
+    pub triangles: Vec<[u32; 3]>,
+}
+
+impl ObjLayout {
+    /// The file's texture coordinates per triangle corner, where it has them on every
+    /// face; `None` for a file without them (or with faces that lack them).
+    pub fn textured_corners(&self) -> Option<TexturedCorners> {
+        let mut vertex_of_line: Vec<u32> = Vec::new();
+        let mut uvs: Vec<[f32; 2]> = Vec::new();
+        let mut corner_of = rustc_hash::FxHashMap::<(u32, usize), u32>::default();
+        let mut corners = Vec::new();
+        let mut triangles = Vec::new();
+        for line in &self.lines {
+            let text = match line {
+                Line::Vertex { vertex, .. } => {
+                    vertex_of_line.push(*vertex);
+                    continue;
+                }
+                Line::Text(text) => text,
+            };
+            let mut words = text.split_whitespace();
+            match words.next() {
+                Some("vt") => {
+                    let u = words.next()?.parse().ok()?;
+                    let v = words.next().map_or(Some(0.0), |w| w.parse().ok())?;
+                    uvs.push([u, v]);
+                }
+                Some("f") => {
+                    let mut face = Vec::new();
+                    for corner in words {
+                        let mut parts = corner.split('/');
+                        let v = resolve(parts.next()?, vertex_of_line.len())?;
+                        let t = resolve(parts.next().filter(|t| !t.is_empty())?, uvs.len())?;
+                        let key = (vertex_of_line[v], t);
+                        let next = corners.len() as u32;
+                        let c = *corner_of.entry(key).or_insert(next);
+                        if c == next {
+                            corners.push((key.0, uvs[t]));
+                        }
+                        face.push(c);
+                    }
+                    for k in 1..face.len().saturating_sub(1) {
+                        triangles.push([face[0], face[k], face[k + 1]]);
+                    }
+                }
+                _ => {}
+            }
+        }
+        (!triangles.is_empty()).then_some(TexturedCorners { corners, triangles })
+    }
+}
+
+/// An OBJ index (from 1, or negative from the end) among `count` so far, from 0.
+fn resolve(index: &str, count: usize) -> Option<usize> {
+    let i: i64 = index.parse().ok()?;
+    let from_zero = if i < 0 { count as i64 + i } else { i - 1 };
+    (0..count as i64)
+        .contains(&from_zero)
+        .then_some(from_zero as usize)
+}
+
 /// A face corner without its normal: `7/3/2` → `7/3`, `7//2` → `7`.
 fn without_normal(corner: &str) -> &str {
     let mut parts = corner.splitn(3, '/');
@@ -278,6 +347,41 @@ mod tests {
         let text = written(&again, &mesh.positions);
         assert_eq!(text.matches(MARKER).count(), 1, "{text}");
         assert!(!text.contains("# first"), "{text}");
+    }
+
+    #[test]
+    fn texture_coordinates_split_a_vertex_only_at_a_seam() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("quads.obj");
+        std::fs::write(&path, QUADS).unwrap();
+        let (mesh, _, layout) = load_obj_with_layout(&path, &LoadOptions::default()).unwrap();
+        let t = layout.textured_corners().unwrap();
+        // Eight (vertex, uv) pairs: vertex 1 with uv 2 and, through the seam's copy
+        // (line 5), uv 1; vertex 2 with uv 3 and uv 4.
+        let want: Vec<(u32, [f32; 2])> = vec![
+            (0, [0.0, 0.0]),
+            (1, [1.0, 0.0]),
+            (2, [1.0, 1.0]),
+            (3, [0.0, 1.0]),
+            (1, [0.0, 0.0]),
+            (4, [1.0, 0.0]),
+            (5, [1.0, 1.0]),
+            (2, [0.0, 1.0]),
+        ];
+        assert_eq!(t.corners, want);
+        assert_eq!(
+            t.triangles,
+            vec![[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]]
+        );
+        // The same surface as the welded mesh: each triangle's corners are its vertices.
+        for (tri, m) in t.triangles.iter().zip(&mesh.triangles) {
+            assert_eq!(tri.map(|c| t.corners[c as usize].0), *m);
+        }
+        // Without texture coordinates on every face, none.
+        let plain = dir.path().join("plain.obj");
+        std::fs::write(&plain, "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/1 2/1 3\n").unwrap();
+        let (_, _, layout) = load_obj_with_layout(&plain, &LoadOptions::default()).unwrap();
+        assert!(layout.textured_corners().is_none());
     }
 
     #[test]
