@@ -266,11 +266,20 @@ pub fn write_prototype_obj(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mesh::{LoadOptions, load_obj, load_obj_with_layout};
+    use crate::mesh::{LoadOptions, LoadReport, TriMesh, load_obj, load_obj_with_layout};
 
     /// Two quads with texture coordinates, normals, a group, a material, a colour and
     /// a `v` line repeated along a UV seam (line 5 = line 2, used by the second quad).
     const QUADS: &str = "# two quads\nmtllib nowhere.mtl\nv 0 0 0\nv 1 0 0 0.5 0.5 0.5\nv 1 1 0\nv 0 1 0\nv 1 0 0 0.5 0.5 0.5\nv 2 0 0\nv 2 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvn 0 0 1\ng skin\nusemtl face\ns 1\nf 1/1/1 2/2/1 3/3/1 4/4/1\nf 5/1/1 6/2/1 7/3/1 3/4/1\n";
+
+    /// [`QUADS`] read from a file in a folder of its own (kept while the folder is).
+    fn quads() -> (tempfile::TempDir, TriMesh, LoadReport, ObjLayout) {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("quads.obj");
+        std::fs::write(&path, QUADS).unwrap();
+        let (mesh, report, layout) = load_obj_with_layout(&path, &LoadOptions::default()).unwrap();
+        (dir, mesh, report, layout)
+    }
 
     fn written(layout: &ObjLayout, positions: &[DVec3]) -> String {
         let mut out = Vec::new();
@@ -280,10 +289,7 @@ mod tests {
 
     #[test]
     fn a_moved_copy_keeps_every_line_but_the_coordinates_and_normals() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("quads.obj");
-        std::fs::write(&path, QUADS).unwrap();
-        let (mesh, report, layout) = load_obj_with_layout(&path, &LoadOptions::default()).unwrap();
+        let (dir, mesh, report, layout) = quads();
         assert_eq!(mesh.positions.len(), 6, "the seam's copy is welded");
         assert_eq!(report.welded_vertices, 1);
         assert_eq!(layout.vertex_lines(), 7);
@@ -336,10 +342,7 @@ mod tests {
 
     #[test]
     fn a_copy_of_a_copy_has_one_header() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("quads.obj");
-        std::fs::write(&path, QUADS).unwrap();
-        let (mesh, _, layout) = load_obj_with_layout(&path, &LoadOptions::default()).unwrap();
+        let (dir, mesh, _, layout) = quads();
         let copy = dir.path().join("copy.obj");
         layout.write(&copy, &mesh.positions, &["first"]).unwrap();
         let (_, _, again) = load_obj_with_layout(&copy, &LoadOptions::default()).unwrap();
@@ -351,10 +354,7 @@ mod tests {
 
     #[test]
     fn texture_coordinates_split_a_vertex_only_at_a_seam() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("quads.obj");
-        std::fs::write(&path, QUADS).unwrap();
-        let (mesh, _, layout) = load_obj_with_layout(&path, &LoadOptions::default()).unwrap();
+        let (dir, mesh, _, layout) = quads();
         let t = layout.textured_corners().unwrap();
         // Eight (vertex, uv) pairs: vertex 1 with uv 2 and, through the seam's copy
         // (line 5), uv 1; vertex 2 with uv 3 and uv 4.
@@ -409,10 +409,7 @@ mod tests {
 
     #[test]
     fn a_mesh_smaller_than_the_layout_is_refused() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("quads.obj");
-        std::fs::write(&path, QUADS).unwrap();
-        let (_, _, layout) = load_obj_with_layout(&path, &LoadOptions::default()).unwrap();
+        let (dir, _, _, layout) = quads();
         let e = layout
             .write(&dir.path().join("out.obj"), &[DVec3::ZERO; 3], &[])
             .unwrap_err();
