@@ -78,6 +78,11 @@ fn read_text(path: &Path) -> Result<String, MeshError> {
         path: path.to_path_buf(),
         source,
     })?;
+    text_of(bytes, path)
+}
+
+/// A file's `bytes` as OBJ text, refused where they are another mesh format or binary.
+pub(super) fn text_of(bytes: Vec<u8>, path: &Path) -> Result<String, MeshError> {
     let format = match MeshFormat::sniff(&bytes[..bytes.len().min(512)], bytes.len() as u64) {
         MeshFormat::Obj => None,
         MeshFormat::Ply => Some("a PLY file"),

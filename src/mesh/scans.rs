@@ -9,8 +9,8 @@ use glam::DVec3;
 use ply_rs_bw::parser::{Parser, Reader};
 use ply_rs_bw::ply::{Property, PropertyAccess, PropertyAccessResult};
 
-use super::obj::{checked_mesh, weld};
-use super::{LoadOptions, LoadReport, MeshError, TriMesh, load_obj};
+use super::obj::{checked_mesh, text_of, weld};
+use super::{LoadOptions, LoadReport, MeshError, TriMesh, parse_obj};
 
 /// What a mesh file is, from its first bytes and its length.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -53,14 +53,14 @@ impl MeshFormat {
     }
 }
 
-/// Reads and checks a mesh file: OBJ ([`load_obj`]), PLY (ASCII or binary, the
+/// Reads and checks a mesh file: OBJ ([`super::load_obj`]), PLY (ASCII or binary, the
 /// `vertex` element's x, y, z and the `face` element's `vertex_indices`, polygons split
 /// into fans) or STL (ASCII or binary), told apart by their content, not their names.
 /// PLY and STL vertices are welded by exact coordinates as an OBJ's are (an STL repeats
 /// each at every triangle).
 ///
 /// # Errors
-/// As [`load_obj`], and [`MeshError::Parse`] for a PLY or STL the crates cannot read.
+/// As [`super::load_obj`], and [`MeshError::Parse`] for a PLY or STL the crates cannot read.
 pub fn load_mesh(path: &Path, options: &LoadOptions) -> Result<(TriMesh, LoadReport), MeshError> {
     let io = |source| MeshError::Io {
         path: path.to_path_buf(),
@@ -71,7 +71,7 @@ pub fn load_mesh(path: &Path, options: &LoadOptions) -> Result<(TriMesh, LoadRep
     match MeshFormat::sniff(head, bytes.len() as u64) {
         MeshFormat::Ply => read_ply(&bytes, path, options),
         MeshFormat::Stl => read_stl(&bytes, path, options),
-        MeshFormat::Obj | MeshFormat::Other(_) => load_obj(path, options),
+        MeshFormat::Obj | MeshFormat::Other(_) => parse_obj(&text_of(bytes, path)?, path, options),
     }
 }
 
@@ -249,6 +249,7 @@ fn read_stl(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::mesh::load_obj;
 
     /// Two triangles of a unit square, as `load_obj` reads them.
     fn square_obj() -> TriMesh {
