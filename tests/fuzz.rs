@@ -1,4 +1,4 @@
-//! Deterministic mutation fuzzing of the OBJ reader and the rig JSON parser: valid
+//! Deterministic mutation fuzzing of the mesh readers (OBJ, PLY, STL) and the rig JSON parser: valid
 //! inputs mutated byte by byte and line by line (and by numbers swapped for extreme
 //! ones), every one parsed. None may panic or take long; each is either accepted as a
 //! mesh that passes its checks or refused with an error that names the file (and, for
@@ -10,7 +10,7 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use facemorph::mesh::{LoadOptions, parse_obj};
+use facemorph::mesh::{LoadOptions, parse_mesh, parse_obj};
 use facemorph::rig::Rig;
 use facemorph::rig::prototype::builtin_prototype;
 use rand::rngs::StdRng;
@@ -174,6 +174,126 @@ fn mutated_obj_files_are_read_or_refused_by_name_never_panic() {
         "{ok} read, {refused} refused"
     );
     assert!(slowest < Duration::from_secs(1), "slowest {slowest:?}");
+}
+
+/// The octahedron as an ASCII PLY (with a colour and an edge element) and an ASCII STL.
+fn octahedron_ply_and_stl() -> (String, String) {
+    let v = [
+        [1, 0, 0],
+        [-1, 0, 0],
+        [0, 1, 0],
+        [0, -1, 0],
+        [0, 0, 1],
+        [0, 0, -1],
+    ];
+    let f = [
+        [0, 2, 4],
+        [2, 1, 4],
+        [1, 3, 4],
+        [3, 0, 4],
+        [2, 0, 5],
+        [1, 2, 5],
+        [3, 1, 5],
+        [0, 3, 5],
+    ];
+    let mut ply = String::from(
+        "ply\nformat ascii 1.0\nelement vertex 6\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nelement face 8\nproperty list uchar int vertex_indices\nelement edge 1\nproperty int vertex1\nproperty int vertex2\nend_header\n",
+    );
+    for p in v {
+        ply += &format!("{} {} {} 200\n", p[0], p[1], p[2]);
+    }
+    for t in f {
+        ply += &format!("3 {} {} {}\n", t[0], t[1], t[2]);
+    }
+    ply += "0 1\n";
+    let mut stl = String::from("solid octahedron\n");
+    for t in f {
+        stl += "facet normal 0 0 1\nouter loop\n";
+        for k in t {
+            stl += &format!("vertex {} {} {}\n", v[k][0], v[k][1], v[k][2]);
+        }
+        stl += "endloop\nendfacet\n";
+    }
+    stl += "endsolid octahedron\n";
+    (ply, stl)
+}
+
+/// Reads `bytes` as a mesh file named `name`, and checks what it accepts.
+fn read_mesh(bytes: Vec<u8>, name: &str) -> Result<(), String> {
+    let path = Path::new(name);
+    let (mesh, _) = parse_mesh(bytes, path, &LoadOptions::default()).map_err(|e| e.to_string())?;
+    mesh.check(path).map(|_| ()).map_err(|e| e.to_string())
+}
+
+#[test]
+fn mutated_ply_and_stl_files_are_read_or_refused_by_name_never_panic() {
+    let (ply, stl) = octahedron_ply_and_stl();
+    let n = cases(5_000);
+    for (seed, base, name) in [(3, &ply, "fuzz.ply"), (4, &stl, "fuzz.stl")] {
+        let (ok, refused, slowest) = fuzz(
+            seed,
+            n,
+            base,
+            |text| read_mesh(text.as_bytes().to_vec(), name),
+            name,
+        );
+        eprintln!("{n} {name} inputs: {ok} read, {refused} refused, slowest {slowest:?}");
+        // An ASCII STL's reader is strict: few mutations leave it readable (1.4%).
+        assert!(
+            ok > n / 200 && refused > n / 50,
+            "{name}: {ok} read, {refused} refused"
+        );
+        assert!(
+            slowest < Duration::from_secs(1),
+            "{name}: slowest {slowest:?}"
+        );
+    }
+    // Binary files: bytes flipped, cut short or run on, counts and list lengths among them.
+    let mut binary_ply = b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n".to_vec();
+    for x in [0.0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0] {
+        binary_ply.extend(x.to_le_bytes());
+    }
+    binary_ply.push(3);
+    for i in [0i32, 1, 2] {
+        binary_ply.extend(i.to_le_bytes());
+    }
+    let mut binary_stl = vec![b' '; 80];
+    binary_stl.extend(1u32.to_le_bytes());
+    binary_stl.extend([0u8; 12]);
+    for x in [0.0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0] {
+        binary_stl.extend(x.to_le_bytes());
+    }
+    binary_stl.extend([0u8; 2]);
+    let mut rng = StdRng::seed_from_u64(5);
+    for (base, name) in [(&binary_ply, "fuzz.ply"), (&binary_stl, "fuzz.stl")] {
+        let (mut ok, mut refused) = (0, 0);
+        for case in 0..n {
+            let mut bytes = base.clone();
+            for _ in 0..rng.random_range(1..=3) {
+                let i = rng.random_range(0..bytes.len());
+                match rng.random_range(0..4) {
+                    0 => bytes[i] = rng.random(),
+                    1 => bytes.truncate(i),
+                    2 => bytes.insert(i, rng.random()),
+                    _ => bytes[i] = [0x00, 0xff, 0x7f, 0x80][rng.random_range(0..4)],
+                }
+                if bytes.is_empty() {
+                    bytes.push(b'p');
+                }
+            }
+            let input = bytes.clone();
+            match catch_unwind(AssertUnwindSafe(|| read_mesh(bytes, name))) {
+                Ok(Ok(())) => ok += 1,
+                Ok(Err(message)) => {
+                    assert!(message.contains(name), "case {case}: {message}");
+                    refused += 1;
+                }
+                Err(_) => panic!("{name} case {case} panicked; input {input:?}"),
+            }
+        }
+        eprintln!("{n} binary {name} inputs: {ok} read, {refused} refused");
+        assert!(refused > n / 50, "{name}: {ok} read, {refused} refused");
+    }
 }
 
 #[test]

@@ -30,7 +30,7 @@ pub use obj::{
 pub use obj_layout::{ObjLayout, TexturedCorners, write_prototype_obj};
 pub use pieces::{STRAY_PIECE_SHARE, StrayPieces, without_stray_pieces};
 pub use raycast::{RayHit, cast_ray};
-pub use scans::{MeshFormat, load_mesh};
+pub use scans::{MeshFormat, load_mesh, parse_mesh};
 pub use smoothing::{ROUGH_ABOVE, SMOOTHING_ROUNDS, roughness, taubin_smoothed};
 pub use topology::{MeshTopology, NO_TRIANGLE};
 pub use trimesh::{Aabb, MAX_COORDINATE, TriMesh};

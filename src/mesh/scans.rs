@@ -66,7 +66,18 @@ pub fn load_mesh(path: &Path, options: &LoadOptions) -> Result<(TriMesh, LoadRep
         path: path.to_path_buf(),
         source,
     };
-    let bytes = std::fs::read(path).map_err(io)?;
+    parse_mesh(std::fs::read(path).map_err(io)?, path, options)
+}
+
+/// [`load_mesh`] of a file's `bytes`; `path` only names it in errors.
+///
+/// # Errors
+/// As [`load_mesh`].
+pub fn parse_mesh(
+    bytes: Vec<u8>,
+    path: &Path,
+    options: &LoadOptions,
+) -> Result<(TriMesh, LoadReport), MeshError> {
     let head = &bytes[..bytes.len().min(512)];
     match MeshFormat::sniff(head, bytes.len() as u64) {
         MeshFormat::Ply => read_ply(&bytes, path, options),
