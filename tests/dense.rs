@@ -1225,3 +1225,67 @@ fn the_built_in_heads_lip_slit_lies_on_a_target_without_a_mouth_rim() {
     );
     assert!(off < 0.02, "a slit vertex {off} off the target");
 }
+
+#[test]
+fn what_a_scan_lacks_on_one_side_is_taken_from_the_other() {
+    // The warped target without the 40% of its width on its right (-x): the fit takes
+    // the missing side from the mirror image of the side it has, and is nearer the truth
+    // there than the stiffness alone carries it; what the scan covers stays as fitted.
+    // A whole target moves nothing.
+    use facemorph::fit::MirrorMissing;
+    let (p, t) = case();
+    let b = t.mesh.bbox();
+    let cut = b.min.x + 0.4 * (b.max.x - b.min.x);
+    let kept: Vec<[u32; 3]> = (t.mesh.triangles.iter())
+        .filter(|tri| tri.iter().all(|&v| t.mesh.positions[v as usize].x > cut))
+        .copied()
+        .collect();
+    let side = compact(&t.mesh, kept);
+    let run = |target: &TriMesh, mirror: MirrorMissing| {
+        let params = facemorph::fit::FitParams {
+            mirror_missing: mirror,
+            ..searching(6)
+        };
+        fit(p, target, &params, &Backend::Cpu, &mut |_| {}).unwrap()
+    };
+    let (mirrored, carried) = (
+        run(&side, MirrorMissing::Auto),
+        run(&side, MirrorMissing::Never),
+    );
+    let m = mirrored.mirrored.expect("the missing side is mirrored");
+    assert!(carried.mirrored.is_none());
+    let missing: Vec<bool> = t.ground_truth.iter().map(|q| q.x < cut - 0.5).collect();
+    let error = |r: &FitResult, part: bool| {
+        let e: Vec<f64> = (r.morphed.positions.iter().zip(&t.ground_truth))
+            .zip(&missing)
+            .filter(|(_, m)| **m == part)
+            .map(|((a, b), _)| a.distance(*b))
+            .collect();
+        e.iter().sum::<f64>() / e.len() as f64
+    };
+    let (lacked, lacked_before) = (error(&mirrored, true), error(&carried, true));
+    let (covered, covered_before) = (error(&mirrored, false), error(&carried, false));
+    eprintln!(
+        "{m:?}; the missing side {lacked_before:.3} -> {lacked:.3}, the covered part {covered_before:.3} -> {covered:.3} (units)"
+    );
+    assert!(m.wholly >= 150 && m.plane_rms < 0.08, "{m:?}");
+    // No two vertices at one place: written and read back, they would weld into one.
+    let places: std::collections::HashSet<[u64; 3]> = (mirrored.morphed.positions.iter())
+        .map(|p| p.to_array().map(f64::to_bits))
+        .collect();
+    assert_eq!(places.len(), mirrored.morphed.positions.len());
+    // Measured: the missing side 0.456 -> 0.376 units (a head 25 tall), the covered part
+    // 0.132 -> 0.133; 944 of 1009 vertices taken wholly, the plane rms 0.030 breadths.
+    assert!(
+        lacked < 0.9 * lacked_before,
+        "{lacked} against {lacked_before}"
+    );
+    assert!(
+        (covered - covered_before).abs() < 0.05 * covered_before,
+        "{covered} against {covered_before}"
+    );
+    assert!(
+        run(&t.mesh, MirrorMissing::Auto).mirrored.is_none(),
+        "a whole target"
+    );
+}

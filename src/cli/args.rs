@@ -525,6 +525,11 @@ pub struct SearchArgs {
     /// smile: always from the prototype smiling, for a smile the measures miss
     #[arg(long, value_enum, default_value_t = crate::fit::PoseTemplate::default())]
     pub pose_template: crate::fit::PoseTemplate,
+    /// Dense stage: whether what a scan lacks on one side is taken from the mirror image
+    /// of the other side's fit (a scan taken from one side); auto: where over 150
+    /// vertices lie far from the scan and their mirror partners on it
+    #[arg(long, value_enum, default_value_t = crate::fit::MirrorMissing::default())]
+    pub mirror_missing: crate::fit::MirrorMissing,
     /// Dense stage: when the reach pulls are used
     #[arg(long, value_enum, default_value_t = DenseParams::default().reach_pulls)]
     pub reach_pulls: ReachPulls,

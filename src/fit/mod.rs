@@ -7,6 +7,7 @@
 //! operator ([`PreparedPrototype`], reusable across targets), and the target's samples
 //! and range image ([`PreparedTarget`]).
 
+mod mirror;
 mod orient;
 mod outputs;
 mod overlay;
@@ -15,6 +16,7 @@ mod prepare;
 mod reach;
 mod strain;
 
+pub use mirror::{MirrorMap, Mirrored, complete_by_mirror};
 pub use orient::{ORIENT_MARGIN, choose_axes};
 pub use outputs::{FitReport, write_outputs};
 pub use pose::{
@@ -179,6 +181,9 @@ pub struct FitParams {
     /// shows.
     #[serde(default)]
     pub pose_template: PoseTemplate,
+    /// Whether what a one-sided scan lacks is taken from the side it has ([`mirror`]).
+    #[serde(default)]
+    pub mirror_missing: MirrorMissing,
 }
 
 /// Whether the dense stage registers again from the prototype posed with the rig's
@@ -252,8 +257,24 @@ impl Default for FitParams {
             dense_params: DenseParams::default(),
             open_jaw: OpenJaw::Auto,
             pose_template: PoseTemplate::Auto,
+            mirror_missing: MirrorMissing::Auto,
         }
     }
+}
+
+/// When the dense stage's fit takes what a one-sided scan lacks from the mirror image
+/// of the side it has ([`mirror::complete_by_mirror`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum MirrorMissing {
+    /// Where over 150 prototype vertices lie 0.1 breadths or more from the scan and their
+    /// mirror partners on it, and the fit is mirror-symmetric about a plane where the
+    /// scan has both sides: a head without 40% of one side went from 3.86 to 2.89 mm
+    /// (docs/dense-stage.md, "Session 30"); no held-out head has such a gap
+    #[default]
+    Auto,
+    /// The part the scan lacks as the dense stage carried the fit into it
+    Never,
 }
 
 impl FitParams {
@@ -667,6 +688,8 @@ pub struct FitResult {
     /// corners raised, [`PoseTemplate::Auto`]; or [`PoseTemplate::Smile`]): the poses
     /// registered from and the one kept.
     pub template: Option<strain::TemplateChoice>,
+    /// What a one-sided scan lacked, taken from the side it has (`None`: nothing moved).
+    pub mirrored: Option<mirror::Mirrored>,
     /// What the dense stage found of each ear ([`crate::dense::place_ear`]; empty
     /// without the dense stage or `ear_weight`).
     pub ears: Vec<EarReport>,
@@ -1086,6 +1109,14 @@ pub fn fit_prepared(
             ),
         };
     let t_finish = Instant::now();
+    // A one-sided scan's missing side, from the side it has.
+    let mirrored = if params.dense == Dense::Nicp && params.mirror_missing == MirrorMissing::Auto {
+        let map =
+            mirror::MirrorMap::new(&proto.framed, mirror::PARTNER_WITHIN * proto.points.breadth);
+        mirror::complete_by_mirror(&mut morphed_frame, &map, &tgt.matcher, tgt.points.breadth)
+    } else {
+        None
+    };
     if params.refine == Refine::Cylindrical {
         let limit = params.refine_max * tgt.points.breadth;
         for p in &mut morphed_frame {
@@ -1195,6 +1226,7 @@ pub fn fit_prepared(
         reach_retry,
         jaw,
         template,
+        mirrored,
         ears,
         timings: vec![
             ("setup".into(), t_setup),

@@ -163,6 +163,11 @@ pub struct FitReport {
     /// strain, and the pose kept.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub template: Option<super::TemplateChoice>,
+    /// Where the scan lacked part of one side and the fit took it from the other: how
+    /// many vertices moved (and wholly), and how symmetric the fit was where the scan
+    /// has both sides.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mirrored: Option<super::Mirrored>,
     /// What the dense stage found of each ear: the rigid pose's cost (lower fits
     /// better; above 1.4 no ear was found), the same without an offset, how far it
     /// moved the ear (the target's units), and whether the stage was pulled there.
@@ -239,6 +244,7 @@ impl FitReport {
             reach_retry: result.reach_retry,
             jaw: result.jaw,
             template: result.template.clone(),
+            mirrored: result.mirrored,
             ears: result.ears.clone(),
             target_axes: None,
             target_stray_pieces: None,
