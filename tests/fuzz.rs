@@ -178,39 +178,23 @@ fn mutated_obj_files_are_read_or_refused_by_name_never_panic() {
 
 /// The octahedron as an ASCII PLY (with a colour and an edge element) and an ASCII STL.
 fn octahedron_ply_and_stl() -> (String, String) {
-    let v = [
-        [1, 0, 0],
-        [-1, 0, 0],
-        [0, 1, 0],
-        [0, -1, 0],
-        [0, 0, 1],
-        [0, 0, -1],
-    ];
-    let f = [
-        [0, 2, 4],
-        [2, 1, 4],
-        [1, 3, 4],
-        [3, 0, 4],
-        [2, 0, 5],
-        [1, 2, 5],
-        [3, 1, 5],
-        [0, 3, 5],
-    ];
+    let o = crate::support::octahedron();
     let mut ply = String::from(
         "ply\nformat ascii 1.0\nelement vertex 6\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nelement face 8\nproperty list uchar int vertex_indices\nelement edge 1\nproperty int vertex1\nproperty int vertex2\nend_header\n",
     );
-    for p in v {
-        ply += &format!("{} {} {} 200\n", p[0], p[1], p[2]);
+    for p in &o.positions {
+        ply += &format!("{} {} {} 200\n", p.x, p.y, p.z);
     }
-    for t in f {
+    for t in &o.triangles {
         ply += &format!("3 {} {} {}\n", t[0], t[1], t[2]);
     }
     ply += "0 1\n";
     let mut stl = String::from("solid octahedron\n");
-    for t in f {
+    for t in &o.triangles {
         stl += "facet normal 0 0 1\nouter loop\n";
-        for k in t {
-            stl += &format!("vertex {} {} {}\n", v[k][0], v[k][1], v[k][2]);
+        for &k in t {
+            let p = o.positions[k as usize];
+            stl += &format!("vertex {} {} {}\n", p.x, p.y, p.z);
         }
         stl += "endloop\nendfacet\n";
     }

@@ -11,27 +11,7 @@ fn grid(n: u32) -> TriMesh {
     crate::support::grid(n, n, |i, j| DVec3::new(i as f64, j as f64, 0.0))
 }
 
-fn octahedron() -> TriMesh {
-    let p = vec![
-        DVec3::X,
-        DVec3::NEG_X,
-        DVec3::Y,
-        DVec3::NEG_Y,
-        DVec3::Z,
-        DVec3::NEG_Z,
-    ];
-    let t = vec![
-        [0, 2, 4],
-        [2, 1, 4],
-        [1, 3, 4],
-        [3, 0, 4],
-        [2, 0, 5],
-        [1, 2, 5],
-        [3, 1, 5],
-        [0, 3, 5],
-    ];
-    TriMesh::new(p, t)
-}
+use crate::support::octahedron;
 
 fn topo(m: &TriMesh) -> MeshTopology {
     m.check(Path::new("known")).expect("a valid mesh")

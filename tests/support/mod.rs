@@ -170,6 +170,29 @@ pub fn compact(
     facemorph::mesh::TriMesh::new(positions, triangles)
 }
 
+/// The unit octahedron, its triangles wound outward.
+pub fn octahedron() -> facemorph::mesh::TriMesh {
+    let p = vec![
+        glam::DVec3::X,
+        glam::DVec3::NEG_X,
+        glam::DVec3::Y,
+        glam::DVec3::NEG_Y,
+        glam::DVec3::Z,
+        glam::DVec3::NEG_Z,
+    ];
+    let t = vec![
+        [0, 2, 4],
+        [2, 1, 4],
+        [1, 3, 4],
+        [3, 0, 4],
+        [2, 0, 5],
+        [1, 2, 5],
+        [3, 1, 5],
+        [0, 3, 5],
+    ];
+    facemorph::mesh::TriMesh::new(p, t)
+}
+
 /// A grid of `cols` × `rows` cells, two triangles each, counter-clockwise seen from +z
 /// where `place` keeps the grid's layout; vertex `j·(cols + 1) + i` at `place(i, j)`.
 pub fn grid(
