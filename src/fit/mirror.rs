@@ -28,7 +28,7 @@ pub const MIN_MIRRORED: usize = 150;
 /// The fit's covered pairs must lie this close (rms, breadths) to mirror images of
 /// each other about the plane found, or the plane is not trusted: a whole ICT head's
 /// fit measures 0.015 (the partners' own offsets from the exact images among it), a
-/// head without 40% of one side 0.058, as the fit beside the cut is pulled askew.
+/// head without 40% of one side 0.055, as the fit beside the cut is pulled askew.
 pub const MAX_PLANE_RMS: f64 = 0.08;
 /// A prototype vertex's mirror image lies this close to the prototype's surface
 /// (breadths), or it has no partner.
@@ -62,6 +62,13 @@ impl MirrorMap {
             })
             .collect();
         MirrorMap { partner }
+    }
+
+    /// Vertex `i`'s mirror image where the prototype's vertices lie at `at` (its fit):
+    /// its partner's point, carried by the partner triangle's corners.
+    pub fn image(&self, i: usize, at: &[DVec3]) -> Option<DVec3> {
+        let (corners, w) = self.partner[i]?;
+        Some((0..3).map(|k| w[k] * at[corners[k] as usize]).sum())
     }
 
     /// Vertices with a partner.
@@ -113,11 +120,6 @@ pub fn complete_by_mirror(
             ((distance[i] - COVERED_WITHIN) / (MIRRORED_BEYOND - COVERED_WITHIN)).clamp(0.0, 1.0);
         t * t * (3.0 - 2.0 * t)
     };
-    let image_of = |(corners, w): ([u32; 3], [f64; 3]), at: &[DVec3]| {
-        (0..3)
-            .map(|k| w[k] * at[corners[k] as usize])
-            .sum::<DVec3>()
-    };
     let partner_covered = |i: usize| {
         (map.partner[i]).is_some_and(|(corners, _)| corners.iter().all(|&v| covered(v as usize)))
     };
@@ -135,7 +137,7 @@ pub fn complete_by_mirror(
     }
     let reflect = |p: DVec3| p - 2.0 * (normal.dot(p) - offset) * normal;
     let images: Vec<DVec3> = (moved.iter())
-        .map(|&(i, _)| reflect(image_of(map.partner[i].expect("paired"), fitted)))
+        .filter_map(|&(i, _)| map.image(i, fitted).map(reflect))
         .collect();
     for (&(i, w), image) in moved.iter().zip(images) {
         fitted[i] = fitted[i].lerp(image, w);
@@ -160,13 +162,7 @@ fn mirror_plane(
 ) -> Option<(DVec3, f64, f64)> {
     let pairs: Vec<(DVec3, DVec3)> = (0..fitted.len())
         .filter(|&i| covered(i) && partner_covered(i))
-        .map(|i| {
-            let (corners, w) = map.partner[i].expect("paired");
-            let image = (0..3)
-                .map(|k| w[k] * fitted[corners[k] as usize])
-                .sum::<DVec3>();
-            (fitted[i], image)
-        })
+        .filter_map(|i| Some((fitted[i], map.image(i, fitted)?)))
         .filter(|(a, b)| a.distance(*b) > 0.1 * breadth)
         .collect();
     if pairs.len() < 50 {
