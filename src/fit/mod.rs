@@ -269,7 +269,7 @@ impl Default for FitParams {
 pub enum MirrorMissing {
     /// Where over 150 prototype vertices lie 0.1 breadths or more from the scan and their
     /// mirror partners on it, and the fit is mirror-symmetric about a plane where the
-    /// scan has both sides: a head without 40% of one side went from 3.86 to 2.89 mm
+    /// scan has both sides: a head without 40% of one side went from 3.86 to 2.66 mm
     /// (docs/dense-stage.md, "Session 30"); no held-out head has such a gap
     #[default]
     Auto,
@@ -1111,9 +1111,12 @@ pub fn fit_prepared(
     let t_finish = Instant::now();
     // A one-sided scan's missing side, from the side it has.
     let mirrored = if params.dense == Dense::Nicp && params.mirror_missing == MirrorMissing::Auto {
-        let map =
-            mirror::MirrorMap::new(&proto.framed, mirror::PARTNER_WITHIN * proto.points.breadth);
-        mirror::complete_by_mirror(&mut morphed_frame, &map, &tgt.matcher, tgt.points.breadth)
+        mirror::complete_by_mirror(
+            &mut morphed_frame,
+            &proto.mirror,
+            &tgt.matcher,
+            tgt.points.breadth,
+        )
     } else {
         None
     };

@@ -32,6 +32,8 @@ pub struct PreparedPrototype {
     pub lip_slit: Vec<bool>,
     /// The lip slit's vertices in loop order (empty where there is none).
     pub lip_loop: Vec<u32>,
+    /// Each vertex's mirror image on the prototype, for a one-sided scan's missing side.
+    pub mirror: super::MirrorMap,
 }
 
 impl PreparedPrototype {
@@ -61,7 +63,10 @@ impl PreparedPrototype {
         let network = RbfNetwork::new(&centers, rbf)?;
         let operator = MorphOperator::new(&network, &framed.positions);
         let (lip_slit, lip_loop) = lip_slit(prototype, &framed)?;
+        let mirror =
+            super::MirrorMap::new(&framed, super::mirror::PARTNER_WITHIN * detected.breadth);
         Ok(PreparedPrototype {
+            mirror,
             lip_slit,
             lip_loop,
             points: detected,
