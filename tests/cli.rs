@@ -1867,3 +1867,108 @@ fn a_target_as_ply_or_stl_fits_as_its_obj_does() {
         );
     }
 }
+
+#[test]
+fn a_target_that_is_no_surface_is_mended_and_fits_as_the_sound_one() {
+    // The built-in head as a scan with three faults no surface has: a triangle using one
+    // vertex twice, a fin (a third triangle on an edge) and five facets turned over.
+    // `inspect` says what a fit mends (and, as a prototype is checked, refuses it); the
+    // fit onto it is the fit onto the sound head, byte for byte, and says what it mended;
+    // a correspondence table, which names the file's triangles, is refused on it.
+    use facemorph::mesh::{TriMesh, write_obj};
+    use facemorph::rig::prototype::builtin_prototype;
+    let dir = tempfile::tempdir().unwrap();
+    let head = builtin_prototype().mesh;
+    let sound = TriMesh::new(
+        (head.positions.iter())
+            .map(|p| *p * 1.05 + glam::DVec3::new(0.5, -1.0, 0.25))
+            .collect(),
+        head.triangles.clone(),
+    );
+    write_obj(&dir.path().join("sound.obj"), &sound, &[]).unwrap();
+    let mut broken = sound.clone();
+    let [a, b, c] = broken.triangles[100];
+    let corners = broken.corners(100);
+    let normal = (corners[1] - corners[0])
+        .cross(corners[2] - corners[0])
+        .normalize();
+    // The fin's tip stands off the middle of edge (a, b), a millimetre out.
+    let tip = 0.5 * (corners[0] + corners[1]) + 0.1 * normal;
+    broken.positions.push(tip);
+    let fin = (broken.positions.len() - 1) as u32;
+    broken.triangles.push([a, b, fin]);
+    broken.triangles.push([a, a, c]);
+    for t in [7, 400, 1200, 2500, 4000] {
+        broken.triangles[t].swap(1, 2);
+    }
+    write_obj(&dir.path().join("broken.obj"), &broken, &[]).unwrap();
+
+    let (code, out, err) = facemorph(&["inspect", "broken.obj"], dir.path());
+    assert_eq!(code, 0, "{err}");
+    let mended = out.lines().find(|l| l.starts_with("mended")).expect(&out);
+    for part in [
+        "dropped 1 triangles that use a vertex twice",
+        "dropped 1 triangles beyond the two an edge can have",
+        "turned 5 triangles",
+    ] {
+        assert!(mended.contains(part), "{mended}");
+    }
+    let (code, _, err) = facemorph(&["inspect", "--no-mend", "broken.obj"], dir.path());
+    assert_eq!(code, 1);
+    assert!(err.contains("is degenerate"), "{err}");
+
+    let fit = |file: &str, out: &str| {
+        let args = [&["fit", "--target", file, "--out", out][..], &QUICK_FIT].concat();
+        let (code, _, err) = facemorph(&args, dir.path());
+        assert_eq!(code, 0, "{file}: {err}");
+        let morphed = std::fs::read(dir.path().join(out).join("morphed.obj")).unwrap();
+        let report: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(dir.path().join(out).join("report.json")).unwrap(),
+        )
+        .unwrap();
+        (morphed, report, err)
+    };
+    let (want, clean, _) = fit("sound.obj", "s");
+    let (got, report, err) = fit("broken.obj", "b");
+    assert!(err.contains("mended into a surface"), "{err}");
+    assert_eq!(
+        report["target_mended"],
+        serde_json::json!({"degenerate": 1, "non_manifold": 1, "flipped": 5})
+    );
+    assert!(clean.get("target_mended").is_none());
+    assert!(got == want, "the mended scan fits differently");
+
+    // Vertex v ↔ the first triangle that has it, all its weight on v.
+    let mut csv = String::from("prototype_vertex,head_triangle,b0,b1,b2\n");
+    for v in 0..head.vertex_count() as u32 {
+        let (t, tri) = (head.triangles.iter().enumerate())
+            .find(|(_, tri)| tri.contains(&v))
+            .unwrap();
+        let w = tri.map(|x| if x == v { 1 } else { 0 });
+        csv += &format!("{v},{t},{},{},{}\n", w[0], w[1], w[2]);
+    }
+    std::fs::write(dir.path().join("truth.csv"), csv).unwrap();
+    let score = |target: &str, out: &str| {
+        let morphed = format!("{out}/morphed.obj");
+        facemorph(
+            &[
+                "score",
+                "--morphed",
+                &morphed,
+                "--target",
+                target,
+                "--correspondence",
+                "truth.csv",
+            ],
+            dir.path(),
+        )
+    };
+    let (code, _, err) = score("sound.obj", "s");
+    assert_eq!(code, 0, "{err}");
+    let (code, _, err) = score("broken.obj", "b");
+    assert_eq!(code, 1);
+    assert!(
+        err.contains("dropped 2 of its triangles") && err.contains("correspondence"),
+        "{err}"
+    );
+}

@@ -109,7 +109,15 @@ fn vertices_split_along_a_seam_are_welded_keeping_file_order() {
     assert_eq!(topo.boundary_loops[0].len(), 4);
 
     // Without welding, indices stay the file's own.
-    let (raw, _) = parse_obj(text, Path::new("seam.obj"), &LoadOptions { weld: false }).unwrap();
+    let (raw, _) = parse_obj(
+        text,
+        Path::new("seam.obj"),
+        &LoadOptions {
+            weld: false,
+            ..LoadOptions::default()
+        },
+    )
+    .unwrap();
     assert_eq!(raw.vertex_count(), 7);
 }
 

@@ -648,6 +648,11 @@ pub struct InspectArgs {
     /// Keep vertices that repeat an earlier vertex's coordinates instead of welding them.
     #[arg(long)]
     pub no_weld: bool,
+    /// Check it as a prototype is checked: refuse a triangle using a vertex twice, an edge
+    /// of three or more triangles and a triangle wound against its neighbours, which a fit
+    /// mends in a target (and says so).
+    #[arg(long)]
+    pub no_mend: bool,
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,

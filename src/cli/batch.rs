@@ -251,6 +251,7 @@ fn fit_one(
         target: e.target.display().to_string(),
         axes: Some(axes),
         stray: target.stray,
+        mended: target.mended,
         before,
     };
     let rep = write_fit(
@@ -266,7 +267,7 @@ fn fit_one(
         Some(c) => {
             // The table names the file's triangles: where stray pieces were left out,
             // the file as read.
-            let target = target.as_read();
+            let target = target.as_read()?;
             let truth = truth_from_correspondence(c, target, proto.mesh.vertex_count())?;
             let face = proto
                 .rig
@@ -303,6 +304,8 @@ fn fit_one(
         "template": result.template,
         // Matched smoothed, being rough for its shape (a speckled scan).
         "target_smoothed": result.target_smoothed,
+        // Mended into a surface (report.json's target_mended), where it was.
+        "target_mended": rep.target_mended,
         "score": score,
     }))
 }

@@ -19,7 +19,7 @@ pub fn bench(a: &BenchArgs) -> Result<()> {
             let Some(target) = target else {
                 anyhow::bail!("--prototype needs a --target to fit it onto");
             };
-            let (t, _) = load_mesh(target, &LoadOptions::default())
+            let (t, _) = load_mesh(target, &LoadOptions::target())
                 .with_context(|| format!("reading target mesh {}", target.display()))?;
             let axes = convention(&a.frame, &t, target)?;
             let params = FitParams {

@@ -47,8 +47,14 @@ fn fmt_v(v: DVec3) -> String {
 
 fn inspect(a: &InspectArgs) -> Result<()> {
     axis_flags(&a.frame)?;
-    let (mesh, report) = load_mesh(&a.mesh, &LoadOptions { weld: !a.no_weld })
-        .with_context(|| format!("reading mesh {}", a.mesh.display()))?;
+    let (mesh, report) = load_mesh(
+        &a.mesh,
+        &LoadOptions {
+            weld: !a.no_weld,
+            mend: !a.no_mend,
+        },
+    )
+    .with_context(|| format!("reading mesh {}", a.mesh.display()))?;
     let topo = mesh.check(&a.mesh)?;
     let axes = match convention(&a.frame, &mesh, &a.mesh) {
         // `inspect` runs the shape's cues alone; `fit` goes on where they stop.
@@ -102,6 +108,7 @@ fn inspect(a: &InspectArgs) -> Result<()> {
                 "polygons_triangulated": report.polygons_triangulated,
                 "zero_area_triangles": report.zero_area_triangles,
                 "repeated_triangles": report.repeated_triangles,
+                "mended": report.mended,
             },
             "frame": frame,
             "axes": axes,
@@ -125,6 +132,12 @@ fn inspect(a: &InspectArgs) -> Result<()> {
         report.zero_area_triangles,
         report.repeated_triangles
     );
+    if report.mended.any() {
+        println!(
+            "mended       {} (as `fit` reads a target; the file fails the surface checks as it is)",
+            report.mended
+        );
+    }
     println!("edges        {}", topo.edges.len());
     match stray {
         Some(s) => println!(
@@ -379,7 +392,7 @@ fn render(a: &RenderArgs) -> Result<()> {
     };
     let mut images = Vec::new();
     for path in &a.meshes {
-        let (mesh, _) = load_mesh(path, &LoadOptions::default())
+        let (mesh, _) = load_mesh(path, &LoadOptions::target())
             .with_context(|| format!("reading mesh {}", path.display()))?;
         // Each mesh in its own axes (given, or found from its shape).
         let turn = Similarity {
@@ -525,6 +538,7 @@ fn fit_command(a: &FitArgs) -> Result<()> {
     let LoadedTarget {
         mesh: target,
         stray,
+        mended,
         ..
     } = load_target(&a.target, a.keep_stray_pieces)?;
     let t_read = start.elapsed().as_secs_f64();
@@ -557,6 +571,7 @@ fn fit_command(a: &FitArgs) -> Result<()> {
         target: a.target.display().to_string(),
         axes: Some(axes),
         stray,
+        mended,
         before: vec![("read", t_read), ("axes", t_axes)],
     };
     let rep = write_fit(
@@ -623,6 +638,7 @@ fn demo(a: &DemoArgs) -> Result<()> {
         target: "demo target (built-in head remeshed and warped)".into(),
         axes: None,
         stray: None,
+        mended: crate::mesh::Mended::default(),
         before: Vec::new(),
     };
     let rep = write_fit(
@@ -698,8 +714,14 @@ const COVERED_MM: f64 = 2.0;
 
 fn score_command(a: &ScoreArgs) -> Result<()> {
     let (proto, _) = load_prototype(a.prototype.as_deref())?;
-    let (morphed, _) = load_mesh(&a.morphed, &LoadOptions { weld: false })
-        .with_context(|| format!("reading {}", a.morphed.display()))?;
+    let (morphed, _) = load_mesh(
+        &a.morphed,
+        &LoadOptions {
+            weld: false,
+            ..LoadOptions::default()
+        },
+    )
+    .with_context(|| format!("reading {}", a.morphed.display()))?;
     // The surface the fit saw: without stray pieces, unless kept.
     let loaded = load_target(&a.target, a.keep_stray_pieces)?;
     let target = &loaded.mesh;
@@ -714,8 +736,14 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
     let mut face_part: Option<Vec<bool>> = None;
     let truth = match (&a.ground_truth, &a.correspondence) {
         (Some(g), None) => {
-            let (gt, _) = load_mesh(g, &LoadOptions { weld: false })
-                .with_context(|| format!("reading {}", g.display()))?;
+            let (gt, _) = load_mesh(
+                g,
+                &LoadOptions {
+                    weld: false,
+                    ..LoadOptions::default()
+                },
+            )
+            .with_context(|| format!("reading {}", g.display()))?;
             if gt.vertex_count() != n {
                 bail!(
                     "{} has {} vertices, the prototype {n}",
@@ -728,12 +756,18 @@ fn score_command(a: &ScoreArgs) -> Result<()> {
         (None, Some(c)) => {
             let truth_mesh = match &a.truth_mesh {
                 Some(p) => {
-                    load_mesh(p, &LoadOptions { weld: false })
-                        .with_context(|| format!("reading {}", p.display()))?
-                        .0
+                    load_mesh(
+                        p,
+                        &LoadOptions {
+                            weld: false,
+                            ..LoadOptions::default()
+                        },
+                    )
+                    .with_context(|| format!("reading {}", p.display()))?
+                    .0
                 }
                 // The correspondence indexes the file's own triangles.
-                None => loaded.as_read().clone(),
+                None => loaded.as_read()?.clone(),
             };
             let (truth, tri) = correspondence_table(c, &truth_mesh, n)?;
             if let Some(limit) = a.face_part_vertices {

@@ -204,19 +204,41 @@ pub(super) struct LoadedTarget {
     pub stray: Option<StrayPieces>,
     /// The file's mesh as read, where stray pieces were left out.
     as_read: Option<TriMesh>,
+    /// What mending changed in it ([`crate::mesh::mend`]).
+    pub mended: crate::mesh::Mended,
+    /// The file's triangles that reading dropped (repeated ones, and mending's).
+    dropped: usize,
+    path: std::path::PathBuf,
 }
 
 impl LoadedTarget {
     /// The file's own mesh, whose triangles a correspondence table names.
-    pub fn as_read(&self) -> &TriMesh {
-        self.as_read.as_ref().unwrap_or(&self.mesh)
+    ///
+    /// # Errors
+    /// Where reading dropped some of the file's triangles: the table's triangle indices
+    /// would then name others.
+    pub fn as_read(&self) -> Result<&TriMesh> {
+        file_triangles_kept(self.dropped, &self.path)?;
+        Ok(self.as_read.as_ref().unwrap_or(&self.mesh))
     }
+}
+
+/// Refuses a correspondence table for a target whose reading dropped `dropped` of its
+/// triangles (at `path`), since the table names the file's triangles by index.
+pub(super) fn file_triangles_kept(dropped: usize, path: &Path) -> Result<()> {
+    if dropped > 0 {
+        bail!(
+            "{}: reading it dropped {dropped} of its triangles (repeated, degenerate or beyond two on an edge), so its triangles are no longer the file's, which a correspondence table names by index: mend the file itself to score against it",
+            path.display()
+        );
+    }
+    Ok(())
 }
 
 /// Reads a target mesh, without its stray pieces ([`crate::mesh::without_stray_pieces`])
 /// unless `keep_stray` says, saying on stderr what loading dropped from it.
 pub(super) fn load_target(path: &Path, keep_stray: bool) -> Result<LoadedTarget> {
-    let (target, report) = load_mesh(path, &LoadOptions::default())
+    let (target, report) = load_mesh(path, &LoadOptions::target())
         .with_context(|| format!("reading target mesh {}", path.display()))?;
     let stray = if keep_stray {
         None
@@ -237,12 +259,18 @@ pub(super) fn load_target(path: &Path, keep_stray: bool) -> Result<LoadedTarget>
                 mesh: clean,
                 stray: Some(stray),
                 as_read: Some(target),
+                mended: report.mended,
+                dropped: report.repeated_triangles + report.mended.dropped(),
+                path: path.to_path_buf(),
             }
         }
         None => LoadedTarget {
             mesh: target,
             stray: None,
             as_read: None,
+            mended: report.mended,
+            dropped: report.repeated_triangles + report.mended.dropped(),
+            path: path.to_path_buf(),
         },
     };
     if report.repeated_triangles > 0 {
@@ -250,6 +278,13 @@ pub(super) fn load_target(path: &Path, keep_stray: bool) -> Result<LoadedTarget>
             "{}: dropped {} triangles that repeat another's corners (a copy, or a fold wound both ways)",
             path.display(),
             report.repeated_triangles
+        );
+    }
+    if report.mended.any() {
+        eprintln!(
+            "{}: mended into a surface: {} (report.json's target_mended)",
+            path.display(),
+            report.mended
         );
     }
     Ok(loaded)
@@ -429,6 +464,8 @@ pub(super) struct FitNames<'a> {
     pub axes: Option<crate::mesh::FoundAxes>,
     /// What was left out of the target as stray pieces.
     pub stray: Option<StrayPieces>,
+    /// What mending changed in the target.
+    pub mended: crate::mesh::Mended,
     /// Seconds the command spent before the fit: reading the meshes (`read`) and
     /// laying the prototype over the target each way its shape leaves open (`axes`).
     pub before: Vec<(&'static str, f64)>,
@@ -465,6 +502,7 @@ pub(super) fn write_fit(
     let mut rep = FitReport::new(result, params, names.prototype, &names.target);
     rep.target_axes = names.axes;
     rep.target_stray_pieces = names.stray;
+    rep.target_mended = names.mended.any().then_some(names.mended);
     for (step, seconds) in names.before {
         rep.timings_s.insert(step.into(), seconds);
     }

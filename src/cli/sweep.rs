@@ -10,7 +10,8 @@ use clap::ValueEnum;
 
 use super::args::SweepArgs;
 use super::shared::{
-    convention, fit_params, load_prototype, open_backend, truth_from_correspondence,
+    convention, file_triangles_kept, fit_params, load_prototype, open_backend,
+    truth_from_correspondence,
 };
 use crate::fit::{FitParams, PreparedPrototype, PreparedTarget, fit_prepared};
 use crate::ga::{Projection, Selection};
@@ -161,13 +162,14 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
     // The GA alone (below): its budget is the search's, not the dense start's.
     one_mode.dense = crate::fit::Dense::None;
     let (proto, _) = load_prototype(a.prototype.as_deref())?;
-    let (target, target_name) = match &a.target {
-        Some(t) => (
-            load_mesh(t, &LoadOptions::default())
-                .with_context(|| format!("reading target mesh {}", t.display()))?
-                .0,
-            t.display().to_string(),
-        ),
+    // The target, and the file's triangles its reading dropped.
+    let (target, target_name, dropped) = match &a.target {
+        Some(t) => {
+            let (mesh, report) = load_mesh(t, &LoadOptions::target())
+                .with_context(|| format!("reading target mesh {}", t.display()))?;
+            let dropped = report.repeated_triangles + report.mended.dropped();
+            (mesh, t.display().to_string(), dropped)
+        }
         None => (
             crate::synthetic::synthetic_target(
                 &proto.mesh,
@@ -176,6 +178,7 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
             )
             .mesh,
             "demo target".to_string(),
+            0,
         ),
     };
     let axes = match &a.target {
@@ -194,6 +197,9 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
     base.polish = 0;
     base.dense = crate::fit::Dense::None;
     let vary = parse_vary(&a.vary, &base)?;
+    if let (Some(t), Some(_)) = (&a.target, &a.correspondence) {
+        file_triangles_kept(dropped, t)?;
+    }
     let truth = match &a.correspondence {
         Some(c) => Some(truth_from_correspondence(
             c,

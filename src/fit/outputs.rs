@@ -181,6 +181,11 @@ pub struct FitReport {
     /// without them).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub target_stray_pieces: Option<crate::mesh::StrayPieces>,
+    /// What mending changed to make the target a surface (degenerate triangles and
+    /// non-manifold edges' extra ones dropped, triangles turned to agree with their
+    /// neighbours), where it changed anything.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub target_mended: Option<crate::mesh::Mended>,
 }
 
 impl FitReport {
@@ -248,6 +253,7 @@ impl FitReport {
             ears: result.ears.clone(),
             target_axes: None,
             target_stray_pieces: None,
+            target_mended: None,
         }
     }
 }

@@ -4,6 +4,7 @@
 mod axes;
 mod error;
 mod frame;
+mod mend;
 mod nearest;
 mod obj;
 mod obj_layout;
@@ -23,6 +24,7 @@ pub use error::MeshError;
 pub use frame::{
     Axis, AxisConvention, HeadFrame, REFERENCE_HEIGHT, Similarity, rotation_from_vector,
 };
+pub use mend::{Mended, mend};
 pub use nearest::PointIndex;
 pub use obj::{
     LoadOptions, LoadReport, load_obj, load_obj_with_layout, parse_obj, write_obj, write_obj_to,

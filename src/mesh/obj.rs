@@ -22,11 +22,29 @@ pub struct LoadOptions {
     /// Off keeps every `v` line as a vertex (indices stay the file's own); faces then
     /// use the first copy and the later copies are unreferenced.
     pub weld: bool,
+    /// Mend what makes the mesh no surface instead of refusing it ([`super::mend`]),
+    /// and leave out the vertices no triangle uses: for targets, which are only matched
+    /// against (default off: a prototype's rig names its vertices and triangles, and
+    /// its faults are refused by name).
+    pub mend: bool,
 }
 
 impl Default for LoadOptions {
     fn default() -> Self {
-        LoadOptions { weld: true }
+        LoadOptions {
+            weld: true,
+            mend: false,
+        }
+    }
+}
+
+impl LoadOptions {
+    /// A target's: welded and mended.
+    pub fn target() -> LoadOptions {
+        LoadOptions {
+            weld: true,
+            mend: true,
+        }
     }
 }
 
@@ -45,6 +63,8 @@ pub struct LoadReport {
     pub zero_area_triangles: usize,
     /// Triangles dropped because they repeat another's corners ([`drop_repeated_triangles`]).
     pub repeated_triangles: usize,
+    /// What mending changed, where [`LoadOptions::mend`] asked for it.
+    pub mended: super::Mended,
 }
 
 /// Reads and checks an OBJ mesh.
@@ -231,9 +251,9 @@ fn parse(
     let (mesh, report) = checked_mesh(
         positions,
         triangles,
-        scan.positions.len(),
-        scan.polygons,
+        (scan.positions.len(), scan.polygons),
         path,
+        options,
     )?;
     Ok((mesh, report, vertex_of_line))
 }
@@ -291,23 +311,37 @@ pub(super) fn weld(
 }
 
 /// The mesh of welded `positions` and `triangles`, with triangles that repeat another's
-/// corners dropped and every check made, and what reading it did; `file_vertices` and
-/// `polygons` are the file's counts.
+/// corners dropped, mended where `options` asks, and every check made, and what reading
+/// it did; `file_vertices` and `polygons` are the file's counts.
 pub(super) fn checked_mesh(
     positions: Vec<DVec3>,
     triangles: Vec<[u32; 3]>,
-    file_vertices: usize,
-    polygons: usize,
+    (file_vertices, polygons): (usize, usize),
     path: &Path,
+    options: &LoadOptions,
 ) -> Result<(TriMesh, LoadReport), MeshError> {
     let before = triangles.len();
     let triangles = drop_repeated_triangles(triangles);
     let repeated = before - triangles.len();
-    let mesh = TriMesh::new(positions, triangles);
+    let mut mesh = TriMesh::new(positions, triangles);
+    let mut mended = super::Mended::default();
+    // A sound mesh is checked once; one the checks refuse for what mending mends is
+    // mended and checked again.
+    let mut checked = mesh.check(path);
+    if options.mend
+        && matches!(
+            checked,
+            Err(MeshError::DegenerateTriangle { .. }
+                | MeshError::NonManifoldEdge { .. }
+                | MeshError::InconsistentWinding { .. })
+        )
+    {
+        (mesh, mended) = super::mend(&mesh);
+        checked = mesh.check(path);
+    }
     let welded = file_vertices - mesh.positions.len();
-    // One check (the manifold test builds the whole adjacency): a degenerate
-    // triangle's error says whether welding made it.
-    match mesh.check(path) {
+    // A degenerate triangle's error says whether welding made it.
+    match checked {
         Err(MeshError::DegenerateTriangle {
             path,
             triangle,
@@ -346,6 +380,17 @@ pub(super) fn checked_mesh(
             .filter(|&t| mesh.triangle_normal(t).length_squared() == 0.0)
             .count(),
         repeated_triangles: repeated,
+        mended,
+    };
+    // A target's vertices that no triangle uses (a scan's stray points, a fin's tip
+    // mending dropped) are no part of its surface.
+    let mesh = match options
+        .mend
+        .then(|| mesh.without_unused_vertices())
+        .flatten()
+    {
+        Some(used) => used,
+        None => mesh,
     };
     Ok((mesh, report))
 }

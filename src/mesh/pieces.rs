@@ -91,22 +91,11 @@ pub fn without_stray_pieces(
         .filter(|&(t, _)| !stray(t))
         .map(|(_, tri)| *tri)
         .collect();
-    // The vertices the kept triangles use, in order: a stray piece's vertices would
-    // still count where the cues look at every vertex (the mirror test).
-    let mut used = vec![false; mesh.vertex_count()];
-    kept.iter().flatten().for_each(|&v| used[v as usize] = true);
-    let mut new_index = vec![u32::MAX; mesh.vertex_count()];
-    let mut positions = Vec::new();
-    for v in (0..mesh.vertex_count()).filter(|&v| used[v]) {
-        new_index[v] = positions.len() as u32;
-        positions.push(mesh.positions[v]);
-    }
-    let kept = kept
-        .iter()
-        .map(|t| t.map(|v| new_index[v as usize]))
-        .collect();
+    // Only the vertices the kept triangles use: a stray piece's vertices would still
+    // count where the cues look at every vertex (the mirror test).
+    let kept = TriMesh::new(mesh.positions.clone(), kept);
     Ok(Some((
-        TriMesh::new(positions, kept),
+        kept.without_unused_vertices().unwrap_or(kept),
         StrayPieces {
             pieces: pieces.len(),
             triangles: dropped.len(),

@@ -132,9 +132,9 @@ fn assemble(
     checked_mesh(
         welded.positions,
         triangles,
-        file_positions.len(),
-        polygons,
+        (file_positions.len(), polygons),
         path,
+        options,
     )
 }
 

@@ -37,7 +37,10 @@ pub struct MeshTopology {
 /// sorted. Bucketed by the smaller vertex first (a counting sort), then each bucket of a
 /// few sorted on its own: the same order as one sort of them all, which on a scan of
 /// 1.4M triangles was the largest serial step of reading it, repeated by every check.
-fn sorted_half_edges(triangles: &[[u32; 3]], vertices: usize) -> Vec<(u32, u32, u32, u8)> {
+pub(super) fn sorted_half_edges(
+    triangles: &[[u32; 3]],
+    vertices: usize,
+) -> Vec<(u32, u32, u32, u8)> {
     let mut start = vec![0usize; vertices + 1];
     for tri in triangles {
         for k in 0..3 {

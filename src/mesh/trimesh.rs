@@ -100,6 +100,26 @@ impl TriMesh {
         used
     }
 
+    /// The mesh without the vertices no triangle uses (the rest in their order, the
+    /// triangles in theirs), where it has any: they are no part of its surface, and
+    /// the cues that find a head's axes look at every vertex.
+    pub fn without_unused_vertices(&self) -> Option<TriMesh> {
+        let used = self.referenced_vertices();
+        if used.iter().all(|u| *u) {
+            return None;
+        }
+        let mut new_index = vec![u32::MAX; self.positions.len()];
+        let mut positions = Vec::new();
+        for v in (0..self.positions.len()).filter(|&v| used[v]) {
+            new_index[v] = positions.len() as u32;
+            positions.push(self.positions[v]);
+        }
+        let triangles = (self.triangles.iter())
+            .map(|t| t.map(|v| new_index[v as usize]))
+            .collect();
+        Some(TriMesh::new(positions, triangles))
+    }
+
     /// The three corner positions of triangle `t`.
     pub fn corners(&self, t: usize) -> [DVec3; 3] {
         let [a, b, c] = self.triangles[t];
