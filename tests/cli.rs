@@ -1786,22 +1786,26 @@ fn a_prototype_with_uvs_seams_and_quads_comes_back_as_its_own_file_moved() {
     }
 }
 
+/// The built-in head as a scan of it would come: 5% larger and moved.
+fn builtin_head_as_scan() -> facemorph::mesh::TriMesh {
+    let head = facemorph::rig::prototype::builtin_prototype().mesh;
+    facemorph::mesh::TriMesh::new(
+        (head.positions.iter())
+            .map(|p| *p * 1.05 + glam::DVec3::new(0.5, -1.0, 0.25))
+            .collect(),
+        head.triangles,
+    )
+}
+
 #[test]
 fn a_target_as_ply_or_stl_fits_as_its_obj_does() {
     // The built-in head written as an ASCII PLY in double precision (the same bits as
     // its OBJ) and as a binary STL (f32, one triangle at a time): `inspect` reads the
     // same surface from each, and a fit onto the PLY is the fit onto the OBJ, byte for
     // byte; a folder of them is a batch of three.
-    use facemorph::mesh::{TriMesh, write_obj};
-    use facemorph::rig::prototype::builtin_prototype;
+    use facemorph::mesh::write_obj;
     let dir = tempfile::tempdir().unwrap();
-    let head = builtin_prototype().mesh;
-    let target = TriMesh::new(
-        (head.positions.iter())
-            .map(|p| *p * 1.05 + glam::DVec3::new(0.5, -1.0, 0.25))
-            .collect(),
-        head.triangles.clone(),
-    );
+    let target = builtin_head_as_scan();
     std::fs::create_dir(dir.path().join("scans")).unwrap();
     write_obj(&dir.path().join("scans/head.obj"), &target, &[]).unwrap();
     let mut ply = format!(
@@ -1875,16 +1879,10 @@ fn a_target_that_is_no_surface_is_mended_and_fits_as_the_sound_one() {
     // `inspect` says what a fit mends (and, as a prototype is checked, refuses it); the
     // fit onto it is the fit onto the sound head, byte for byte, and says what it mended;
     // a correspondence table, which names the file's triangles, is refused on it.
-    use facemorph::mesh::{TriMesh, write_obj};
-    use facemorph::rig::prototype::builtin_prototype;
+    use facemorph::mesh::write_obj;
     let dir = tempfile::tempdir().unwrap();
-    let head = builtin_prototype().mesh;
-    let sound = TriMesh::new(
-        (head.positions.iter())
-            .map(|p| *p * 1.05 + glam::DVec3::new(0.5, -1.0, 0.25))
-            .collect(),
-        head.triangles.clone(),
-    );
+    let sound = builtin_head_as_scan();
+    let head = facemorph::rig::prototype::builtin_prototype().mesh;
     write_obj(&dir.path().join("sound.obj"), &sound, &[]).unwrap();
     let mut broken = sound.clone();
     let [a, b, c] = broken.triangles[100];

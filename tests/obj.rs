@@ -2,11 +2,13 @@
 
 use std::path::Path;
 
-use facemorph::mesh::{LoadOptions, MeshError, TriMesh, load_obj, parse_obj, write_obj};
+use facemorph::mesh::{
+    LoadOptions, Mended, MeshError, TriMesh, load_obj, mend, parse_obj, write_obj,
+};
 use facemorph::rig::prototype::builtin_head;
 use glam::DVec3;
 
-use crate::support::{ict_dir, temp_file};
+use crate::support::{ict_dir, octahedron, temp_file};
 
 fn parse(text: &str) -> Result<TriMesh, MeshError> {
     parse_obj(text, Path::new("test.obj"), &LoadOptions::default()).map(|(m, _)| m)
@@ -288,4 +290,74 @@ fn repeated_triangles_are_dropped_so_a_decimated_fold_loads() {
 fn inconsistent_winding_is_named() {
     let e = error_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 3 4\n");
     assert!(e.contains("same direction") && e.contains("flipped"), "{e}");
+}
+
+/// `mesh`'s triangles, each rotated to start at its lowest corner (the winding kept), sorted.
+fn triangle_set(mesh: &TriMesh) -> Vec<[u32; 3]> {
+    let mut t: Vec<[u32; 3]> = (mesh.triangles.iter())
+        .map(|t| {
+            let mut t = *t;
+            let m = (0..3).min_by_key(|&k| t[k]).unwrap();
+            t.rotate_left(m);
+            t
+        })
+        .collect();
+    t.sort_unstable();
+    t
+}
+
+#[test]
+fn a_sound_mesh_is_not_mended() {
+    let mesh = octahedron();
+    let (mended, report) = mend(&mesh);
+    assert_eq!(report, Mended::default());
+    assert!(!report.any());
+    assert_eq!(mended.triangles, mesh.triangles);
+}
+
+#[test]
+fn a_target_that_is_no_surface_is_mended_back_into_one() {
+    // The octahedron with a triangle using vertex 0 twice, a fin on edge (0, 2) standing
+    // off both its faces (square to the face below it, [2, 0, 5]) and two facets turned
+    // over: a prototype's reading refuses it, a target's mends it into the octahedron,
+    // wound as made, without the fin's tip.
+    let mut mesh = octahedron();
+    let below = DVec3::new(1.0, 1.0, -1.0).normalize();
+    mesh.positions
+        .push(0.5 * (DVec3::X + DVec3::Y) + 0.3 * below);
+    mesh.triangles.push([0, 2, 6]);
+    mesh.triangles.push([0, 0, 2]);
+    mesh.triangles[1] = [2, 4, 1];
+    mesh.triangles[6] = [3, 5, 1];
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("broken.obj");
+    write_obj(&path, &mesh, &[]).unwrap();
+    assert!(load_obj(&path, &LoadOptions::default()).is_err());
+    let (mended, report) = load_obj(&path, &LoadOptions::target()).unwrap();
+    assert_eq!(
+        report.mended,
+        Mended {
+            degenerate: 1,
+            non_manifold: 1,
+            flipped: 2
+        }
+    );
+    assert_eq!(report.unreferenced_vertices, 1);
+    assert_eq!(mended.positions, octahedron().positions);
+    assert_eq!(triangle_set(&mended), triangle_set(&octahedron()));
+}
+
+#[test]
+fn a_piece_wound_inwards_but_for_one_facet_turns_that_one() {
+    // Every triangle but the first turned: the first turns to join the rest, inwards,
+    // which a fit then takes reversed as a whole.
+    let mut mesh = octahedron();
+    for t in mesh.triangles.iter_mut().skip(1) {
+        t.swap(1, 2);
+    }
+    let (mended, report) = mend(&mesh);
+    assert_eq!(report.flipped, 1);
+    assert_eq!(mended.triangles[0], [0, 4, 2]);
+    mended.check(Path::new("inwards")).unwrap();
+    assert!(mended.faces_inward());
 }
