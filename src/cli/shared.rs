@@ -245,7 +245,7 @@ pub(super) fn load_target(path: &Path, keep_stray: bool) -> Result<LoadedTarget>
     } else {
         crate::mesh::without_stray_pieces(&target, path)?
     };
-    let loaded = match stray {
+    let (mesh, stray, as_read) = match stray {
         Some((clean, stray)) => {
             eprintln!(
                 "{}: {} stray pieces left out ({} triangles, {:.2}% of the area: each under {}% of the largest piece's, and apart from it)",
@@ -255,23 +255,17 @@ pub(super) fn load_target(path: &Path, keep_stray: bool) -> Result<LoadedTarget>
                 100.0 * stray.area_share,
                 100.0 * crate::mesh::STRAY_PIECE_SHARE
             );
-            LoadedTarget {
-                mesh: clean,
-                stray: Some(stray),
-                as_read: Some(target),
-                mended: report.mended,
-                dropped: report.repeated_triangles + report.mended.dropped(),
-                path: path.to_path_buf(),
-            }
+            (clean, Some(stray), Some(target))
         }
-        None => LoadedTarget {
-            mesh: target,
-            stray: None,
-            as_read: None,
-            mended: report.mended,
-            dropped: report.repeated_triangles + report.mended.dropped(),
-            path: path.to_path_buf(),
-        },
+        None => (target, None, None),
+    };
+    let loaded = LoadedTarget {
+        mesh,
+        stray,
+        as_read,
+        mended: report.mended,
+        dropped: report.repeated_triangles + report.mended.dropped(),
+        path: path.to_path_buf(),
     };
     if report.repeated_triangles > 0 {
         eprintln!(

@@ -120,7 +120,7 @@ pub(crate) fn loop_spans(topology: &MeshTopology, positions: &[DVec3]) -> Vec<f6
 
 /// The barycentric coordinates of `q` (in the plane of a, b, c) in triangle (a, b, c);
 /// (1, 0, 0) for a degenerate triangle.
-pub(super) fn barycentric(q: DVec3, a: DVec3, b: DVec3, c: DVec3) -> [f64; 3] {
+pub fn barycentric(q: DVec3, a: DVec3, b: DVec3, c: DVec3) -> [f64; 3] {
     let (e0, e1, eq) = (b - a, c - a, q - a);
     let (d00, d01, d11) = (e0.dot(e0), e0.dot(e1), e1.dot(e1));
     let (d20, d21) = (eq.dot(e0), eq.dot(e1));

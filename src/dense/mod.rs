@@ -16,7 +16,7 @@ mod unreached;
 
 pub use ears::{EAR_MAX_COST, EAR_PATCH_RADIUS, EarPose, EarReport, place_ear};
 pub use field::DisplacementField;
-pub use matching::{Match, SurfaceMatcher};
+pub use matching::{Match, SurfaceMatcher, barycentric};
 pub use nicp::{
     DenseError, DenseParams, DenseResult, ReachPulls, SmoothTarget, StepStats, out_of_reach_pull,
     register_nicp,

@@ -14,7 +14,7 @@
 use glam::DVec3;
 use serde::Serialize;
 
-use crate::dense::SurfaceMatcher;
+use crate::dense::{SurfaceMatcher, barycentric};
 use crate::mesh::{NO_TRIANGLE, TriMesh};
 
 /// Within this of the scan (skull breadths) a vertex counts as covered and keeps its
@@ -77,20 +77,6 @@ impl MirrorMap {
     }
 }
 
-/// The barycentric weights of `p` (on the triangle's plane) in triangle (a, b, c).
-fn barycentric(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> [f64; 3] {
-    let (e0, e1, d) = (b - a, c - a, p - a);
-    let (d00, d01, d11) = (e0.dot(e0), e0.dot(e1), e1.dot(e1));
-    let (d20, d21) = (d.dot(e0), d.dot(e1));
-    let den = d00 * d11 - d01 * d01;
-    if den.abs() < 1e-300 {
-        return [1.0, 0.0, 0.0];
-    }
-    let v = (d11 * d20 - d01 * d21) / den;
-    let w = (d00 * d21 - d01 * d20) / den;
-    [1.0 - v - w, v, w]
-}
-
 /// What mirroring did (`report.json`'s `mirrored`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Mirrored {
@@ -124,8 +110,9 @@ pub fn complete_by_mirror(
         (map.partner[i]).is_some_and(|(corners, _)| corners.iter().all(|&v| covered(v as usize)))
     };
     let moved: Vec<(usize, f64)> = (0..fitted.len())
-        .filter(|&i| partner_covered(i) && weight(i) > 0.0)
+        .filter(|&i| partner_covered(i))
         .map(|i| (i, weight(i)))
+        .filter(|&(_, w)| w > 0.0)
         .collect();
     let wholly = moved.iter().filter(|m| m.1 >= 1.0).count();
     if wholly < MIN_MIRRORED {
@@ -135,12 +122,13 @@ pub fn complete_by_mirror(
     if rms > MAX_PLANE_RMS {
         return None;
     }
-    let reflect = |p: DVec3| p - 2.0 * (normal.dot(p) - offset) * normal;
-    let images: Vec<DVec3> = (moved.iter())
-        .filter_map(|&(i, _)| map.image(i, fitted).map(reflect))
+    let reflect = |p: DVec3| reflected(p, normal, offset);
+    // Every new place from the fit as it was (an image is carried by other vertices).
+    let places: Vec<(usize, DVec3)> = (moved.iter())
+        .filter_map(|&(i, w)| Some((i, fitted[i].lerp(reflect(map.image(i, fitted)?), w))))
         .collect();
-    for (&(i, w), image) in moved.iter().zip(images) {
-        fitted[i] = fitted[i].lerp(image, w);
+    for (i, p) in places {
+        fitted[i] = p;
     }
     Some(Mirrored {
         vertices: moved.len(),
@@ -182,7 +170,7 @@ fn mirror_plane(
         .map(|(a, b)| normal.dot(0.5 * (*a + *b)))
         .sum::<f64>()
         / pairs.len() as f64;
-    let reflect = |p: DVec3| p - 2.0 * (normal.dot(p) - offset) * normal;
+    let reflect = |p: DVec3| reflected(p, normal, offset);
     let squares: f64 = pairs
         .iter()
         .map(|(a, b)| a.distance_squared(reflect(*b)))
@@ -192,4 +180,9 @@ fn mirror_plane(
         offset,
         (squares / pairs.len() as f64).sqrt() / breadth,
     ))
+}
+
+/// `p` mirrored about the plane of unit `normal` at `offset` along it.
+fn reflected(p: DVec3, normal: DVec3, offset: f64) -> DVec3 {
+    p - 2.0 * (normal.dot(p) - offset) * normal
 }

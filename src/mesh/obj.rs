@@ -87,7 +87,13 @@ pub fn load_obj_with_layout(
     options: &LoadOptions,
 ) -> Result<(TriMesh, LoadReport, ObjLayout), MeshError> {
     let text = read_text(path)?;
-    let (mesh, report, vertex_of_line) = parse(&text, path, options)?;
+    // A layout is a prototype's: its lines name the file's vertices, so nothing is mended
+    // or left out.
+    let options = LoadOptions {
+        mend: false,
+        ..options.clone()
+    };
+    let (mesh, report, vertex_of_line) = parse(&text, path, &options)?;
     let layout = ObjLayout::new(&text, &vertex_of_line, path);
     Ok((mesh, report, layout))
 }
