@@ -615,8 +615,13 @@ fn batch_fits_a_manifest_resumes_and_shards() {
     )
     .unwrap();
     let quick = QUICK_BATCH;
+    // One target at a time unless asked: the summary's lines then come in manifest
+    // order, which the checks below read.
     let run = |out: &str, extra: &[&str]| {
         let mut args = vec!["batch", "--targets", "m.jsonl", "--out", out];
+        if !extra.contains(&"--jobs") {
+            args.extend_from_slice(&["--jobs", "1"]);
+        }
         args.extend_from_slice(extra);
         args.extend_from_slice(&quick);
         facemorph(&args, dir.path())
@@ -704,10 +709,25 @@ fn batch_fits_a_manifest_resumes_and_shards() {
             .collect()
     };
     assert_eq!(status("p/summary.jsonl"), status("o/summary.jsonl")[..3]);
+    // Three targets fitted at once: the same fits and the same outcomes, the summary
+    // in the order they finished.
+    let (code, out, err) = run("j", &["--jobs", "3"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        out.contains("2 fitted, 0 skipped (done before or by another run), 1 failed"),
+        "{out}"
+    );
+    let sorted = |path: &str| {
+        let mut s = status(path);
+        s.sort();
+        s
+    };
+    assert_eq!(sorted("j/summary.jsonl"), sorted("p/summary.jsonl"));
     for name in ["a", "b"] {
         let read =
             |d: &str| std::fs::read(dir.path().join(format!("{d}/{name}/morphed.obj"))).unwrap();
         assert_eq!(read("p"), read("o"), "{name}");
+        assert_eq!(read("j"), read("o"), "{name}");
     }
 }
 

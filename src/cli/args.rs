@@ -126,6 +126,14 @@ pub struct BatchArgs {
     /// more time per target (benches/ict_batch.sh).
     #[arg(long, value_enum, default_value = "auto")]
     pub prefetch: Prefetch,
+    /// Targets fitted at once [default: the machine's cores, at most the targets left].
+    /// A fit's solves run on one core, so one at a time leaves the others idle: on two
+    /// cores, 2 at a time took the 8 ICT targets from 1.37-1.40 to 0.95-1.02 s each
+    /// (benches/ict_batch.sh), the same fits. Their summary lines come in the order
+    /// they finish; each job holds its target in memory, so lower it for very large
+    /// scans on a small machine.
+    #[arg(long)]
+    pub jobs: Option<std::num::NonZeroUsize>,
     /// Axes of targets whose manifest entry does not say.
     #[command(flatten)]
     pub frame: FrameArgs,

@@ -4,10 +4,14 @@
 //! killed run leaves only whole folders (and a `.partial` that the next run redoes);
 //! targets whose folder exists are skipped. A target is fitted only under its claim
 //! (`crate::batch::claim`), so runs sharing a folder never fit one target twice.
+//! `--jobs` workers (the machine's cores by default) take the targets in manifest order
+//! and fit them side by side: a fit's solves run on one core.
 
 use std::borrow::Cow;
 use std::io::Write;
 use std::path::Path;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
@@ -47,7 +51,7 @@ pub fn batch(a: &BatchArgs) -> Result<()> {
         .open(&summary_path)
         .with_context(|| format!("opening {}", summary_path.display()))?;
     let start = Instant::now();
-    let (mut done, mut skipped, mut failed) = (0, 0, 0);
+    let mut skipped = 0;
     // The entries left to fit, in order; finished ones are skipped (resuming).
     let mut todo = Vec::new();
     for (k, &idx) in mine.iter().enumerate() {
@@ -67,93 +71,59 @@ pub fn batch(a: &BatchArgs) -> Result<()> {
             todo.push((k, idx, name));
         }
     }
+    let jobs = a
+        .jobs
+        .map_or_else(
+            || std::thread::available_parallelism().map_or(1, |n| n.get()),
+            |j| j.get(),
+        )
+        .clamp(1, todo.len().max(1));
     let prefetch = match a.prefetch {
         Prefetch::On => true,
         Prefetch::Off => false,
-        // Where the evaluator is a GPU the preparation overlaps its work. On lavapipe
-        // (benches/ict_batch.sh), whose GPU is the same CPU cores, it measured from 15%
-        // less to 7% more time per target than separate fits over two runs.
-        Prefetch::Auto => matches!(backend, Backend::Gpu { .. }),
+        // Where the evaluator is a GPU the preparation overlaps its work (fits side by
+        // side overlap it already). On lavapipe (benches/ict_batch.sh), whose GPU is
+        // the same CPU cores, it measured from 15% less to 7% more time per target than
+        // separate fits over two runs.
+        Prefetch::Auto => jobs == 1 && matches!(backend, Backend::Gpu { .. }),
+    };
+    let run = Run {
+        a,
+        entries: &entries,
+        todo: &todo,
+        share: mine.len(),
+        proto: &proto,
+        proto_name: &proto_name,
+        prepared: &prepared,
+        base_params: &base_params,
+        backend: &backend,
+        summary: Mutex::new(summary),
+        summary_path: &summary_path,
+        next: AtomicUsize::new(0),
+        stop: AtomicBool::new(false),
+        done: AtomicUsize::new(0),
+        skipped: AtomicUsize::new(skipped),
+        failed: AtomicUsize::new(0),
     };
     std::thread::scope(|scope| -> Result<()> {
-        let prepare_on_thread = |idx: usize| {
-            let e = &entries[idx];
-            let (prepared, base) = (&prepared, &base_params);
-            scope.spawn(move || prepare(a, e, prepared, base))
-        };
-        let mut ahead: Option<std::thread::ScopedJoinHandle<'_, Result<Ready>>> = None;
-        for (pos, (k, idx, name)) in todo.iter().enumerate() {
-            let e = &entries[*idx];
-            let t = Instant::now();
-            let ready = match ahead.take() {
-                Some(h) => h
-                    .join()
-                    .unwrap_or_else(|_| Err(anyhow::anyhow!("preparing the target panicked"))),
-                None => prepare(a, e, &prepared, &base_params),
-            };
-            if prefetch && let Some((_, next, _)) = todo.get(pos + 1) {
-                ahead = Some(prepare_on_thread(*next));
-            }
-            let progress = format!("[{}/{}] {name}", k + 1, mine.len());
-            // Claimed only now, so runs sharing the folder interleave target by target.
-            // The folder is looked for after the claim: a run that finished the target
-            // renamed it into place before it let the claim go.
-            let held = match claim(&a.out, name) {
-                Ok(ClaimOutcome::Claimed { .. }) if a.out.join(name).exists() => {
-                    Err("done before (by another run)".to_string())
-                }
-                Ok(ClaimOutcome::Claimed { claim, recovered }) => {
-                    if let Some(dead) = recovered {
-                        eprintln!(
-                            "{progress}: taking over the claim of a run that is gone ({dead})"
-                        );
-                    }
-                    Ok(claim)
-                }
-                Ok(ClaimOutcome::Held(who)) => Err(format!("being fitted by another run ({who})")),
-                Err(err) => {
-                    failed += 1;
-                    let err = format!("claiming {}: {err}", a.out.join(name).display());
-                    eprintln!("{progress}: failed: {err}");
-                    append_line(
-                        &mut summary,
-                        &json!({"name": name, "target": e.target, "status": "error", "error": err}),
-                    )
-                    .with_context(|| format!("writing {}", summary_path.display()))?;
-                    continue;
-                }
-            };
-            let claim = match held {
-                Ok(claim) => claim,
-                Err(reason) => {
-                    skipped += 1;
-                    eprintln!("{progress}: {reason}, skipped");
-                    append_line(&mut summary, &json!({"name": name, "target": e.target, "status": "skipped", "reason": reason}))
-                        .with_context(|| format!("writing {}", summary_path.display()))?;
-                    continue;
-                }
-            };
-            let fitted = ready
-                .and_then(|r| fit_one(a, e, name, r, &proto, &proto_name, &prepared, &backend));
-            drop(claim);
-            let line = match fitted {
-                Ok(mut fields) => {
-                    done += 1;
-                    fields["seconds"] = json!(t.elapsed().as_secs_f64());
-                    eprintln!("{progress}: fitted in {:.1} s", t.elapsed().as_secs_f64());
-                    fields
-                }
-                Err(err) => {
-                    failed += 1;
-                    eprintln!("{progress}: failed: {err:#}");
-                    json!({"name": name, "target": e.target, "status": "error", "error": format!("{err:#}")})
-                }
-            };
-            append_line(&mut summary, &line)
-                .with_context(|| format!("writing {}", summary_path.display()))?;
-        }
-        Ok(())
+        let workers: Vec<_> = (0..jobs)
+            .map(|_| scope.spawn(|| run.work(scope, prefetch)))
+            .collect();
+        // Every worker is joined; the first error (a summary that cannot be written)
+        // is the run's.
+        let results: Vec<Result<()>> = (workers.into_iter())
+            .map(|w| {
+                w.join()
+                    .unwrap_or_else(|_| Err(anyhow::anyhow!("a batch worker panicked")))
+            })
+            .collect();
+        results.into_iter().collect()
     })?;
+    let (done, skipped, failed) = (
+        run.done.into_inner(),
+        run.skipped.into_inner(),
+        run.failed.into_inner(),
+    );
     println!(
         "batch: {} of {} targets in this share: {done} fitted, {skipped} skipped (done before or by another run), {failed} failed, in {:.1} s; summary in {}",
         mine.len(),
@@ -169,6 +139,149 @@ pub fn batch(a: &BatchArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// One batch run's shared state: what every worker reads, the queue of targets left
+/// (`next` into `todo`), the summary they append to, and the counts.
+struct Run<'r> {
+    a: &'r BatchArgs,
+    entries: &'r [Entry],
+    /// (position in this share, index into `entries`, name), in manifest order.
+    todo: &'r [(usize, usize, String)],
+    share: usize,
+    proto: &'r Prototype,
+    proto_name: &'r str,
+    prepared: &'r PreparedPrototype,
+    base_params: &'r FitParams,
+    backend: &'r Backend,
+    summary: Mutex<std::fs::File>,
+    summary_path: &'r Path,
+    next: AtomicUsize,
+    /// Set where a worker failed to write the summary: the others take no new target.
+    stop: AtomicBool,
+    done: AtomicUsize,
+    skipped: AtomicUsize,
+    failed: AtomicUsize,
+}
+
+impl<'r> Run<'r> {
+    /// The next target left, in manifest order, unless the run stopped.
+    fn take(&self) -> Option<usize> {
+        if self.stop.load(Ordering::Relaxed) {
+            return None;
+        }
+        let pos = self.next.fetch_add(1, Ordering::Relaxed);
+        (pos < self.todo.len()).then_some(pos)
+    }
+
+    fn prepare(&self, pos: usize) -> Result<Ready> {
+        let e = &self.entries[self.todo[pos].1];
+        prepare(self.a, e, self.prepared, self.base_params)
+    }
+
+    /// One worker: takes targets until none is left, each prepared (the next one on a
+    /// thread of its own beside the fit, with `prefetch`), claimed, fitted and
+    /// recorded.
+    fn work<'s>(&'s self, scope: &'s std::thread::Scope<'s, '_>, prefetch: bool) -> Result<()> {
+        let mut ahead: Option<(usize, std::thread::ScopedJoinHandle<'s, Result<Ready>>)> = None;
+        loop {
+            let t = Instant::now();
+            let (pos, ready) = match ahead.take() {
+                Some((pos, h)) => (
+                    pos,
+                    h.join()
+                        .unwrap_or_else(|_| Err(anyhow::anyhow!("preparing the target panicked"))),
+                ),
+                None => match self.take() {
+                    Some(pos) => (pos, self.prepare(pos)),
+                    None => return Ok(()),
+                },
+            };
+            if prefetch && let Some(next) = self.take() {
+                ahead = Some((next, scope.spawn(move || self.prepare(next))));
+            }
+            if let Err(err) = self.fit_entry(pos, ready, t) {
+                self.stop.store(true, Ordering::Relaxed);
+                return Err(err);
+            }
+        }
+    }
+
+    /// Appends one line to the summary.
+    fn record(&self, line: &serde_json::Value) -> Result<()> {
+        let mut summary = self.summary.lock().unwrap_or_else(|p| p.into_inner());
+        append_line(&mut summary, line)
+            .with_context(|| format!("writing {}", self.summary_path.display()))
+    }
+
+    /// Claims, fits and records the target at `pos` (`ready`: read and prepared, or
+    /// why not), its time counted from `t`. Errs only where the summary cannot be
+    /// written; a target that fails is recorded as failed.
+    fn fit_entry(&self, pos: usize, ready: Result<Ready>, t: Instant) -> Result<()> {
+        let (k, idx, name) = &self.todo[pos];
+        let (a, e) = (self.a, &self.entries[*idx]);
+        let progress = format!("[{}/{}] {name}", k + 1, self.share);
+        // Claimed only now, so runs sharing the folder interleave target by target.
+        // The folder is looked for after the claim: a run that finished the target
+        // renamed it into place before it let the claim go.
+        let held = match claim(&a.out, name) {
+            Ok(ClaimOutcome::Claimed { .. }) if a.out.join(name).exists() => {
+                Err("done before (by another run)".to_string())
+            }
+            Ok(ClaimOutcome::Claimed { claim, recovered }) => {
+                if let Some(dead) = recovered {
+                    eprintln!("{progress}: taking over the claim of a run that is gone ({dead})");
+                }
+                Ok(claim)
+            }
+            Ok(ClaimOutcome::Held(who)) => Err(format!("being fitted by another run ({who})")),
+            Err(err) => {
+                self.failed.fetch_add(1, Ordering::Relaxed);
+                let err = format!("claiming {}: {err}", a.out.join(name).display());
+                eprintln!("{progress}: failed: {err}");
+                return self.record(
+                    &json!({"name": name, "target": e.target, "status": "error", "error": err}),
+                );
+            }
+        };
+        let claim = match held {
+            Ok(claim) => claim,
+            Err(reason) => {
+                self.skipped.fetch_add(1, Ordering::Relaxed);
+                eprintln!("{progress}: {reason}, skipped");
+                return self.record(
+                    &json!({"name": name, "target": e.target, "status": "skipped", "reason": reason}),
+                );
+            }
+        };
+        let fitted = ready.and_then(|r| {
+            fit_one(
+                a,
+                e,
+                name,
+                r,
+                self.proto,
+                self.proto_name,
+                self.prepared,
+                self.backend,
+            )
+        });
+        drop(claim);
+        let line = match fitted {
+            Ok(mut fields) => {
+                self.done.fetch_add(1, Ordering::Relaxed);
+                fields["seconds"] = json!(t.elapsed().as_secs_f64());
+                eprintln!("{progress}: fitted in {:.1} s", t.elapsed().as_secs_f64());
+                fields
+            }
+            Err(err) => {
+                self.failed.fetch_add(1, Ordering::Relaxed);
+                eprintln!("{progress}: failed: {err:#}");
+                json!({"name": name, "target": e.target, "status": "error", "error": format!("{err:#}")})
+            }
+        };
+        self.record(&line)
+    }
 }
 
 /// A target read and prepared, with its parameters: what a fit needs besides the
