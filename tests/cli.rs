@@ -695,8 +695,9 @@ fn batch_fits_a_manifest_resumes_and_shards() {
     names.sort();
     assert_eq!(names, ["a", "b", "missing"]);
 
-    // Preparing each next target on a second thread changes nothing but the timing.
-    let (code, out, err) = run("p", &["--prefetch", "on"]);
+    // Preparing each next target on a second thread (auto with one job, as above) or
+    // not changes nothing but the timing.
+    let (code, out, err) = run("p", &["--prefetch", "off"]);
     assert_eq!(code, 1, "{err}");
     assert!(
         out.contains("2 fitted, 0 skipped (done before or by another run), 1 failed"),

@@ -120,10 +120,9 @@ pub struct BatchArgs {
     #[arg(long)]
     pub shard: Option<String>,
     /// Prepare each target (read, frame, align, detect, sample) on a second thread
-    /// while the one before it is fitted, overlapping that CPU work with the GPU's;
-    /// `auto` (the default) does so with the GPU evaluator, not with the CPU evaluator.
-    /// On lavapipe, whose GPU is the same CPU cores, it measured from 15% less to 7%
-    /// more time per target (benches/ict_batch.sh).
+    /// while the one before it is fitted, on the core a fit leaves idle; `auto` (the
+    /// default) does so where targets are fitted one at a time (`--jobs 1`): on two
+    /// cores 1.27-1.29 s a target against 1.37-1.40 (benches/ict_batch.sh).
     #[arg(long, value_enum, default_value = "auto")]
     pub prefetch: Prefetch,
     /// Targets fitted at once [default: the machine's cores, at most the targets left].

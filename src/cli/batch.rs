@@ -81,11 +81,10 @@ pub fn batch(a: &BatchArgs) -> Result<()> {
     let prefetch = match a.prefetch {
         Prefetch::On => true,
         Prefetch::Off => false,
-        // Where the evaluator is a GPU the preparation overlaps its work (fits side by
-        // side overlap it already). On lavapipe (benches/ict_batch.sh), whose GPU is
-        // the same CPU cores, it measured from 15% less to 7% more time per target than
-        // separate fits over two runs.
-        Prefetch::Auto => jobs == 1 && matches!(backend, Backend::Gpu { .. }),
+        // One fit at a time leaves a core idle, where the next target's preparation
+        // fits (benches/ict_batch.sh, two cores: 1.27-1.29 s a target against
+        // 1.37-1.40); fits side by side use the cores already.
+        Prefetch::Auto => jobs == 1,
     };
     let run = Run {
         a,
