@@ -4,6 +4,7 @@
 use std::sync::OnceLock;
 
 use glam::DVec3;
+use rayon::prelude::*;
 
 use super::mesher::{
     GridParams, Node, angles_of, cast_to_surface, column_angles, direction, neck_cut_phi, warp,
@@ -53,6 +54,15 @@ fn front_point(x: f64, y: f64) -> DVec3 {
         }
     }
     DVec3::new(x, y, 0.5 * (lo + hi))
+}
+
+/// [`front_point`] on the midline at heights `y0 + 0.01 i` for i in 0..=count, in order
+/// (each is a ray of its own, so they are cast side by side).
+fn scan_front(y0: f64, count: usize) -> Vec<DVec3> {
+    (0..=count)
+        .into_par_iter()
+        .map(|i| front_point(0.0, y0 + 0.01 * i as f64))
+        .collect()
 }
 
 /// Where a landmark is aimed: a point seen from the front at (x, y), or for the jaw
@@ -129,8 +139,8 @@ impl BuiltinHead {
 
         // The mouth line: the deepest point of the groove between the lips on the
         // midline, and its row.
-        let stomion = (0..=80)
-            .map(|i| front_point(0.0, -7.2 + 0.01 * i as f64))
+        let stomion = scan_front(-7.2, 80)
+            .into_iter()
             .min_by(|a, b| a.z.total_cmp(&b.z))
             .expect("non-empty scan");
         let phi_mouth = angles_of(c0, stomion).phi;
@@ -152,14 +162,20 @@ impl BuiltinHead {
             ];
             rings
         ];
-        for c in 0..=half {
-            let theta = thetas[c % n].abs();
-            let theta = if c == half {
+        let column_theta = |c: usize| {
+            if c == half {
                 std::f64::consts::PI
             } else {
-                theta
-            };
-            let phi_cut = neck_cut_phi(c0, theta, p.phi_low, p.neck_cut_y);
+                thetas[c % n].abs()
+            }
+        };
+        // Each column's neck cut is 60 casts: found for all columns at once.
+        let phi_cuts: Vec<f64> = (0..=half)
+            .into_par_iter()
+            .map(|c| neck_cut_phi(c0, column_theta(c), p.phi_low, p.neck_cut_y))
+            .collect();
+        for (c, &phi_cut) in phi_cuts.iter().enumerate() {
+            let theta = column_theta(c);
             for r in 0..rings {
                 let phi = if r < p.head_rows {
                     head_phis[r]
@@ -179,8 +195,8 @@ impl BuiltinHead {
                 Aim::Front(x, y) => angles_of(c0, front_point(x, y)),
                 Aim::FrontMost => angles_of(
                     c0,
-                    (0..=400)
-                        .map(|i| front_point(0.0, -6.0 + 0.01 * i as f64))
+                    scan_front(-6.0, 400)
+                        .into_iter()
                         .max_by(|a, b| a.z.total_cmp(&b.z))
                         .expect("non-empty scan"),
                 ),
@@ -238,7 +254,7 @@ impl BuiltinHead {
         // Positions. The lips part by a gap that closes towards the corners.
         let gap = 0.03; // cm on each side of the mouth line
         let positions: Vec<DVec3> = nodes_out
-            .iter()
+            .par_iter()
             .map(|(node, side)| {
                 let mut phi = node.phi;
                 if *side != 0.0 {
