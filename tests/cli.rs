@@ -189,6 +189,11 @@ fn fit_writes_its_outputs_and_refuses_a_mesh_that_is_no_head() {
     );
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("fitted t.obj"), "{out}");
+    // Without --prototype the fit says it used the mannequin, and how to rig a real head.
+    assert!(
+        err.contains("the built-in head, a mannequin") && err.contains("facemorph rig --mesh"),
+        "{err}"
+    );
     for f in [
         "morphed.obj",
         "feature_points.json",
@@ -1709,6 +1714,8 @@ fn a_prototype_with_uvs_seams_and_quads_comes_back_as_its_own_file_moved() {
     .concat();
     let (code, _, err) = facemorph(&fit, dir.path());
     assert_eq!(code, 0, "{err}");
+    // A prototype of one's own: no note about the mannequin.
+    assert!(!err.contains("mannequin"), "{err}");
     let (code, _, err) = facemorph(
         &[
             "animate",

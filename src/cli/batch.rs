@@ -19,8 +19,8 @@ use serde_json::json;
 
 use super::args::{BatchArgs, FrameArgs, Prefetch};
 use super::shared::{
-    FitNames, LoadedTarget, fit_axes, fit_params, load_prototype, load_target, open_backend,
-    truth_from_correspondence, write_fit,
+    BUILTIN_NOTE, FitNames, LoadedTarget, fit_axes, fit_params, load_prototype, load_target,
+    open_backend, truth_from_correspondence, write_fit,
 };
 use crate::batch::{ClaimOutcome, Entry, claim, parse_shard, read_targets, shard};
 use crate::eval::Backend;
@@ -130,6 +130,9 @@ pub fn batch(a: &BatchArgs) -> Result<()> {
         start.elapsed().as_secs_f64(),
         summary_path.display()
     );
+    if a.prototype.is_none() {
+        eprintln!("{BUILTIN_NOTE}");
+    }
     if failed > 0 {
         anyhow::bail!(
             "{failed} of {} targets failed (their errors are in {})",

@@ -11,8 +11,8 @@ use super::args::{
     RenderView, RigArgs, ScoreArgs,
 };
 use super::shared::{
-    FitNames, LoadedTarget, axis_flags, convention, correspondence_table, fit_axes, fit_params,
-    load_prototype, load_target, open_backend, write_fit, write_glb,
+    BUILTIN_NOTE, FitNames, LoadedTarget, axis_flags, convention, correspondence_table, fit_axes,
+    fit_params, load_prototype, load_target, open_backend, write_fit, write_glb,
 };
 use crate::fit::{PreparedPrototype, fit};
 use crate::ga::GenerationStats;
@@ -609,6 +609,9 @@ fn fit_command(a: &FitArgs) -> Result<()> {
             "mirrored: {} vertices the scan lacks on one side taken from the other's mirror image ({} wholly; the fit symmetric to {:.3} breadths rms where the scan has both sides; --mirror-missing never keeps them as fitted)",
             m.vertices, m.wholly, m.plane_rms
         );
+    }
+    if a.prototype.is_none() {
+        eprintln!("{BUILTIN_NOTE}");
     }
     Ok(())
 }

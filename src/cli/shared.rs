@@ -284,6 +284,11 @@ pub(super) fn load_target(path: &Path, keep_stray: bool) -> Result<LoadedTarget>
     Ok(loaded)
 }
 
+/// Said on stderr where a fit or a batch ran without `--prototype`: the built-in head is
+/// a mannequin, and a first fit of a real scan onto it should not pass for what the tool
+/// does with a real head's rig.
+pub(super) const BUILTIN_NOTE: &str = "note: no --prototype, so this fitted the built-in head, a mannequin for trying the tool (on held-out heads its 68 landmarks land 4.7 mm from the truth, a real head's rig 1.5 mm: benches/builtin_prototype.py); for real work rig a real head (facemorph rig --mesh HEAD.obj --landmarks LANDMARKS.csv --out HEAD.rig.json) and fit with --prototype HEAD.rig.json";
+
 pub(super) fn load_prototype(path: Option<&Path>) -> Result<(Prototype, String)> {
     Ok(match path {
         Some(p) => (
