@@ -1,7 +1,14 @@
 //! The fitted face for other tools: one glTF 2.0 binary (`.glb`) holding the face as a
 //! mesh with normals and every rig expression (and, if asked, every muscle and tag at
 //! full contraction) as a named morph target, so it animates in any glTF viewer or DCC
-//! tool (Blender, Unity, Unreal, three.js) without facemorph.
+//! tool (Blender, Unity, Unreal, three.js) without facemorph; and, where a [`Clip`] is
+//! given, its keyframes as an animation of the targets' weights.
+//!
+//! A viewer blends targets linearly. That is exact for the muscles, whose displacements
+//! are linear in their contractions and add up, and a chord for the jaw and eyelid tags,
+//! which turn their vertices: a vertex at distance r from a tag's axis, turned by θ at
+//! full contraction, passes r·(1 − cos θ/2) inside its arc at half (1.5 mm at a chin
+//! 10 cm from the jaw's axis, θ = 20°). `animate --frames` writes the exact poses.
 //!
 //! The vertices stay in the rig's own coordinates and units, so base + a target's deltas
 //! are exactly what `animate` writes (to f32 rounding); the node carries the rotation to
@@ -17,7 +24,7 @@ use gltf::json;
 use json::validation::{Checked, USize64};
 
 use crate::mesh::{ObjLayout, TexturedCorners, TriMesh};
-use crate::muscle::{MuscleError, deform};
+use crate::muscle::{Channel, Clip, MuscleError, deform};
 use crate::rig::Rig;
 
 /// Why an export failed.
@@ -102,13 +109,35 @@ pub fn guess_units(mesh: &TriMesh, up: DVec3) -> (f64, &'static str) {
         .expect("three units")
 }
 
-/// What goes into the `.glb`: the face at rest and its morph targets (name, posed
-/// positions), in the rig's coordinates.
+/// One morph target: its name in the file, what it poses (an expression, or one muscle
+/// or tag at full contraction) and the posed positions.
+#[derive(Debug, Clone)]
+pub struct MorphTarget {
+    pub label: String,
+    pub source: Channel,
+    pub positions: Vec<DVec3>,
+}
+
+/// A clip as glTF keyframes of the morph targets' weights, linearly interpolated.
+#[derive(Debug, Clone)]
+pub struct WeightTrack {
+    pub name: String,
+    pub times: Vec<f32>,
+    /// Key by key, one weight per morph target (glTF's layout).
+    pub weights: Vec<f32>,
+    /// The farthest a vertex of a viewer's linear blend lies from the exact pose over
+    /// the keys (mesh units), and the key where it does.
+    pub blend_error: (f64, usize),
+}
+
+/// What goes into the `.glb`: the face at rest and its morph targets, in the rig's
+/// coordinates, and an animation of their weights where one is added.
 #[derive(Debug, Clone)]
 pub struct FaceScene {
     pub name: String,
     pub mesh: TriMesh,
-    pub targets: Vec<(String, Vec<DVec3>)>,
+    pub targets: Vec<MorphTarget>,
+    pub animation: Option<WeightTrack>,
     /// Rotation from the mesh's coordinates to glTF's (+Y up, +Z front).
     pub to_gltf: DMat3,
     /// Metres per mesh unit, and how it was found.
@@ -141,19 +170,17 @@ impl FaceScene {
         let rest = &mesh.positions;
         let mut targets = Vec::new();
         for e in &rig.expressions {
-            targets.push((e.name.clone(), deform(rest, rig, &e.contractions, 1.0)?));
+            targets.push(MorphTarget {
+                label: e.name.clone(),
+                source: Channel::Expression(e.name.clone()),
+                positions: deform(rest, rig, &e.contractions, 1.0)?,
+            });
         }
         if muscles {
             let names = (rig.muscles.iter().map(|m| m.name().to_string()))
                 .chain(rig.tags.iter().map(|t| t.name.clone()));
             for n in names {
-                let one = BTreeMap::from([(n.clone(), 1.0)]);
-                let label = if targets.iter().any(|(t, _)| *t == n) {
-                    format!("{n} (muscle)")
-                } else {
-                    n
-                };
-                targets.push((label, deform(rest, rig, &one, 1.0)?));
+                targets.push(muscle_target(rig, rest, &targets, n)?);
             }
         }
         let to_gltf = rig.to_frame_rotation();
@@ -172,11 +199,71 @@ impl FaceScene {
             name: name.to_string(),
             mesh: mesh.clone(),
             targets,
+            animation: None,
             to_gltf,
             metres_per_unit,
             units_note,
             uv: layout.and_then(ObjLayout::textured_corners),
         })
+    }
+
+    /// Adds `clip` as the animation `name`: each key's weight for every target, each
+    /// scaled by `intensity`, with a target added for each muscle or tag the clip drives
+    /// by name where the scene has none.
+    ///
+    /// # Errors
+    /// [`ExportError::Pose`] when the rig does not fit the mesh or lacks a muscle the
+    /// clip names.
+    pub fn animate(
+        &mut self,
+        rig: &Rig,
+        clip: &Clip,
+        intensity: f64,
+        name: &str,
+    ) -> Result<(), ExportError> {
+        for channel in &clip.channels {
+            if let Channel::Muscle(m) = channel
+                && !self.targets.iter().any(|t| t.source == *channel)
+            {
+                let t = muscle_target(rig, &self.mesh.positions, &self.targets, m.clone())?;
+                self.targets.push(t);
+            }
+        }
+        let column: Vec<Option<usize>> = (self.targets.iter())
+            .map(|t| clip.channels.iter().position(|c| *c == t.source))
+            .collect();
+        let weights: Vec<Vec<f64>> = (clip.values.iter())
+            .map(|row| {
+                column
+                    .iter()
+                    .map(|c| c.map_or(0.0, |c| row[c] * intensity))
+                    .collect()
+            })
+            .collect();
+        let rest = &self.mesh.positions;
+        let mut blend_error = (0.0, 0);
+        for (k, w) in weights.iter().enumerate() {
+            let exact = deform(rest, rig, &clip.contractions(rig, k), intensity)?;
+            for (v, want) in exact.iter().enumerate() {
+                let mut q = rest[v];
+                for (t, &wt) in self.targets.iter().zip(w) {
+                    if wt != 0.0 {
+                        q += (t.positions[v] - rest[v]) * wt;
+                    }
+                }
+                let off = q.distance(*want);
+                if off > blend_error.0 {
+                    blend_error = (off, k);
+                }
+            }
+        }
+        self.animation = Some(WeightTrack {
+            name: name.to_string(),
+            times: clip.times.iter().map(|t| *t as f32).collect(),
+            weights: weights.iter().flatten().map(|w| *w as f32).collect(),
+            blend_error,
+        });
+        Ok(())
     }
 
     /// The scene as `.glb` bytes.
@@ -222,7 +309,10 @@ impl FaceScene {
             )
         });
         let mut targets = Vec::with_capacity(self.targets.len());
-        for (_, posed) in &self.targets {
+        for MorphTarget {
+            positions: posed, ..
+        } in &self.targets
+        {
             let deltas: Vec<DVec3> = posed
                 .iter()
                 .zip(&self.mesh.positions)
@@ -241,7 +331,7 @@ impl FaceScene {
                 tangents: None,
             });
         }
-        let names: Vec<&str> = self.targets.iter().map(|(t, _)| t.as_str()).collect();
+        let names: Vec<&str> = self.targets.iter().map(|t| t.label.as_str()).collect();
         let material = b.root.push(json::Material {
             name: Some("skin".into()),
             pbr_metallic_roughness: json::material::PbrMetallicRoughness {
@@ -299,6 +389,9 @@ impl FaceScene {
             nodes: vec![node],
         });
         b.root.scene = Some(scene);
+        if let Some(track) = &self.animation {
+            b.animation(track, node);
+        }
         b.finish()
     }
 
@@ -313,6 +406,27 @@ impl FaceScene {
             source,
         })
     }
+}
+
+/// The target for muscle or tag `name` at full contraction, labelled apart from an
+/// expression of the same name among `targets`.
+fn muscle_target(
+    rig: &Rig,
+    rest: &[DVec3],
+    targets: &[MorphTarget],
+    name: String,
+) -> Result<MorphTarget, ExportError> {
+    let one = BTreeMap::from([(name.clone(), 1.0)]);
+    let label = if targets.iter().any(|t| t.label == name) {
+        format!("{name} (muscle)")
+    } else {
+        name.clone()
+    };
+    Ok(MorphTarget {
+        label,
+        positions: deform(rest, rig, &one, 1.0)?,
+        source: Channel::Muscle(name),
+    })
 }
 
 /// Vertex normals of unit length (glTF requires it); `fallback` where a vertex is in no
@@ -408,6 +522,56 @@ impl GlbBuilder {
             bounds,
             Some(json::buffer::Target::ArrayBuffer),
         )
+    }
+
+    /// `track` as an animation of `node`'s morph weights: its times (with the bounds
+    /// glTF asks of an animation's input) and its weights, linearly interpolated.
+    fn animation(&mut self, track: &WeightTrack, node: json::Index<json::Node>) {
+        let scalar = |b: &mut Self, v: &[f32], bounds: Option<(f32, f32)>| {
+            let i = b.accessor(
+                bytemuck::cast_slice(v),
+                json::accessor::ComponentType::F32,
+                json::accessor::Type::Scalar,
+                v.len(),
+                None,
+                None,
+            );
+            if let Some((lo, hi)) = bounds {
+                let a = &mut b.root.accessors[i.value()];
+                a.min = Some(serde_json::json!([lo]));
+                a.max = Some(serde_json::json!([hi]));
+            }
+            i
+        };
+        let first = track.times.first().copied().unwrap_or(0.0);
+        let last = track.times.last().copied().unwrap_or(0.0);
+        let input = scalar(self, &track.times, Some((first, last)));
+        let output = scalar(self, &track.weights, None);
+        let sampler = json::animation::Sampler {
+            extensions: None,
+            extras: None,
+            input,
+            interpolation: Checked::Valid(json::animation::Interpolation::Linear),
+            output,
+        };
+        let channel = json::animation::Channel {
+            sampler: json::Index::new(0),
+            target: json::animation::Target {
+                extensions: None,
+                extras: None,
+                node,
+                path: Checked::Valid(json::animation::Property::MorphTargetWeights),
+            },
+            extensions: None,
+            extras: None,
+        };
+        self.root.push(json::Animation {
+            extensions: None,
+            extras: None,
+            channels: vec![channel],
+            name: Some(track.name.clone()),
+            samplers: vec![sampler],
+        });
     }
 
     fn finish(mut self) -> Result<Vec<u8>, ExportError> {
@@ -518,6 +682,101 @@ mod tests {
         for n in normals {
             let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
             assert!((len - 1.0).abs() < 1e-5, "normal of length {len}");
+        }
+    }
+
+    #[test]
+    fn a_clip_animates_the_weights_exactly_for_muscles_and_along_a_chord_for_the_jaw() {
+        let p = builtin_prototype();
+        let rig = &p.rig;
+        let happy = &rig.expressions[0].name;
+        let muscle = rig.muscles[0].name();
+        let text =
+            format!("time,{happy},{muscle},jaw\n0,0,0,0\n0.4,1,0,0\n1,0.5,0.3,0\n2,0,0.2,0.5\n");
+        let clip = Clip::parse(&text, rig).unwrap();
+        let mut scene =
+            FaceScene::from_rig("head", rig, &p.mesh, None, false, Units::Guess).unwrap();
+        scene.animate(rig, &clip, 0.8, "talk").unwrap();
+        let (said, at) = scene.animation.as_ref().unwrap().blend_error;
+        // The expressions, then the muscle and the jaw the clip drives by name.
+        assert_eq!(scene.targets.len(), rig.expressions.len() + 2);
+        let (g, base, deltas, names) = read_back(&scene.to_glb().unwrap());
+        assert_eq!(&names[names.len() - 2..], [muscle, "jaw"]);
+        let blob = g.blob.clone().unwrap();
+        let anim = g.animations().next().expect("an animation");
+        assert_eq!(anim.name(), Some("talk"));
+        let channel = anim.channels().next().unwrap();
+        assert_eq!(channel.target().node().index(), 0);
+        assert_eq!(
+            channel.target().property(),
+            gltf::animation::Property::MorphTargetWeights
+        );
+        assert_eq!(
+            channel.sampler().interpolation(),
+            gltf::animation::Interpolation::Linear
+        );
+        let reader = channel.reader(|_| Some(&blob));
+        let times: Vec<f32> = reader.read_inputs().unwrap().collect();
+        assert_eq!(times, [0.0, 0.4, 1.0, 2.0]);
+        let Some(gltf::animation::util::ReadOutputs::MorphTargetWeights(w)) = reader.read_outputs()
+        else {
+            panic!("weights")
+        };
+        let weights: Vec<f32> = w.into_f32().collect();
+        assert_eq!(weights.len(), times.len() * names.len());
+        let tol = 8.0 * f32::EPSILON as f64 * p.mesh.bbox().diagonal();
+        let jaw = rig.tags.iter().find(|t| t.name == "jaw").unwrap();
+        let axis = DVec3::from_array(jaw.pivot.axis).normalize();
+        let origin = DVec3::from_array(jaw.pivot.origin);
+        for k in 0..times.len() {
+            let w = &weights[k * names.len()..(k + 1) * names.len()];
+            let exact = deform(&p.mesh.positions, rig, &clip.contractions(rig, k), 0.8).unwrap();
+            let blended: Vec<DVec3> = (0..base.len())
+                .map(|v| {
+                    let mut q = DVec3::from_array(base[v].map(f64::from));
+                    for (t, d) in deltas.iter().enumerate() {
+                        q += DVec3::from_array(d[v].map(f64::from)) * f64::from(w[t]);
+                    }
+                    q
+                })
+                .collect();
+            let off: Vec<f64> = blended
+                .iter()
+                .zip(&exact)
+                .map(|(a, b)| a.distance(*b))
+                .collect();
+            let worst = off.iter().copied().fold(0.0, f64::max);
+            if k < 3 {
+                assert!(worst <= tol, "key {k}: the muscles' blend is {worst} off");
+                continue;
+            }
+            // The jaw at 0.5 · 0.8: each vertex on the chord of its full turn θ, off the
+            // arc by what the chord's geometry says, within f32 rounding.
+            assert!(
+                worst > 10.0 * tol,
+                "the jaw's chord is not visible: {worst}"
+            );
+            let mut free = vec![true; base.len()];
+            for (&v, &wt) in jaw.vertices.iter().zip(&jaw.weights) {
+                let rel = p.mesh.positions[v as usize] - origin;
+                let r = (rel - axis * rel.dot(axis)).length();
+                let theta = wt * crate::muscle::JAW_MAX_DEG.to_radians();
+                // The chord of the full turn at weight s against the arc's point at s·θ.
+                let s = 0.5 * 0.8;
+                let chord = r
+                    * ((1.0 - s) * 1.0 + s * theta.cos() - (s * theta).cos())
+                        .hypot(s * theta.sin() - (s * theta).sin());
+                assert!(
+                    (off[v as usize] - chord).abs() <= tol,
+                    "vertex {v}: {} vs {chord}",
+                    off[v as usize]
+                );
+                free[v as usize] = false;
+            }
+            assert!(off.iter().zip(&free).all(|(o, f)| !f || *o <= tol));
+            // The blend error the scene reports is this key's worst.
+            assert_eq!(at, 3);
+            assert!((said - worst).abs() <= tol, "{said} vs {worst}");
         }
     }
 

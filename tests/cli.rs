@@ -1118,7 +1118,7 @@ fn glb_shapes(path: &std::path::Path) -> (Vec<glam::DVec3>, Vec<(String, Vec<gla
 }
 
 #[test]
-fn fit_gltf_holds_what_animate_writes_and_passes_the_validator() {
+fn fit_gltf_holds_what_animate_writes_a_clip_plays_on_it_and_both_pass_the_validator() {
     let dir = tempfile::tempdir().unwrap();
     let (code, _, err) = facemorph(
         &[
@@ -1221,8 +1221,76 @@ fn fit_gltf_holds_what_animate_writes_and_passes_the_validator() {
     );
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("furlong"), "{err}");
+    // A clip: at rest, happy, then the jaw and a muscle. Its frames are the poses
+    // `animate` writes one by one, and the same clip plays on the prototype it was made for.
+    let muscle = rig.rig.muscles[0].name();
+    std::fs::write(
+        dir.path().join("c.csv"),
+        format!("time,happiness,jaw,{muscle}\n0,0,0,0\n0.5,1,0,0\n1.25,0,0.3,0.5\n"),
+    )
+    .unwrap();
+    let clip = ["--clip", "c.csv", "--gltf", "c.glb", "--frames", "f"];
+    let (code, out, err) = facemorph(
+        &[&["animate", "--rig", "d/rig.json"], &clip[..]].concat(),
+        dir.path(),
+    );
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        out.contains("3 keyframes over 1.250 s") && out.contains("wrote 3 frames"),
+        "{out}"
+    );
+    assert!(close(
+        &load("f/frame_0000.obj").positions,
+        &morphed.positions
+    ));
+    assert_eq!(
+        load("f/frame_0001.obj").positions,
+        load("happiness.obj").positions
+    );
+    let last = load("f/frame_0002.obj").positions;
+    assert!(
+        !close(&last, &morphed.positions),
+        "the last key does not move the face"
+    );
+    let g = gltf::Gltf::open(dir.path().join("c.glb")).unwrap();
+    let anim = g.animations().next().expect("the clip as an animation");
+    assert_eq!(anim.name(), Some("c"));
+    let (code, _, err) = facemorph(&["prototype", "--out", "p"], dir.path());
+    assert_eq!(code, 0, "{err}");
+    let on_prototype = [
+        "animate",
+        "--rig",
+        "p/prototype.rig.json",
+        "--clip",
+        "c.csv",
+        "--frames",
+        "pf",
+    ];
+    let (code, _, err) = facemorph(&on_prototype, dir.path());
+    assert_eq!(code, 0, "{err}");
+    assert!(dir.path().join("pf/frame_0002.obj").exists());
+    // A column the rig lacks is refused by name, and nothing is written.
+    std::fs::write(dir.path().join("bad.csv"), "time,smirk\n0,0\n").unwrap();
+    let (code, _, err) = facemorph(
+        &[
+            "animate",
+            "--rig",
+            "d/rig.json",
+            "--clip",
+            "bad.csv",
+            "--gltf",
+            "bad.glb",
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("'smirk' is neither") && err.contains("happiness"),
+        "{err}"
+    );
+    assert!(!dir.path().join("bad.glb").exists());
     if let Some(mut validate) = crate::support::gltf_validator() {
-        for f in [glb, dir.path().join("a.glb")] {
+        for f in [glb, dir.path().join("a.glb"), dir.path().join("c.glb")] {
             let run = validate.arg(&f).output().unwrap();
             let report = String::from_utf8_lossy(&run.stdout);
             assert!(run.status.success(), "{}: {report}", f.display());

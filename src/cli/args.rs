@@ -75,7 +75,8 @@ pub enum Command {
     Gpu,
     /// Pose a rigged face: apply an expression (one of the rig's, or a JSON file of
     /// muscle and tag contractions) and write the mesh; or write the face with every
-    /// expression as a glTF morph target (--gltf).
+    /// expression as a glTF morph target (--gltf); or play a clip of keyframes made for
+    /// the prototype (--clip) into the glTF as an animation or as one OBJ a frame.
     Animate(AnimateArgs),
     /// Draw meshes to one PNG on the GPU (lavapipe works): each in front, three-quarter
     /// and side views, side by side, flat or smooth shaded, a rig's feature points as
@@ -247,6 +248,7 @@ pub struct GltfArgs {
 }
 
 #[derive(Debug, Args)]
+#[command(group = clap::ArgGroup::new("clip_output").args(["gltf", "frames"]).multiple(true))]
 pub struct AnimateArgs {
     /// The rig (JSON sidecar naming its mesh): a prototype's, or the `rig.json` that
     /// `fit` writes beside `morphed.obj`.
@@ -255,8 +257,9 @@ pub struct AnimateArgs {
     /// An expression of the rig (happiness, sadness, surprise, fear, anger, disgust for
     /// rigs made from landmarks), or a JSON file
     /// `{"name": "...", "contractions": {"zygomatic_major_left": 0.8, "jaw": 0.3}}`
-    /// (muscle or tag name -> contraction in 0..1). Needed unless --gltf is given.
-    #[arg(long, required_unless_present = "gltf", requires = "out")]
+    /// (muscle or tag name -> contraction in 0..1). Needed unless --gltf or --clip is
+    /// given.
+    #[arg(long, required_unless_present_any = ["gltf", "clip"], requires = "out")]
     pub expression: Option<String>,
     /// Scales every contraction, 0..1.
     #[arg(long, default_value_t = 1.0)]
@@ -265,9 +268,21 @@ pub struct AnimateArgs {
     #[arg(long, requires = "expression")]
     pub out: Option<std::path::PathBuf>,
     /// Write the rig's face as glTF 2.0 (`.glb`) with every expression as a named morph
-    /// target, instead of (or beside) one posed OBJ.
+    /// target, instead of (or beside) one posed OBJ; with --clip, the clip too, as an
+    /// animation of the targets' weights.
     #[arg(long)]
     pub gltf: Option<std::path::PathBuf>,
+    /// An animation clip, CSV: a header `time,<name>,<name>,...` naming the rig's
+    /// expressions (weights), muscles or tags (contractions), then one keyframe a line
+    /// (seconds, then each column's value in 0..1). A clip made for the prototype plays on
+    /// every face fitted from it. Written into --gltf (a viewer blends linearly: exact for
+    /// the muscles, a chord for the jaw's and eyelids' turns) and/or --frames.
+    #[arg(long, requires = "clip_output")]
+    pub clip: Option<std::path::PathBuf>,
+    /// With --clip: a folder for one posed OBJ per keyframe (`frame_0000.obj`, ...),
+    /// each posed exactly.
+    #[arg(long, requires = "clip")]
+    pub frames: Option<std::path::PathBuf>,
     #[command(flatten)]
     pub gltf_options: GltfArgs,
 }

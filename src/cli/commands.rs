@@ -11,8 +11,8 @@ use super::args::{
     RenderView, RigArgs, ScoreArgs,
 };
 use super::shared::{
-    BUILTIN_NOTE, FitNames, LoadedTarget, axis_flags, convention, correspondence_table, fit_axes,
-    fit_params, load_prototype, load_target, open_backend, write_fit, write_glb,
+    BUILTIN_NOTE, FitNames, LoadedTarget, WrittenGlb, axis_flags, convention, correspondence_table,
+    fit_axes, fit_params, load_prototype, load_target, open_backend, write_fit, write_glb,
 };
 use crate::fit::{PreparedPrototype, fit};
 use crate::ga::GenerationStats;
@@ -465,21 +465,58 @@ fn load_expression(rig: &crate::rig::Rig, spec: &str) -> Result<crate::rig::Expr
 fn animate(a: &AnimateArgs) -> Result<()> {
     let proto =
         Prototype::load(&a.rig).with_context(|| format!("loading rig {}", a.rig.display()))?;
+    if !(0.0..=1.0).contains(&a.intensity) {
+        bail!("--intensity is {}: it must lie in 0..1", a.intensity);
+    }
+    let clip = match &a.clip {
+        Some(path) => {
+            let clip = crate::muscle::Clip::read(path, &proto.rig)
+                .with_context(|| format!("reading the clip {}", path.display()))?;
+            let name = path
+                .file_stem()
+                .map_or("clip".into(), |s| s.to_string_lossy());
+            Some((clip, name.into_owned()))
+        }
+        None => None,
+    };
     if let Some(path) = &a.gltf {
         let name = a
             .rig
             .file_stem()
             .map_or("face".into(), |s| s.to_string_lossy());
-        let (targets, units) = write_glb(
+        let WrittenGlb {
+            targets,
+            units,
+            blend,
+        } = write_glb(
             path,
             &name,
             (&proto.rig, &proto.mesh, proto.layout.as_ref()),
             &a.gltf_options,
+            clip.as_ref().map(|(c, n)| (c, a.intensity, n.as_str())),
         )?;
+        let animated = clip.as_ref().map_or(String::new(), |(c, n)| {
+            format!(
+                " and the clip '{n}' ({} keyframes over {:.3} s)",
+                c.times.len(),
+                c.duration()
+            )
+        });
         println!(
-            "wrote {}: the face and {targets} morph targets ({units})",
+            "wrote {}: the face, {targets} morph targets{animated} ({units})",
             path.display()
         );
+        if let (Some((most, mm, key)), Some((clip, _))) = (blend, &clip) {
+            println!(
+                "a viewer's linear blend of the clip lies within {most:.4} mesh units ({mm:.2} mm) \
+                 of the exact pose at every key, the most at key {key} ({} s): blended, the jaw's \
+                 and eyelids' turns take a chord; --frames writes the exact poses",
+                clip.times[key]
+            );
+        }
+    }
+    if let (Some((clip, name)), Some(dir)) = (&clip, &a.frames) {
+        write_frames(dir, &proto, clip, name, a.intensity)?;
     }
     let (Some(expression), Some(out)) = (&a.expression, &a.out) else {
         return Ok(());
@@ -520,6 +557,42 @@ fn animate(a: &AnimateArgs) -> Result<()> {
         out.display(),
         e.name,
         a.intensity
+    );
+    Ok(())
+}
+
+/// One OBJ per keyframe of `clip` in `dir`, each posed exactly by [`crate::muscle::deform`].
+fn write_frames(
+    dir: &Path,
+    proto: &Prototype,
+    clip: &crate::muscle::Clip,
+    name: &str,
+    intensity: f64,
+) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let width = clip.times.len().saturating_sub(1).to_string().len().max(4);
+    for (k, time) in clip.times.iter().enumerate() {
+        let contractions = clip.contractions(&proto.rig, k);
+        let posed =
+            crate::muscle::deform(&proto.mesh.positions, &proto.rig, &contractions, intensity)
+                .with_context(|| format!("posing keyframe {k} of {name}"))?;
+        let mesh = crate::mesh::TriMesh::new(posed, proto.mesh.triangles.clone());
+        let path = dir.join(format!("frame_{k:0width$}.obj"));
+        crate::mesh::write_prototype_obj(
+            &path,
+            &mesh,
+            proto.layout.as_ref(),
+            &[&format!(
+                "facemorph animate: {name}, keyframe {k} at {time} s, intensity {intensity}"
+            )],
+        )?;
+    }
+    println!(
+        "wrote {} frames of '{name}' to {} (frame_{:0width$}.obj ... frame_{:0width$}.obj)",
+        clip.times.len(),
+        dir.display(),
+        0,
+        clip.times.len() - 1
     );
     Ok(())
 }

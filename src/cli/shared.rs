@@ -522,21 +522,34 @@ pub(super) fn write_fit(
             "morphed",
             (&result.rig, &result.morphed, proto.layout.as_ref()),
             &search.gltf_options,
+            None,
         )?;
     }
     Ok(rep)
 }
 
+/// What [`write_glb`] wrote.
+pub(super) struct WrittenGlb {
+    /// How many morph targets.
+    pub targets: usize,
+    /// How its units were found.
+    pub units: String,
+    /// With a clip: how far a viewer's blend lies from the exact poses at most (mesh
+    /// units, mm) and at which key.
+    pub blend: Option<(f64, f64, usize)>,
+}
+
 /// Writes `mesh` with `rig`'s expressions (and muscles, where asked) as morph targets
-/// to the `.glb` at `path`; returns how many targets it holds and how its units were
-/// found.
+/// to the `.glb` at `path`, with `clip` (at an intensity, by a name) as its animation
+/// where given.
 pub(super) fn write_glb(
     path: &Path,
     name: &str,
     (rig, mesh, layout): (&crate::rig::Rig, &TriMesh, Option<&crate::mesh::ObjLayout>),
     options: &super::args::GltfArgs,
-) -> Result<(usize, String)> {
-    let scene = crate::export::FaceScene::from_rig(
+    clip: Option<(&crate::muscle::Clip, f64, &str)>,
+) -> Result<WrittenGlb> {
+    let mut scene = crate::export::FaceScene::from_rig(
         name,
         rig,
         mesh,
@@ -545,11 +558,24 @@ pub(super) fn write_glb(
         options.gltf_units,
     )
     .with_context(|| format!("making the glTF scene for {}", path.display()))?;
+    if let Some((clip, intensity, name)) = clip {
+        scene
+            .animate(rig, clip, intensity, name)
+            .with_context(|| format!("animating {} with {name}", path.display()))?;
+    }
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     scene.write(path)?;
-    Ok((scene.targets.len(), scene.units_note))
+    let blend = (scene.animation.as_ref()).map(|t| {
+        let (most, key) = t.blend_error;
+        (most, most * scene.metres_per_unit * 1000.0, key)
+    });
+    Ok(WrittenGlb {
+        targets: scene.targets.len(),
+        units: scene.units_note,
+        blend,
+    })
 }
 
 /// Ground truth from an ICT-style correspondence table: prototype vertex i belongs at

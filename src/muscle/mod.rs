@@ -6,11 +6,15 @@
 //! on the order of the muscles, and a mirror-symmetric rig gives mirror-symmetric
 //! faces.
 
+pub mod clip;
+
 use std::collections::BTreeMap;
 
 use glam::{DMat3, DQuat, DVec3};
 
 use crate::rig::{Expression, Muscle, Rig, TagKind};
+
+pub use clip::{Channel, Clip, ClipError};
 
 /// Jaw rotation at full contraction, degrees (a wide-open mouth).
 pub const JAW_MAX_DEG: f64 = 20.0;
