@@ -201,6 +201,63 @@ fn opening_the_jaw_parts_the_lips_and_lowers_the_chin() {
     }
 }
 
+/// How far (degrees, about `rig`'s blink tag's pivot) the upper lid's edge is from the
+/// lower lid's, in `q`, for the eye on `side`.
+fn lid_gap(q: &[DVec3], rig: &facemorph::rig::Rig, side: &str) -> f64 {
+    let tag = rig.tags.iter().find(|t| t.name == format!("blink_{side}"));
+    let (up, down) = if side == "left" {
+        ([43, 44], [47, 46])
+    } else {
+        ([38, 37], [40, 41])
+    };
+    facemorph::muscle::closing_deg(
+        &up.map(|l| lm(q, l)),
+        &down.map(|l| lm(q, l)),
+        &tag.expect("a blink tag").pivot,
+    )
+}
+
+#[test]
+fn a_blink_lays_each_upper_lid_on_the_lower_one_and_half_a_blink_goes_halfway() {
+    let (p, head) = case();
+    let rest = &p.mesh.positions;
+    for side in ["left", "right"] {
+        let name = format!("blink_{side}");
+        let tag = p.rig.tags.iter().find(|t| t.name == name).unwrap();
+        let open = lid_gap(rest, &p.rig, side);
+        assert!(open > 10.0 && open < 60.0, "{side} eye open by {open}°");
+        assert!((tag.max_deg.unwrap() - open).abs() < 1e-9);
+        for (k, left) in [(1.0, 0.0), (0.5, 0.5)] {
+            let out = deform(rest, &p.rig, &one(&name, k), 1.0).unwrap();
+            let gap = lid_gap(&out, &p.rig, side);
+            assert!(
+                (gap - left * open).abs() < 0.01 * open,
+                "{name} at {k}: the lids {gap}° apart, from {open}°"
+            );
+            // The lower lid and the other eye stay; the upper lid's edge goes down.
+            let other = if side == "left" { 38 } else { 43 };
+            let (edge, lower) = if side == "left" { (43, 47) } else { (38, 40) };
+            assert_eq!(lm(&out, lower), lm(rest, lower));
+            assert_eq!(lm(&out, other), lm(rest, other));
+            assert!(lm(&out, edge).y < lm(rest, edge).y - 0.1 * k);
+        }
+    }
+    // Both eyes closed: a mirror image of itself.
+    let both: BTreeMap<String, f64> =
+        [("blink_left".to_string(), 1.0), ("blink_right".into(), 1.0)]
+            .into_iter()
+            .collect();
+    let out = deform(rest, &p.rig, &both, 1.0).unwrap();
+    let worst = (0..rest.len())
+        .map(|v| {
+            let (d, w) = (out[v] - rest[v], head.mirror[v] as usize);
+            let dm = out[w] - rest[w];
+            (d - DVec3::new(-dm.x, dm.y, dm.z)).length()
+        })
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-9, "blink: mirror mismatch {worst}");
+}
+
 #[test]
 fn bad_contractions_are_refused_by_name() {
     let (p, _) = case();
@@ -240,6 +297,19 @@ fn muscles_carried_to_a_fitted_face_move_the_landmarks_the_same_way() {
     };
     let r = fit(p, &t.mesh, &params, &Backend::Cpu, &mut |_| {}).unwrap();
     let morphed = &r.morphed.positions;
+    // A blink closes the fitted eyes too: its turn is measured again on the fitted face.
+    for side in ["left", "right"] {
+        let name = format!("blink_{side}");
+        let open = lid_gap(morphed, &r.rig, side);
+        let tag = r.rig.tags.iter().find(|t| t.name == name).unwrap();
+        assert!((tag.max_deg.unwrap() - open).abs() < 1e-9);
+        let closed = deform(morphed, &r.rig, &one(&name, 1.0), 1.0).unwrap();
+        let gap = lid_gap(&closed, &r.rig, side);
+        assert!(
+            gap < 0.01 * open,
+            "{name} on the fit: {gap}° of {open}° left"
+        );
+    }
     for name in ["happiness", "sadness", "surprise", "disgust"] {
         let e = expression(&p.rig, name).unwrap();
         let on_proto = deform(&p.mesh.positions, &p.rig, &e.contractions, 1.0).unwrap();

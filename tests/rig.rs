@@ -118,6 +118,27 @@ fn bad_values_are_explained() {
     let mut v = rig_json();
     v["format"] = "something-else".into();
     assert!(parse_err(&v).contains("format"));
+
+    // A blink needs its closing turn, and a turn lies in (0, 90] degrees.
+    let mut v = rig_json();
+    let blink = (v["tags"].as_array().unwrap().iter())
+        .position(|t| t["kind"] == "blink")
+        .expect("a blink tag");
+    v["tags"][blink].as_object_mut().unwrap().remove("max_deg");
+    let e = parse_err(&v);
+    assert!(
+        e.contains(&format!("tags[{blink}].max_deg")) && e.contains("closes"),
+        "{e}"
+    );
+    for bad in [0.0, -5.0, 120.0] {
+        let mut v = rig_json();
+        v["tags"][0]["max_deg"] = bad.into();
+        let e = parse_err(&v);
+        assert!(
+            e.contains("tags[0].max_deg") && e.contains("(0, 90]"),
+            "{bad}: {e}"
+        );
+    }
 }
 
 #[test]

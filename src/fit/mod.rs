@@ -1163,7 +1163,8 @@ pub fn fit_prepared(
     // through the dense stage's displacement field with it.
     let rig = match params.dense {
         Dense::None => {
-            outputs::transfer_rig(proto, tgt, params, &|q| proto.network.map_point(q, &y))
+            let map = |q| proto.network.map_point(q, &y);
+            outputs::transfer_rig(proto, tgt, params, &map, &morphed.positions)
         }
         Dense::Nicp => {
             let field = DisplacementField::new(
@@ -1171,7 +1172,7 @@ pub fn fit_prepared(
                 &morphed_frame,
                 RIG_FIELD_RADIUS * tgt.points.breadth,
             );
-            outputs::transfer_rig(proto, tgt, params, &|q| field.apply(q))
+            outputs::transfer_rig(proto, tgt, params, &|q| field.apply(q), &morphed.positions)
         }
     };
     let ga_morph = ga_frame.iter().map(|p| back.apply(*p)).collect();

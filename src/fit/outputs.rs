@@ -18,12 +18,14 @@ use crate::rig::{Muscle, Rig};
 /// Carries the prototype's rig to the morphed face: same vertices, feature points and
 /// regions; tag pivots and muscle points mapped by `map_frame` (the fit's map from the
 /// prototype's frame to the target's: the RBF networks, or the dense stage's field) into
-/// the target's own coordinates; distances scaled by the map's local scale.
+/// the target's own coordinates; distances scaled by the map's local scale; blinks'
+/// turns measured again on `morphed` (the final mesh, the target's coordinates).
 pub fn transfer_rig(
     proto: &PreparedPrototype,
     tgt: &PreparedTarget,
     params: &FitParams,
     map_frame: &dyn Fn(DVec3) -> DVec3,
+    morphed: &[DVec3],
 ) -> Rig {
     let to_proto_frame = proto.frame.to_frame;
     let from_target_frame = tgt.frame.to_frame.inverse();
@@ -91,6 +93,7 @@ pub fn transfer_rig(
             }
         }
     }
+    crate::rig::remeasure_blinks(&mut rig, morphed);
     rig
 }
 

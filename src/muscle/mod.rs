@@ -12,7 +12,7 @@ use std::collections::BTreeMap;
 
 use glam::{DMat3, DQuat, DVec3};
 
-use crate::rig::{Expression, Muscle, Rig, TagKind};
+use crate::rig::{Expression, Muscle, Pivot, Rig, Tag, TagKind};
 
 pub use clip::{Channel, Clip, ClipError};
 
@@ -101,23 +101,40 @@ fn sphincter_displacement(
     to_frame.transpose() * local
 }
 
-/// The rotation angle of a tag at contraction `k`, signed so that a positive
-/// contraction opens the jaw (the chin goes down) and raises an eyelid.
-fn tag_angle(kind: TagKind, axis: DVec3, to_frame: DMat3, k: f64) -> f64 {
-    let max = match kind {
-        TagKind::Jaw => JAW_MAX_DEG,
-        TagKind::EyelidUpper | TagKind::EyelidLower => EYELID_MAX_DEG,
-    }
-    .to_radians();
+/// The rotation angle of tag `t` at contraction `k`, signed so that a positive
+/// contraction opens the jaw (the chin goes down), raises an eyelid and closes a blink.
+fn tag_angle(t: &Tag, axis: DVec3, to_frame: DMat3, k: f64) -> f64 {
+    let kind = t.kind;
+    let max = t
+        .max_deg
+        .unwrap_or(match kind {
+            TagKind::Jaw => JAW_MAX_DEG,
+            TagKind::EyelidUpper | TagKind::EyelidLower => EYELID_MAX_DEG,
+            TagKind::Blink => 0.0,
+        })
+        .to_radians();
     // A point in front of the pivot: which way does a positive turn move it?
     let front = to_frame.transpose() * DVec3::Z;
     let up = to_frame.transpose() * DVec3::Y;
     let probe = front - up * 0.25;
     let moved = DQuat::from_axis_angle(axis, 0.1) * probe;
     let rises = (moved - probe).dot(up) > 0.0;
-    let wanted_up = !matches!(kind, TagKind::Jaw);
+    let wanted_up = !matches!(kind, TagKind::Jaw | TagKind::Blink);
     let sign = if rises == wanted_up { 1.0 } else { -1.0 };
     sign * k * max
+}
+
+/// The turn about `pivot` that takes the mean of `upper` (an upper lid's edge) onto
+/// the mean of `lower` (the lower lid's), degrees: what closes an eye.
+pub fn closing_deg(upper: &[DVec3], lower: &[DVec3], pivot: &Pivot) -> f64 {
+    let axis = DVec3::from_array(pivot.axis).normalize();
+    let origin = DVec3::from_array(pivot.origin);
+    let across = |ps: &[DVec3]| {
+        let p = ps.iter().copied().sum::<DVec3>() / ps.len().max(1) as f64 - origin;
+        p - axis * p.dot(axis)
+    };
+    let (u, l) = (across(upper), across(lower));
+    u.cross(l).dot(axis).atan2(u.dot(l)).abs().to_degrees()
 }
 
 /// The rest positions `rest` of `rig`'s mesh deformed by `contractions` (muscle or tag
@@ -216,7 +233,7 @@ pub fn deform(
         }
         let origin = DVec3::from_array(t.pivot.origin);
         let axis = DVec3::from_array(t.pivot.axis).normalize();
-        let angle = tag_angle(t.kind, axis, to_frame, k);
+        let angle = tag_angle(t, axis, to_frame, k);
         for (&v, &w) in t.vertices.iter().zip(&t.weights) {
             let p = rest[v as usize] - origin;
             let turned = DQuat::from_axis_angle(axis, w * angle) * p;

@@ -107,6 +107,9 @@ pub enum TagKind {
     EyelidUpper,
     /// A lower eyelid.
     EyelidLower,
+    /// An upper eyelid closing: the same lid turned down about the eyeball's axis by the
+    /// tag's `max_deg`, the turn that lays the lid's edge on the lower lid's.
+    Blink,
 }
 
 /// A rotation axis: a point on it and its direction, in prototype mesh coordinates.
@@ -127,6 +130,10 @@ pub struct Tag {
     pub vertices: Vec<u32>,
     pub weights: Vec<f64>,
     pub pivot: Pivot,
+    /// The turn at full contraction, degrees, where the kind's own does not fit: a
+    /// blink's, measured on the face it closes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_deg: Option<f64>,
 }
 
 /// A vector muscle (DESIGN §3 "Muscles"); positions in prototype mesh coordinates,
@@ -439,6 +446,23 @@ impl Rig {
                     w.to_string(),
                     "weights lie in [0, 1]",
                 ));
+            }
+            match t.max_deg {
+                Some(d) if !(d > 0.0 && d <= 90.0) => {
+                    return Err(bad(
+                        format!("tags[{i}].max_deg"),
+                        d.to_string(),
+                        "a turn in (0, 90] degrees",
+                    ));
+                }
+                None if t.kind == TagKind::Blink => {
+                    return Err(bad(
+                        format!("tags[{i}].max_deg"),
+                        "none".into(),
+                        "a blink needs the turn that closes its eye",
+                    ));
+                }
+                _ => {}
             }
             let p = t.pivot;
             if !p.origin.iter().chain(&p.axis).all(|x| x.is_finite())

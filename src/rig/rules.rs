@@ -346,8 +346,38 @@ fn smoothstep(e0: f64, e1: f64, x: f64) -> f64 {
     t * t * (3.0 - 2.0 * t)
 }
 
+/// Each eye's iBUG landmarks: the corner, the upper lid's two, the other corner, the
+/// lower lid's two, from the subject's outer (left) or inner (right) corner.
+const EYES: [(&str, [usize; 6]); 2] = [
+    ("left", [42, 43, 44, 45, 46, 47]),
+    ("right", [39, 38, 37, 36, 41, 40]),
+];
+
+/// Measures each blink tag's closing turn again on `positions` (the face `rig` now
+/// rigs, a fit's), from its eye's landmarks: a fitted eye opens wider or less than the
+/// prototype's. The eye is the one whose corners lie nearest the tag's pivot. A rig
+/// without landmarks keeps its turns.
+pub fn remeasure_blinks(rig: &mut crate::rig::Rig, positions: &[DVec3]) {
+    let Some(lm) = rig.landmarks68.clone() else {
+        return;
+    };
+    let p = |l: usize| positions[lm[l] as usize];
+    for t in rig.tags.iter_mut().filter(|t| t.kind == TagKind::Blink) {
+        let origin = DVec3::from_array(t.pivot.origin);
+        let Some((_, ids)) = EYES.iter().min_by(|a, b| {
+            let d = |ids: &[usize; 6]| (0.5 * (p(ids[0]) + p(ids[3]))).distance(origin);
+            d(&a.1).total_cmp(&d(&b.1))
+        }) else {
+            continue;
+        };
+        let closing =
+            crate::muscle::closing_deg(&[p(ids[1]), p(ids[2])], &[p(ids[5]), p(ids[4])], &t.pivot);
+        t.max_deg = Some(closing.clamp(1.0, 90.0));
+    }
+}
+
 /// Regions (lips, eyelids, nose, brows, face, ears, scalp, back of head, neck) and tags
-/// (jaw, eyelids), by the rules in the comments.
+/// (jaw, eyelids, blinks), by the rules in the comments.
 fn place_regions_and_tags(m: &Measure, neck_y: f64) -> (Vec<Region>, Vec<Tag>) {
     let s = m.s;
     let xy = |l: usize| (m.p(l).x, m.p(l).y);
@@ -438,10 +468,7 @@ fn place_regions_and_tags(m: &Measure, neck_y: f64) -> (Vec<Region>, Vec<Tag>) {
     };
     let mut tags = Vec::new();
     let mut regions = Vec::new();
-    for (side, ids) in [
-        ("left", [42, 43, 44, 45, 46, 47]),
-        ("right", [39, 38, 37, 36, 41, 40]),
-    ] {
+    for (side, ids) in EYES {
         for (up, kind, name) in [
             (true, TagKind::EyelidUpper, "upper_eyelid"),
             (false, TagKind::EyelidLower, "lower_eyelid"),
@@ -457,8 +484,23 @@ fn place_regions_and_tags(m: &Measure, neck_y: f64) -> (Vec<Region>, Vec<Tag>) {
                 vertices: vs,
                 weights: ws,
                 pivot: eye_pivot(ids[0], ids[3]),
+                max_deg: None,
             });
         }
+        // A blink turns the upper lid down until its edge lies on the lower lid's.
+        let upper = tags[tags.len() - 2].clone();
+        let pivot = upper.pivot;
+        let closing = crate::muscle::closing_deg(
+            &[m.p(ids[1]), m.p(ids[2])],
+            &[m.p(ids[5]), m.p(ids[4])],
+            &pivot,
+        );
+        tags.push(Tag {
+            name: format!("blink_{side}"),
+            kind: TagKind::Blink,
+            max_deg: Some(closing.clamp(1.0, 90.0)),
+            ..upper
+        });
     }
 
     // Jaw: below the mouth line, in front of the jaw joints, fading out towards the jaw
@@ -511,6 +553,7 @@ fn place_regions_and_tags(m: &Measure, neck_y: f64) -> (Vec<Region>, Vec<Tag>) {
                 origin: (0.5 * (joint_l + joint_r)).to_array(),
                 axis: (joint_l - joint_r).normalize().to_array(),
             },
+            max_deg: None,
         },
     );
 
