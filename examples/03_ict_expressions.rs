@@ -2,8 +2,9 @@
 //! Poses the morphed face of a `facemorph fit` onto an ICT identity target with our
 //! expressions and compares the landmarks' motion, by direction, with the target posed
 //! by ICT's own expression shapes (ARKit blendshapes): happiness against
-//! mouthSmile_L + mouthSmile_R, sadness against mouthFrown_L/R + browInnerUp_L/R, and
-//! the jaw tag against jawOpen. Prints the mean cosine per landmark group.
+//! mouthSmile_L + mouthSmile_R, sadness against mouthFrown_L/R + browInnerUp_L/R, the
+//! jaw tag against jawOpen, and both blinks against eyeBlink_L + eyeBlink_R. Prints the
+//! mean cosine per landmark group, and how far ours move against ICT's.
 //!
 //! `cargo run --release --example 03_ict_expressions -- FIT_DIR ICT_DIR identity_00`
 //! where FIT_DIR holds `rig.json` and `morphed.obj` from
@@ -70,7 +71,13 @@ fn main() -> anyhow::Result<()> {
     }
     let rest = &fitted.mesh.positions;
     let jaw: BTreeMap<String, f64> = [("jaw".to_string(), 1.0)].into_iter().collect();
-    let cases: [(&str, BTreeMap<String, f64>, &[&str]); 3] = [
+    let blink: BTreeMap<String, f64> = [
+        ("blink_left".to_string(), 1.0),
+        ("blink_right".to_string(), 1.0),
+    ]
+    .into_iter()
+    .collect();
+    let cases: [(&str, BTreeMap<String, f64>, &[&str]); 4] = [
         (
             "happiness vs mouthSmile_L+R",
             expression(&fitted.rig, "happiness")?.contractions.clone(),
@@ -87,27 +94,34 @@ fn main() -> anyhow::Result<()> {
             ],
         ),
         ("jaw vs jawOpen", jaw, &["jawOpen"]),
+        (
+            "blinks vs eyeBlink_L+R",
+            blink,
+            &["eyeBlink_L", "eyeBlink_R"],
+        ),
     ];
     for (title, contractions, ict_shapes) in cases {
         let posed = deform(rest, &fitted.rig, &contractions, 1.0)?;
-        let mut groups: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
+        let mut groups: BTreeMap<&str, Vec<(f64, f64)>> = BTreeMap::new();
         for (group, tv, pv) in &landmarks {
             let ours = posed[*pv] - rest[*pv];
             let theirs: DVec3 = ict_shapes.iter().map(|s| delta(s, *tv)).sum();
             if ours.length() < MIN_MOTION || theirs.length() < MIN_MOTION {
                 continue;
             }
-            groups
-                .entry(group)
-                .or_default()
-                .push(ours.dot(theirs) / (ours.length() * theirs.length()));
+            groups.entry(group).or_default().push((
+                ours.dot(theirs) / (ours.length() * theirs.length()),
+                ours.length() / theirs.length(),
+            ));
         }
         println!("{title}:");
         for (g, c) in &groups {
-            let mean = c.iter().sum::<f64>() / c.len() as f64;
-            let worst = c.iter().cloned().fold(f64::INFINITY, f64::min);
+            let mean = c.iter().map(|x| x.0).sum::<f64>() / c.len() as f64;
+            let worst = c.iter().map(|x| x.0).fold(f64::INFINITY, f64::min);
+            let ratio = c.iter().map(|x| x.1).sum::<f64>() / c.len() as f64;
             println!(
-                "  {g:<10} {n:>2} landmarks moving on both: mean cosine {mean:.2}, lowest {worst:.2}",
+                "  {g:<10} {n:>2} landmarks moving on both: mean cosine {mean:.2}, lowest {worst:.2}, \
+                 ours moving {ratio:.2} times as far",
                 n = c.len()
             );
         }
