@@ -4,7 +4,9 @@
 //! by ICT's own expression shapes (ARKit blendshapes): happiness against
 //! mouthSmile_L + mouthSmile_R, sadness against mouthFrown_L/R + browInnerUp_L/R, the
 //! jaw tag against jawOpen, and both blinks against eyeBlink_L + eyeBlink_R. Prints the
-//! mean cosine per landmark group, and how far ours move against ICT's.
+//! mean cosine per landmark group, and how far ours move against ICT's. Writes the
+//! target with its eyes closed by ICT (`FIT_DIR/ict_eyeBlink.obj`), so that
+//! `facemorph score` can set our blink beside ICT's vertex by vertex.
 //!
 //! `cargo run --release --example 03_ict_expressions -- FIT_DIR ICT_DIR identity_00`
 //! where FIT_DIR holds `rig.json` and `morphed.obj` from
@@ -69,6 +71,22 @@ fn main() -> anyhow::Result<()> {
             r[3].parse::<usize>()?,
         ));
     }
+    let closed = facemorph::mesh::TriMesh::new(
+        (0..nv)
+            .map(|v| target.positions[v] + delta("eyeBlink_L", v) + delta("eyeBlink_R", v))
+            .collect(),
+        target.triangles.clone(),
+    );
+    let closed_path = fit_dir.join("ict_eyeBlink.obj");
+    facemorph::mesh::write_obj(
+        &closed_path,
+        &closed,
+        &[&format!(
+            "{} with ICT's eyeBlink_L and eyeBlink_R at 1",
+            args[2]
+        )],
+    )?;
+    println!("wrote {}", closed_path.display());
     let rest = &fitted.mesh.positions;
     let jaw: BTreeMap<String, f64> = [("jaw".to_string(), 1.0)].into_iter().collect();
     let blink: BTreeMap<String, f64> = [

@@ -346,6 +346,14 @@ fn smoothstep(e0: f64, e1: f64, x: f64) -> f64 {
     t * t * (3.0 - 2.0 * t)
 }
 
+/// Where an eyelid tag's weight fades from 1 to 0, as shares of its reach above the lid
+/// line: raising the lid moves the skin up to the brow; a blink moves the lid's edge
+/// and much less of the skin above it, which a real lid unfolds from its crease. The
+/// blink's (0, 0.7) was chosen against ICT's eyeBlink on its neutral head (the upper
+/// lids 2.1 and 2.3 mm from it, against 3.6 and 3.8 with the raise's fade; docs/muscles.md).
+const RAISE_FADE: (f64, f64) = (0.3, 1.0);
+const BLINK_FADE: (f64, f64) = (0.0, 0.7);
+
 /// Each eye's iBUG landmarks: the corner, the upper lid's two, the other corner, the
 /// lower lid's two, from the subject's outer (left) or inner (right) corner.
 const EYES: [(&str, [usize; 6]); 2] = [
@@ -413,7 +421,7 @@ fn place_regions_and_tags(m: &Measure, neck_y: f64) -> (Vec<Region>, Vec<Tag>) {
     let lower_lip = select(&|i, p| in_lips(i, p) && p.y < polyline_y(&mouth_line, p.x));
 
     // Eyes: the eye polygon split at the corner line, grown up (upper lid) or down.
-    let eye = |ids: [usize; 6], up: bool| -> (Vec<u32>, Vec<f64>) {
+    let eye = |ids: [usize; 6], up: bool, fade: (f64, f64)| -> (Vec<u32>, Vec<f64>) {
         let (c0, c1) = (m.p(ids[0]), m.p(ids[3]));
         let width = c0.distance(c1);
         let lid: Vec<usize> = if up {
@@ -454,7 +462,7 @@ fn place_regions_and_tags(m: &Measure, neck_y: f64) -> (Vec<Region>, Vec<Tag>) {
             {
                 let beyond = (p.y - polyline_y(&lid_line, p.x)) / reach; // 0 at the lid line, 1 at the reach
                 vs.push(i);
-                ws.push(1.0 - smoothstep(0.3, 1.0, beyond.max(0.0)));
+                ws.push(1.0 - smoothstep(fade.0, fade.1, beyond.max(0.0)));
             }
         }
         (vs, ws)
@@ -473,7 +481,7 @@ fn place_regions_and_tags(m: &Measure, neck_y: f64) -> (Vec<Region>, Vec<Tag>) {
             (true, TagKind::EyelidUpper, "upper_eyelid"),
             (false, TagKind::EyelidLower, "lower_eyelid"),
         ] {
-            let (vs, ws) = eye(ids, up);
+            let (vs, ws) = eye(ids, up, RAISE_FADE);
             regions.push(Region {
                 name: format!("{name}_{side}"),
                 vertices: vs.clone(),
@@ -487,7 +495,8 @@ fn place_regions_and_tags(m: &Measure, neck_y: f64) -> (Vec<Region>, Vec<Tag>) {
                 max_deg: None,
             });
         }
-        // A blink turns the upper lid down until its edge lies on the lower lid's.
+        // A blink turns the upper lid down until its edge lies on the lower lid's, the
+        // skin above it less the higher it is.
         let upper = tags[tags.len() - 2].clone();
         let pivot = upper.pivot;
         let closing = crate::muscle::closing_deg(
@@ -495,10 +504,13 @@ fn place_regions_and_tags(m: &Measure, neck_y: f64) -> (Vec<Region>, Vec<Tag>) {
             &[m.p(ids[5]), m.p(ids[4])],
             &pivot,
         );
+        let (vertices, weights) = eye(ids, true, BLINK_FADE);
         tags.push(Tag {
             name: format!("blink_{side}"),
             kind: TagKind::Blink,
             max_deg: Some(closing.clamp(1.0, 90.0)),
+            vertices,
+            weights,
             ..upper
         });
     }
