@@ -1688,6 +1688,13 @@ fn outputs_that_cannot_be_written_and_empty_batches_are_refused_before_any_work(
         err.contains("no targets: the folder holds no .obj, .ply or .stl files"),
         "{err}"
     );
+    // No jobs at all, or a count that is no number, is refused with what to give.
+    for (jobs, says) in [("0", "at least 1"), ("two", "'two' is not a whole number")] {
+        let args = ["batch", "--targets", "none", "--out", "b", "--jobs", jobs];
+        let (code, _, err) = facemorph(&args, dir.path());
+        assert_eq!(code, 2, "{err}");
+        assert!(err.contains(says) && err.contains("--jobs"), "{err}");
+    }
     // A time limit that is not a number is named as the user wrote it.
     let (code, _, err) = facemorph(&["demo", "--out", "d", "--time-limit", "nan"], dir.path());
     assert_eq!(code, 1, "{err}");

@@ -132,7 +132,7 @@ pub struct BatchArgs {
     /// (benches/ict_batch.sh), the same fits. Their summary lines come in the order
     /// they finish; each job holds its target in memory, so lower it for very large
     /// scans on a small machine.
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_one)]
     pub jobs: Option<std::num::NonZeroUsize>,
     /// Axes of targets whose manifest entry does not say.
     #[command(flatten)]
@@ -285,6 +285,15 @@ pub struct AnimateArgs {
     pub frames: Option<std::path::PathBuf>,
     #[command(flatten)]
     pub gltf_options: GltfArgs,
+}
+
+/// A count of 1 or more, refused in words a user can act on.
+fn at_least_one(s: &str) -> Result<std::num::NonZeroUsize, String> {
+    match s.trim().parse::<usize>() {
+        Ok(n) => std::num::NonZeroUsize::new(n)
+            .ok_or_else(|| "it must be at least 1 (leave it out to use every core)".into()),
+        Err(_) => Err(format!("'{s}' is not a whole number of 1 or more")),
+    }
 }
 
 /// Which evaluators `bench` measures.
