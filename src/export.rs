@@ -668,7 +668,9 @@ mod tests {
                 assert!(got.distance(*want) <= tol, "{}: {got} vs {want}", e.name);
                 moved += usize::from(d.iter().any(|x| *x != 0.0));
             }
-            assert!(moved > 10, "{} moves {moved} vertices", e.name);
+            // The built-in head's lids are 4 vertices each; every other expression moves
+            // dozens.
+            assert!(moved >= 8, "{} moves {moved} vertices", e.name);
         }
         // Normals are unit length, as glTF requires.
         let blob = g.blob.clone().unwrap();

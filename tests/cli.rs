@@ -400,7 +400,7 @@ fn bench_prints_every_backend_and_population_asked_for() {
 }
 
 #[test]
-fn animate_poses_a_rig_and_fit_writes_the_six_expressions() {
+fn animate_poses_a_rig_and_fit_writes_its_expressions() {
     let dir = tempfile::tempdir().unwrap();
     let (code, _, err) = facemorph(&["prototype", "--out", "p"], dir.path());
     assert_eq!(code, 0, "{err}");
@@ -476,6 +476,7 @@ fn animate_poses_a_rig_and_fit_writes_the_six_expressions() {
         "fear",
         "anger",
         "disgust",
+        "blink",
     ] {
         assert!(
             dir.path().join(format!("d/expressions/{e}.obj")).exists(),
@@ -539,7 +540,7 @@ fn demo_render_writes_the_five_figures() {
     for (name, w, h) in [
         ("points", 4 * 384, 384),
         ("views", 6 * 384, 384),
-        ("expressions", 7 * 448, 448),
+        ("expressions", 8 * 448, 448),
         ("error", 6 * 448 + 150, 448),
         ("convergence", 640, 400),
     ] {
@@ -1162,7 +1163,8 @@ fn fit_gltf_holds_what_animate_writes_a_clip_plays_on_it_and_both_pass_the_valid
             "surprise",
             "fear",
             "anger",
-            "disgust"
+            "disgust",
+            "blink"
         ]
     );
     for (name, posed) in &targets {
@@ -1203,7 +1205,7 @@ fn fit_gltf_holds_what_animate_writes_a_clip_plays_on_it_and_both_pass_the_valid
     assert_eq!(code, 0, "{err}");
     let rig = facemorph::rig::Prototype::load(&dir.path().join("d/rig.json")).unwrap();
     let (_, all) = glb_shapes(&dir.path().join("a.glb"));
-    let count = 6 + rig.rig.muscles.len() + rig.rig.tags.len();
+    let count = rig.rig.expressions.len() + rig.rig.muscles.len() + rig.rig.tags.len();
     assert_eq!(all.len(), count);
     assert!(out.contains(&format!("{count} morph targets")), "{out}");
     // Bad units are refused by name.

@@ -31,7 +31,7 @@ fn lm(positions: &[DVec3], l: usize) -> DVec3 {
 }
 
 #[test]
-fn the_standard_set_is_placed_with_six_expressions() {
+fn the_standard_set_is_placed_with_six_expressions_and_a_blink() {
     let (p, _) = case();
     for m in [
         "zygomatic_major",
@@ -62,7 +62,8 @@ fn the_standard_set_is_placed_with_six_expressions() {
             "surprise",
             "fear",
             "anger",
-            "disgust"
+            "disgust",
+            "blink"
         ]
     );
 }

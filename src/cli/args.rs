@@ -254,7 +254,7 @@ pub struct AnimateArgs {
     /// `fit` writes beside `morphed.obj`.
     #[arg(long)]
     pub rig: std::path::PathBuf,
-    /// An expression of the rig (happiness, sadness, surprise, fear, anger, disgust for
+    /// An expression of the rig (happiness, sadness, surprise, fear, anger, disgust, blink for
     /// rigs made from landmarks), or a JSON file
     /// `{"name": "...", "contractions": {"zygomatic_major_left": 0.8, "jaw": 0.3}}`
     /// (muscle or tag name -> contraction in 0..1). Needed unless --gltf or --clip is
@@ -606,7 +606,7 @@ pub struct SearchArgs {
     /// Also draw the figures into the output folder (needs a GPU adapter; lavapipe
     /// works): `points.png` (prototype with its feature points | target with the found
     /// ones), `views.png` (morphed | target, three views each), `expressions.png` (the
-    /// morphed face and its six expressions) and `convergence.png` (best and mean E).
+    /// morphed face and its expressions) and `convergence.png` (best and mean E).
     #[arg(long)]
     pub render: bool,
     /// Also write `morphed.glb` (glTF 2.0): the morphed face with normals and each

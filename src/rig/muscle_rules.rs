@@ -158,7 +158,8 @@ pub(super) fn standard_muscles(
     (muscles, standard_expressions())
 }
 
-/// The six basic expressions as contractions of the standard muscles and tags.
+/// The six basic expressions as contractions of the standard muscles and tags, and a
+/// blink (AU45, both eyes).
 fn standard_expressions() -> Vec<Expression> {
     let both = |name: &str, c: f64| [(format!("{name}_left"), c), (format!("{name}_right"), c)];
     let make = |name: &str, parts: Vec<(String, f64)>| Expression {
@@ -238,5 +239,6 @@ fn standard_expressions() -> Vec<Expression> {
                 &[],
             ),
         ),
+        make("blink", flat(&[both("blink", 1.0)], &[])),
     ]
 }
