@@ -119,6 +119,37 @@ fn bad_values_are_explained() {
     v["format"] = "something-else".into();
     assert!(parse_err(&v).contains("format"));
 
+    // Version 1 (before blinks) still reads; a version this build does not know is
+    // refused with what to do.
+    let mut v = rig_json();
+    assert_eq!(v["version"], 2);
+    v["version"] = 1.into();
+    v["tags"]
+        .as_array_mut()
+        .unwrap()
+        .retain(|t| t["kind"] != "blink");
+    v["expressions"]
+        .as_array_mut()
+        .unwrap()
+        .retain(|e| e["name"] != "blink");
+    let old = Rig::parse(&v.to_string(), Path::new("v1.rig.json")).unwrap();
+    assert_eq!(old.tags.len(), 5);
+    for version in [0, 3] {
+        let mut v = rig_json();
+        v["version"] = version.into();
+        let e = parse_err(&v);
+        assert!(e.contains("reads versions 1 to 2"), "{version}: {e}");
+    }
+    // A newer rig with a kind of tag this build does not know: said by its version.
+    let mut v = rig_json();
+    v["version"] = 3.into();
+    v["tags"][0]["kind"] = "wink".into();
+    let e = parse_err(&v);
+    assert!(
+        e.contains("version") && e.contains("a newer facemorph"),
+        "{e}"
+    );
+
     // A blink needs its closing turn, and a turn lies in (0, 90] degrees.
     let mut v = rig_json();
     let blink = (v["tags"].as_array().unwrap().iter())

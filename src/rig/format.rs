@@ -2,7 +2,7 @@
 //! together with its mesh.
 //!
 //! ```json
-//! { "format": "facemorph-rig", "version": 1, "mesh": "prototype.obj",
+//! { "format": "facemorph-rig", "version": 2, "mesh": "prototype.obj",
 //!   "vertex_count": 2665, "triangle_count": 5250, "frame": {"up": "+y", "front": "+z"},
 //!   "landmarks68": [..68 vertex indices..],
 //!   "feature_points": [{"name": "nose_tip", "vertex": 123, "detect": "nose_tip"}, ..],
@@ -27,8 +27,19 @@ use crate::mesh::{
 
 /// The `format` value every rig file carries.
 pub const RIG_FORMAT: &str = "facemorph-rig";
-/// The version of the format this crate reads and writes.
-pub const RIG_VERSION: u32 = 1;
+/// The version of the format this crate writes. Version 2 added blink tags and a tag's
+/// `max_deg`; this crate reads version 1 as well, which has neither.
+pub const RIG_VERSION: u32 = 2;
+/// The oldest version this crate reads.
+pub const RIG_VERSION_OLDEST: u32 = 1;
+
+/// What to say of a rig whose version this build does not read.
+fn too_new() -> String {
+    format!(
+        "this build reads versions {RIG_VERSION_OLDEST} to {RIG_VERSION}: a newer facemorph \
+         wrote it (update), or `facemorph rig` makes the rig again"
+    )
+}
 
 /// A prototype's rig: everything about the prototype besides its mesh.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -272,17 +283,35 @@ impl Rig {
     /// # Errors
     /// As [`Rig::load`].
     pub fn parse(text: &str, path: &Path) -> Result<Rig, RigError> {
-        let rig: Rig = serde_json::from_str(text).map_err(|e| RigError::Json {
-            path: path.to_path_buf(),
-            message: if text.trim_start().starts_with('{') {
-                e.to_string()
-            } else {
-                // The likeliest mistake: the prototype's mesh given where its rig belongs.
-                format!(
-                    "not a rig (JSON): {e}; a rig names its mesh and is made from it by \
-                     `facemorph rig --mesh MESH.obj --landmarks LANDMARKS.csv --out RIG.json`"
-                )
-            },
+        let rig: Rig = serde_json::from_str(text).map_err(|e| {
+            // A newer facemorph's rig fails on what that version added: said by its
+            // version rather than by the first field this build does not know.
+            #[derive(Deserialize)]
+            struct Head {
+                format: String,
+                version: u32,
+            }
+            match serde_json::from_str::<Head>(text) {
+                Ok(h) if h.format == RIG_FORMAT && h.version > RIG_VERSION => RigError::Invalid {
+                    path: path.to_path_buf(),
+                    field: "version".into(),
+                    value: h.version.to_string(),
+                    problem: too_new(),
+                },
+                _ => RigError::Json {
+                    path: path.to_path_buf(),
+                    message: if text.trim_start().starts_with('{') {
+                        e.to_string()
+                    } else {
+                        // The likeliest mistake: the prototype's mesh given where its rig belongs.
+                        format!(
+                            "not a rig (JSON): {e}; a rig names its mesh and is made from it \
+                             by `facemorph rig --mesh MESH.obj --landmarks LANDMARKS.csv --out \
+                             RIG.json`"
+                        )
+                    },
+                },
+            }
         })?;
         rig.validate(path)?;
         Ok(rig)
@@ -337,12 +366,8 @@ impl Rig {
                 "expected \"facemorph-rig\"",
             ));
         }
-        if self.version != RIG_VERSION {
-            return Err(bad(
-                "version".into(),
-                self.version.to_string(),
-                "this build reads version 1",
-            ));
+        if !(RIG_VERSION_OLDEST..=RIG_VERSION).contains(&self.version) {
+            return Err(bad("version".into(), self.version.to_string(), &too_new()));
         }
         AxisConvention::new(self.frame.up, self.frame.front).map_err(|e| {
             bad(
