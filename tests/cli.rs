@@ -1254,6 +1254,38 @@ fn fit_gltf_holds_what_animate_writes_a_clip_plays_on_it_and_both_pass_the_valid
         !close(&last, &morphed.positions),
         "the last key does not move the face"
     );
+    // At 4 frames a second: 0, 0.25, ..., 1.25 s; the key at 0.5 s is happy, and 0.25 s
+    // half way there, exactly as `animate` poses happiness at half intensity.
+    let animate = |more: &[&str]| {
+        facemorph(
+            &[&["animate", "--rig", "d/rig.json"], more].concat(),
+            dir.path(),
+        )
+    };
+    let (code, out, err) = animate(&["--clip", "c.csv", "--frames", "g", "--fps", "4"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        out.contains("wrote 6 frames") && out.contains("4 a second"),
+        "{out}"
+    );
+    assert!(!dir.path().join("g/frame_0006.obj").exists());
+    assert_eq!(
+        load("g/frame_0002.obj").positions,
+        load("happiness.obj").positions
+    );
+    let half = [
+        "--expression",
+        "happiness",
+        "--intensity",
+        "0.5",
+        "--out",
+        "h5.obj",
+    ];
+    assert_eq!(animate(&half).0, 0);
+    assert_eq!(load("g/frame_0001.obj").positions, load("h5.obj").positions);
+    let (code, _, err) = animate(&["--clip", "c.csv", "--frames", "x", "--fps", "0"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("--fps 0"), "{err}");
     let g = gltf::Gltf::open(dir.path().join("c.glb")).unwrap();
     let anim = g.animations().next().expect("the clip as an animation");
     assert_eq!(anim.name(), Some("c"));

@@ -283,6 +283,11 @@ pub struct AnimateArgs {
     /// each posed exactly.
     #[arg(long, requires = "clip")]
     pub frames: Option<std::path::PathBuf>,
+    /// With --frames: one OBJ every 1/FPS seconds from 0 to the clip's last key instead
+    /// of one per key, the columns interpolated linearly between keys (as a glTF viewer
+    /// does) and each frame posed exactly.
+    #[arg(long, requires = "frames")]
+    pub fps: Option<f64>,
     #[command(flatten)]
     pub gltf_options: GltfArgs,
 }

@@ -516,7 +516,7 @@ fn animate(a: &AnimateArgs) -> Result<()> {
         }
     }
     if let (Some((clip, name)), Some(dir)) = (&clip, &a.frames) {
-        write_frames(dir, &proto, clip, name, a.intensity)?;
+        write_frames(dir, &proto, clip, name, a.intensity, a.fps)?;
     }
     let (Some(expression), Some(out)) = (&a.expression, &a.out) else {
         return Ok(());
@@ -561,18 +561,39 @@ fn animate(a: &AnimateArgs) -> Result<()> {
     Ok(())
 }
 
-/// One OBJ per keyframe of `clip` in `dir`, each posed exactly by [`crate::muscle::deform`].
+/// One OBJ per keyframe of `clip` in `dir`, or one every 1/`fps` seconds, each posed
+/// exactly by [`crate::muscle::deform`].
 fn write_frames(
     dir: &Path,
     proto: &Prototype,
     clip: &crate::muscle::Clip,
     name: &str,
     intensity: f64,
+    fps: Option<f64>,
 ) -> Result<()> {
+    /// More frames than a clip at 120 fps for half an hour is a slip of the rate.
+    const MOST_FRAMES: f64 = 216_000.0;
+    let times: Vec<f64> = match fps {
+        None => clip.times.clone(),
+        Some(f) => {
+            let count = (clip.duration() * f + 1e-9).floor() + 1.0;
+            if !(f.is_finite() && f > 0.0) || count > MOST_FRAMES {
+                bail!(
+                    "--fps {f}: give a rate above 0 that makes at most {MOST_FRAMES} frames \
+                     of the clip's {} s",
+                    clip.duration()
+                );
+            }
+            (0..count as usize).map(|i| i as f64 / f).collect()
+        }
+    };
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let width = clip.times.len().saturating_sub(1).to_string().len().max(4);
-    for (k, time) in clip.times.iter().enumerate() {
-        let contractions = clip.contractions(&proto.rig, k);
+    let width = times.len().saturating_sub(1).to_string().len().max(4);
+    for (k, time) in times.iter().enumerate() {
+        let contractions = match fps {
+            None => clip.contractions(&proto.rig, k),
+            Some(_) => clip.contractions_of(&proto.rig, &clip.values_at(*time)),
+        };
         let posed =
             crate::muscle::deform(&proto.mesh.positions, &proto.rig, &contractions, intensity)
                 .with_context(|| format!("posing keyframe {k} of {name}"))?;
@@ -583,16 +604,17 @@ fn write_frames(
             &mesh,
             proto.layout.as_ref(),
             &[&format!(
-                "facemorph animate: {name}, keyframe {k} at {time} s, intensity {intensity}"
+                "facemorph animate: {name}, frame {k} at {time} s, intensity {intensity}"
             )],
         )?;
     }
+    let rate = fps.map_or("one a key".to_string(), |f| format!("{f} a second"));
     println!(
-        "wrote {} frames of '{name}' to {} (frame_{:0width$}.obj ... frame_{:0width$}.obj)",
-        clip.times.len(),
+        "wrote {} frames of '{name}' ({rate}) to {} (frame_{:0width$}.obj ... frame_{:0width$}.obj)",
+        times.len(),
         dir.display(),
         0,
-        clip.times.len() - 1
+        times.len() - 1
     );
     Ok(())
 }

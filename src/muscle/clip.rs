@@ -205,8 +205,31 @@ impl Clip {
     /// Key `key`'s contractions, muscle or tag name → 0..1: every column's summed, an
     /// expression's scaled by its weight (sums past 1 by rounding clamped to 1).
     pub fn contractions(&self, rig: &Rig, key: usize) -> BTreeMap<String, f64> {
+        self.contractions_of(rig, &self.values[key])
+    }
+
+    /// Every column's value at `time` seconds, linear between the keys around it (as a
+    /// glTF viewer interpolates), held at the first and last key before and after.
+    pub fn values_at(&self, time: f64) -> Vec<f64> {
+        let after = self.times.partition_point(|&t| t <= time);
+        if after == 0 {
+            return self.values[0].clone();
+        }
+        if after == self.times.len() {
+            return self.values[after - 1].clone();
+        }
+        let (t0, t1) = (self.times[after - 1], self.times[after]);
+        let s = (time - t0) / (t1 - t0);
+        (self.values[after - 1].iter().zip(&self.values[after]))
+            .map(|(a, b)| a + s * (b - a))
+            .collect()
+    }
+
+    /// The contractions of one row of column values (a key's, or [`Clip::values_at`]'s).
+    /// Between two keys each sum lies between the keys' sums, so within 0..1.
+    pub fn contractions_of(&self, rig: &Rig, row: &[f64]) -> BTreeMap<String, f64> {
         let mut out = BTreeMap::new();
-        for (channel, &w) in self.channels.iter().zip(&self.values[key]) {
+        for (channel, &w) in self.channels.iter().zip(row) {
             for (muscle, c) in driven(rig, channel) {
                 *out.entry(muscle).or_insert(0.0) += w * c;
             }
@@ -310,6 +333,14 @@ mod tests {
         for (m, c) in &happy.contractions {
             assert!((full[m] - c).abs() < 1e-12, "{m}");
         }
+        // Between keys, linear; before the first and after the last, held.
+        for (k, &t) in clip.times.iter().enumerate() {
+            assert_eq!(clip.values_at(t), clip.values[k]);
+        }
+        assert_eq!(clip.values_at(0.25), [0.25, 0.05]);
+        assert_eq!(clip.values_at(0.875), [0.75, 0.05]);
+        assert_eq!(clip.values_at(-1.0), clip.values[0]);
+        assert_eq!(clip.values_at(9.0), clip.values[2]);
     }
 
     #[test]
