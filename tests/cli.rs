@@ -1283,9 +1283,14 @@ fn fit_gltf_holds_what_animate_writes_a_clip_plays_on_it_and_both_pass_the_valid
     ];
     assert_eq!(animate(&half).0, 0);
     assert_eq!(load("g/frame_0001.obj").positions, load("h5.obj").positions);
-    let (code, _, err) = animate(&["--clip", "c.csv", "--frames", "x", "--fps", "0"]);
+    // A rate that makes no frames is refused before anything is written.
+    let bad = [
+        "--clip", "c.csv", "--gltf", "z.glb", "--frames", "x", "--fps", "0",
+    ];
+    let (code, _, err) = animate(&bad);
     assert_eq!(code, 1, "{err}");
     assert!(err.contains("--fps 0"), "{err}");
+    assert!(!dir.path().join("z.glb").exists() && !dir.path().join("x").exists());
     let g = gltf::Gltf::open(dir.path().join("c.glb")).unwrap();
     let anim = g.animations().next().expect("the clip as an animation");
     assert_eq!(anim.name(), Some("c"));

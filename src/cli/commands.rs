@@ -479,6 +479,11 @@ fn animate(a: &AnimateArgs) -> Result<()> {
         }
         None => None,
     };
+    // The frames' times, checked before anything is written.
+    let frames = match (&clip, &a.frames) {
+        (Some((c, _)), Some(dir)) => Some((dir, frame_times(c, a.fps)?)),
+        _ => None,
+    };
     if let Some(path) = &a.gltf {
         let name = a
             .rig
@@ -515,8 +520,8 @@ fn animate(a: &AnimateArgs) -> Result<()> {
             );
         }
     }
-    if let (Some((clip, name)), Some(dir)) = (&clip, &a.frames) {
-        write_frames(dir, &proto, clip, name, a.intensity, a.fps)?;
+    if let (Some((clip, name)), Some((dir, times))) = (&clip, &frames) {
+        write_frames(dir, &proto, (clip, name), times, a.fps, a.intensity)?;
     }
     let (Some(expression), Some(out)) = (&a.expression, &a.out) else {
         return Ok(());
@@ -561,35 +566,46 @@ fn animate(a: &AnimateArgs) -> Result<()> {
     Ok(())
 }
 
-/// One OBJ per keyframe of `clip` in `dir`, or one every 1/`fps` seconds, each posed
-/// exactly by [`crate::muscle::deform`].
+/// The times of `--frames`' frames: the keys', or every 1/`fps` seconds from 0 to the
+/// last key.
+fn frame_times(clip: &crate::muscle::Clip, fps: Option<f64>) -> Result<Vec<f64>> {
+    /// More frames than a clip at 120 fps for half an hour is a slip of the rate.
+    const MOST_FRAMES: f64 = 216_000.0;
+    let Some(f) = fps else {
+        return Ok(clip.times.clone());
+    };
+    let count = (clip.duration() * f + 1e-9).floor() + 1.0;
+    if !(f.is_finite() && f > 0.0) || count > MOST_FRAMES {
+        bail!(
+            "--fps {f}: give a rate above 0 that makes at most {MOST_FRAMES} frames of the \
+             clip's {} s",
+            clip.duration()
+        );
+    }
+    Ok((0..count as usize).map(|i| i as f64 / f).collect())
+}
+
+/// One OBJ in `dir` for each of `times` (`clip`'s keys, or a frame every 1/`fps`
+/// seconds), each posed exactly by [`crate::muscle::deform`]; a progress bar on a
+/// terminal.
 fn write_frames(
     dir: &Path,
     proto: &Prototype,
-    clip: &crate::muscle::Clip,
-    name: &str,
-    intensity: f64,
+    (clip, name): (&crate::muscle::Clip, &str),
+    times: &[f64],
     fps: Option<f64>,
+    intensity: f64,
 ) -> Result<()> {
-    /// More frames than a clip at 120 fps for half an hour is a slip of the rate.
-    const MOST_FRAMES: f64 = 216_000.0;
-    let times: Vec<f64> = match fps {
-        None => clip.times.clone(),
-        Some(f) => {
-            let count = (clip.duration() * f + 1e-9).floor() + 1.0;
-            if !(f.is_finite() && f > 0.0) || count > MOST_FRAMES {
-                bail!(
-                    "--fps {f}: give a rate above 0 that makes at most {MOST_FRAMES} frames \
-                     of the clip's {} s",
-                    clip.duration()
-                );
-            }
-            (0..count as usize).map(|i| i as f64 / f).collect()
-        }
-    };
+    use std::io::IsTerminal;
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let width = times.len().saturating_sub(1).to_string().len().max(4);
+    let bar = std::io::stdout()
+        .is_terminal()
+        .then(|| indicatif::ProgressBar::new(times.len() as u64));
     for (k, time) in times.iter().enumerate() {
+        if let Some(b) = &bar {
+            b.set_position(k as u64);
+        }
         let contractions = match fps {
             None => clip.contractions(&proto.rig, k),
             Some(_) => clip.contractions_of(&proto.rig, &clip.values_at(*time)),
@@ -607,6 +623,9 @@ fn write_frames(
                 "facemorph animate: {name}, frame {k} at {time} s, intensity {intensity}"
             )],
         )?;
+    }
+    if let Some(b) = bar {
+        b.finish_and_clear();
     }
     let rate = fps.map_or("one a key".to_string(), |f| format!("{f} a second"));
     println!(
