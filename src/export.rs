@@ -5,9 +5,9 @@
 //! given, its keyframes as an animation of the targets' weights.
 //!
 //! A viewer blends targets linearly. That is exact for the muscles, whose displacements
-//! are linear in their contractions and add up, and a chord for the jaw and eyelid tags,
-//! which turn their vertices: a vertex at distance r from a tag's axis, turned by θ at
-//! full contraction, passes r·(1 − cos θ/2) inside its arc at half (1.5 mm at a chin
+//! are linear in their contractions and add up, and a chord for the jaw, eyelid and blink
+//! tags, which turn their vertices: a vertex at distance r from a tag's axis, turned by θ
+//! at full contraction, passes r·(1 − cos θ/2) inside its arc at half (1.5 mm at a chin
 //! 10 cm from the jaw's axis, θ = 20°). `animate --frames` writes the exact poses.
 //!
 //! The vertices stay in the rig's own coordinates and units, so base + a target's deltas
