@@ -344,6 +344,17 @@ mod tests {
     }
 
     #[test]
+    fn the_example_clip_plays_on_a_rig_made_from_landmarks() {
+        let p = builtin_prototype();
+        let clip = Clip::parse(include_str!("../../examples/clips/hello.csv"), &p.rig).unwrap();
+        assert_eq!((clip.times.len(), clip.duration()), (9, 3.0));
+        // Its blink closes both eyes at 2 s.
+        let at = clip.times.iter().position(|&t| t == 2.0).unwrap();
+        let c = clip.contractions(&p.rig, at);
+        assert_eq!((c["blink_left"], c["blink_right"]), (1.0, 1.0));
+    }
+
+    #[test]
     fn bad_clips_are_refused_with_where_and_why() {
         let p = builtin_prototype();
         let happy = p.rig.expressions[0].name.clone();
