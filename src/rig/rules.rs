@@ -354,8 +354,8 @@ fn smoothstep(e0: f64, e1: f64, x: f64) -> f64 {
 const RAISE_FADE: (f64, f64) = (0.3, 1.0);
 const BLINK_FADE: (f64, f64) = (0.0, 0.7);
 
-/// Each eye's iBUG landmarks: the corner, the upper lid's two, the other corner, the
-/// lower lid's two, from the subject's outer (left) or inner (right) corner.
+/// Each eye's iBUG landmarks, from its inner corner: the inner corner, the upper lid's
+/// two, the outer corner, the lower lid's two (the subject's left eye, then right).
 const EYES: [(&str, [usize; 6]); 2] = [
     ("left", [42, 43, 44, 45, 46, 47]),
     ("right", [39, 38, 37, 36, 41, 40]),
