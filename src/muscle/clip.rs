@@ -293,7 +293,11 @@ fn channel(rig: &Rig, name: &str) -> Result<Channel, ClipError> {
                 .chain(rig.muscles.iter().map(|m| m.name()))
                 .chain(rig.tags.iter().map(|t| t.name.as_str()))
                 .collect();
-            Err(ClipError::Unknown(name.to_string(), names.join(", ")))
+            let mut has = names.join(", ");
+            if name.contains("blink") && rig.version < 2 {
+                has += "; a rig of format version 1 has no blinks: `facemorph rig` makes it again";
+            }
+            Err(ClipError::Unknown(name.to_string(), has))
         }
     }
 }
@@ -369,6 +373,20 @@ mod tests {
         assert!(
             matches!(err("time,smirk\n0,0\n"), ClipError::Unknown(n, has) if n == "smirk" && has.contains("jaw"))
         );
+        // A rig of version 1 (before blinks) asked for a blink: told how to get one.
+        let mut old = p.rig.clone();
+        old.version = 1;
+        old.tags.retain(|t| t.kind != crate::rig::TagKind::Blink);
+        old.expressions.retain(|e| e.name != "blink");
+        let e = Clip::parse("time,blink\n0,1\n", &old)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("version 1 has no blinks") && e.contains("facemorph rig"),
+            "{e}"
+        );
+        let e = err("time,blinkk\n0,1\n").to_string();
+        assert!(!e.contains("version 1"), "{e}");
         assert_eq!(
             err("time,jaw,jaw\n0,0,0\n"),
             ClipError::Repeated("jaw".into())
