@@ -18,6 +18,9 @@ use std::path::Path;
 
 use crate::rig::Rig;
 
+/// How far past 1 a key's summed contraction may lie by rounding alone (it is then 1).
+const SUM_ROUNDING: f64 = 1e-9;
+
 /// What a clip's column drives.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Channel {
@@ -185,7 +188,7 @@ impl Clip {
             clip.values.push(row);
             let key = clip.times.len() - 1;
             for (muscle, sum) in clip.contractions(rig, key) {
-                if sum > 1.0 + 1e-9 {
+                if sum > 1.0 + SUM_ROUNDING {
                     return Err(ClipError::Sum {
                         line,
                         time,
@@ -235,7 +238,7 @@ impl Clip {
             }
         }
         for v in out.values_mut() {
-            if *v > 1.0 && *v <= 1.0 + 1e-9 {
+            if *v > 1.0 && *v <= 1.0 + SUM_ROUNDING {
                 *v = 1.0;
             }
         }

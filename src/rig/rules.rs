@@ -378,10 +378,15 @@ pub fn remeasure_blinks(rig: &mut crate::rig::Rig, positions: &[DVec3]) {
         }) else {
             continue;
         };
-        let closing =
-            crate::muscle::closing_deg(&[p(ids[1]), p(ids[2])], &[p(ids[5]), p(ids[4])], &t.pivot);
-        t.max_deg = Some(closing.clamp(1.0, 90.0));
+        t.max_deg = Some(closing_turn(p, ids, &t.pivot));
     }
+}
+
+/// The turn about `pivot` that closes the eye `ids` (one of [`EYES`]), its landmark `l`
+/// at `p(l)`: the upper lid's two landmarks onto the lower lid's, degrees.
+fn closing_turn(p: impl Fn(usize) -> DVec3, ids: &[usize; 6], pivot: &Pivot) -> f64 {
+    crate::muscle::closing_deg(&[p(ids[1]), p(ids[2])], &[p(ids[5]), p(ids[4])], pivot)
+        .clamp(1.0, 90.0)
 }
 
 /// Regions (lips, eyelids, nose, brows, face, ears, scalp, back of head, neck) and tags
@@ -497,21 +502,15 @@ fn place_regions_and_tags(m: &Measure, neck_y: f64) -> (Vec<Region>, Vec<Tag>) {
         }
         // A blink turns the upper lid down until its edge lies on the lower lid's, the
         // skin above it less the higher it is.
-        let upper = tags[tags.len() - 2].clone();
-        let pivot = upper.pivot;
-        let closing = crate::muscle::closing_deg(
-            &[m.p(ids[1]), m.p(ids[2])],
-            &[m.p(ids[5]), m.p(ids[4])],
-            &pivot,
-        );
+        let pivot = eye_pivot(ids[0], ids[3]);
         let (vertices, weights) = eye(ids, true, BLINK_FADE);
         tags.push(Tag {
             name: format!("blink_{side}"),
             kind: TagKind::Blink,
-            max_deg: Some(closing.clamp(1.0, 90.0)),
             vertices,
             weights,
-            ..upper
+            pivot,
+            max_deg: Some(closing_turn(|l| m.p(l), &ids, &pivot)),
         });
     }
 
