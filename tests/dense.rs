@@ -1289,3 +1289,120 @@ fn what_a_scan_lacks_on_one_side_is_taken_from_the_other() {
         "a whole target"
     );
 }
+
+/// `target` fitted quickly with the eyes' rule `eyes_shut`, trying an eye shut over the
+/// gap `gap`.
+fn fit_eyes(
+    p: &facemorph::rig::Prototype,
+    target: &TriMesh,
+    eyes_shut: facemorph::fit::EyesShut,
+    gap: f64,
+) -> FitResult {
+    let params = facemorph::fit::FitParams {
+        eyes_shut,
+        eyes_gap: gap,
+        ..crate::support::quick(3)
+    };
+    fit(p, target, &params, &Backend::Cpu, &mut |_| {}).unwrap()
+}
+
+/// Each eye's upper lid's error (left, right) of `r` against `truth`.
+fn upper_lids_error(p: &facemorph::rig::Prototype, r: &FitResult, truth: &[DVec3]) -> [f64; 2] {
+    ["upper_eyelid_left", "upper_eyelid_right"]
+        .map(|n| regions_error(p, &r.morphed.positions, truth, &[n]))
+}
+
+#[test]
+fn shut_eyes_are_registered_from_the_prototype_with_its_eyes_shut() {
+    use facemorph::fit::EyesShut;
+    use facemorph::synthetic::Warp;
+    use std::collections::BTreeMap;
+    // The built-in head's smooth eyes reach a shut target's nearer than ICT's do, so
+    // its gap is under the default line, chosen on ICT heads: half of it here.
+    const GAP: f64 = 0.5 * facemorph::fit::GAP_TRIGGER;
+    let p = facemorph::rig::prototype::builtin_prototype();
+    // The built-in head with both eyes shut, warped: the truth is every vertex's place.
+    let shut = facemorph::muscle::deform(
+        &p.mesh.positions,
+        &p.rig,
+        &BTreeMap::from([
+            ("blink_left".to_string(), 1.0),
+            ("blink_right".to_string(), 1.0),
+        ]),
+        1.0,
+    )
+    .unwrap();
+    let warp = Warp::default();
+    let truth: Vec<DVec3> = shut.iter().map(|&q| warp.apply(q)).collect();
+    let target = TriMesh::new(truth.clone(), p.mesh.triangles.clone());
+    let (posed, open) = (
+        fit_eyes(&p, &target, EyesShut::Auto, GAP),
+        fit_eyes(&p, &target, EyesShut::Never, GAP),
+    );
+    let eyes = posed.eyes.clone().expect("the eyes were tried shut");
+    assert!(open.eyes.is_none());
+    assert!(eyes.kept.iter().all(|&b| b > 0.0), "{eyes:?}");
+    let (ep, eo) = (
+        upper_lids_error(&p, &posed, &truth),
+        upper_lids_error(&p, &open, &truth),
+    );
+    eprintln!("shut eyes: upper lids {ep:.3?} cm shut, {eo:.3?} open; {eyes}");
+    for i in 0..2 {
+        assert!(
+            ep[i] < 0.8 * eo[i],
+            "upper lid {i}: {} shut vs {} open",
+            ep[i],
+            eo[i]
+        );
+    }
+    // The same head with its eyes open: nothing kept shut.
+    let truth: Vec<DVec3> = p.mesh.positions.iter().map(|&q| warp.apply(q)).collect();
+    let target = TriMesh::new(truth, p.mesh.triangles.clone());
+    let plain = fit_eyes(&p, &target, EyesShut::Auto, GAP);
+    assert!(
+        plain.eyes.as_ref().is_none_or(|e| e.kept == [0.0; 2]),
+        "{:?}",
+        plain.eyes
+    );
+}
+
+#[test]
+fn an_ict_wink_is_registered_with_that_eye_shut_and_the_other_open() {
+    use facemorph::fit::EyesShut;
+    const GAP: f64 = facemorph::fit::GAP_TRIGGER;
+    let Some(dir) = crate::support::ict_dir() else {
+        return;
+    };
+    let (p, target, truth) = ict_expression_case(&dir, &[("eyeBlink_L", 1.0)]);
+    let (posed, open) = (
+        fit_eyes(&p, &target, EyesShut::Auto, GAP),
+        fit_eyes(&p, &target, EyesShut::Never, GAP),
+    );
+    let eyes = posed.eyes.clone().expect("the left eye tried shut");
+    let (ep, eo) = (
+        upper_lids_error(&p, &posed, &truth),
+        upper_lids_error(&p, &open, &truth),
+    );
+    eprintln!("ICT wink: upper lids {ep:.3?} cm, {eo:.3?} open; {eyes}");
+    assert!(eyes.kept[0] > 0.0 && eyes.kept[1] == 0.0, "{eyes:?}");
+    assert!(
+        ep[0] < 0.8 * eo[0],
+        "left upper lid: {} shut vs {} open",
+        ep[0],
+        eo[0]
+    );
+    assert!(
+        ep[1] < 1.1 * eo[1],
+        "right upper lid: {} vs {} open",
+        ep[1],
+        eo[1]
+    );
+    // ICT's neutral head: its eyes stay open.
+    let (p, neutral, _) = ict_expression_case(&dir, &[]);
+    let plain = fit_eyes(&p, &neutral, EyesShut::Auto, GAP);
+    assert!(
+        plain.eyes.as_ref().is_none_or(|e| e.kept == [0.0; 2]),
+        "{:?}",
+        plain.eyes
+    );
+}

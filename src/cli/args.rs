@@ -561,6 +561,13 @@ pub struct SearchArgs {
     /// smile: always from the prototype smiling, for a smile the measures miss
     #[arg(long, value_enum, default_value_t = crate::fit::PoseTemplate::default())]
     pub pose_template: crate::fit::PoseTemplate,
+    /// Dense stage: whether, where the registration and the target lie apart around an
+    /// eye (as where the target's eyes are shut and the prototype's open), it registers
+    /// again from the prototype with that eye shut by its rig's blink, keeping the eye
+    /// shut where that brings the two together; auto: where the gap is over 0.02 of the
+    /// eye's width, the blink at 0.5
+    #[arg(long, value_enum, default_value_t = crate::fit::EyesShut::default())]
+    pub eyes_shut: crate::fit::EyesShut,
     /// Dense stage: whether what a scan lacks on one side is taken from the mirror image
     /// of the other side's fit (a scan taken from one side); auto: where over 150
     /// vertices lie far from the scan and their mirror partners on it

@@ -417,6 +417,8 @@ fn fit_one(
         "jaw": result.jaw,
         // Registered again from the prototype posed (a smile, a filled open mouth).
         "template": result.template,
+        // Registered again from the prototype with its eyes shut (the target's were).
+        "eyes": result.eyes,
         // Matched smoothed, being rough for its shape (a speckled scan).
         "target_smoothed": result.target_smoothed,
         // Mended into a surface (report.json's target_mended), where it was.

@@ -718,6 +718,9 @@ fn fit_command(a: &FitArgs) -> Result<()> {
     if let Some(template) = &result.template {
         println!("template: {template}");
     }
+    if let Some(eyes) = &result.eyes {
+        println!("eyes: {eyes}");
+    }
     if let Some(m) = result.mirrored {
         println!(
             "mirrored: {} vertices the scan lacks on one side taken from the other's mirror image ({} wholly; the fit symmetric to {:.3} breadths rms where the scan has both sides; --mirror-missing never keeps them as fitted)",

@@ -152,6 +152,7 @@ pub(super) fn fit_params(s: &SearchArgs, convention: AxisConvention) -> Result<F
         dense: s.dense,
         open_jaw: s.open_jaw,
         pose_template: s.pose_template,
+        eyes_shut: s.eyes_shut,
         mirror_missing: s.mirror_missing,
         dense_params: DenseParams {
             stiffness_start: s.stiffness_start,

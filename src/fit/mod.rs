@@ -7,6 +7,7 @@
 //! operator ([`PreparedPrototype`], reusable across targets), and the target's samples
 //! and range image ([`PreparedTarget`]).
 
+mod eyes;
 mod mirror;
 mod orient;
 mod outputs;
@@ -16,6 +17,10 @@ mod prepare;
 mod reach;
 mod strain;
 
+pub use eyes::{
+    BLINK_TRIED, EyesPose, GAP_RATIO, GAP_TRIGGER, LOWER_LID_STRAIN, MOVED_AWAY, eye_gaps,
+    moved_away, with_blinks,
+};
 pub use mirror::{MirrorMap, Mirrored, complete_by_mirror};
 pub use orient::{ORIENT_MARGIN, choose_axes};
 pub use outputs::{FitReport, write_outputs};
@@ -26,10 +31,11 @@ pub use pose::{
 pub use prepare::{PreparedPrototype, PreparedTarget};
 pub use reach::{REACH_RETRY, REACH_RETRY_PULL, REACH_TOLERANCE, REACH_WARNING, Reach, reach};
 pub use strain::{
-    CORNERS_RAISED, LowerFaceEdges, POSES, Pose, STRAIN_RATIO, STRAIN_TRIGGER, TemplateChoice,
-    lower_face_edges, lower_face_strain, posed_by,
+    CORNERS_RAISED, POSES, Pose, RegionEdges, STRAIN_RATIO, STRAIN_TRIGGER, TemplateChoice,
+    lower_face_edges, pose_contractions, posed, posed_by, region_edges, region_strain,
 };
 
+use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -181,9 +187,36 @@ pub struct FitParams {
     /// shows.
     #[serde(default)]
     pub pose_template: PoseTemplate,
+    /// Whether the dense stage shuts the template's eyes where the target's are shut.
+    #[serde(default)]
+    pub eyes_shut: EyesShut,
+    /// The gap around an eye over which [`EyesShut::Auto`] tries it shut ([`eye_gaps`],
+    /// a share of the eye's width).
+    #[serde(default = "default_eyes_gap")]
+    pub eyes_gap: f64,
     /// Whether what a one-sided scan lacks is taken from the side it has ([`mirror`]).
     #[serde(default)]
     pub mirror_missing: MirrorMissing,
+}
+
+fn default_eyes_gap() -> f64 {
+    GAP_TRIGGER
+}
+
+/// Whether the dense stage registers again from the prototype with an eye shut by its
+/// rig's blink, where the registration and the target lie apart around that eye
+/// ([`eye_gaps`]), keeping the eye shut where that closes the gap.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum EyesShut {
+    /// Where the gap around an eye is over 0.02 of its width: that eye's blink at 0.5,
+    /// kept where the gap falls under 0.85 of the open one's and the lower lid is not
+    /// dragged; on the eyes-shut tune heads the upper lids went from 2.66 to 1.82 mm
+    /// (docs/dense-stage.md, "Session 34")
+    #[default]
+    Auto,
+    /// The template's eyes as the prototype has them
+    Never,
 }
 
 /// Whether the dense stage registers again from the prototype posed with the rig's
@@ -257,6 +290,8 @@ impl Default for FitParams {
             dense_params: DenseParams::default(),
             open_jaw: OpenJaw::Auto,
             pose_template: PoseTemplate::Auto,
+            eyes_shut: EyesShut::Auto,
+            eyes_gap: GAP_TRIGGER,
             mirror_missing: MirrorMissing::Auto,
         }
     }
@@ -548,6 +583,8 @@ struct DenseRun {
     jaw: Option<JawPose>,
     /// Where poses of the template were tried ([`strain::try_poses`]): why, and the one kept.
     template: Option<strain::TemplateChoice>,
+    /// Where the first registration found the eyes closing: the blinks tried ([`shut_eyes`]).
+    eyes: Option<EyesPose>,
 }
 
 /// One registration of the dense stage and its reach retry.
@@ -688,6 +725,9 @@ pub struct FitResult {
     /// corners raised, [`PoseTemplate::Auto`]; or [`PoseTemplate::Smile`]): the poses
     /// registered from and the one kept.
     pub template: Option<strain::TemplateChoice>,
+    /// Where the first registration found the eyes closing ([`EyesShut::Auto`]): their
+    /// openings, the blinks tried, and whether the shut template was kept.
+    pub eyes: Option<EyesPose>,
     /// What a one-sided scan lacked, taken from the side it has (`None`: nothing moved).
     pub mirrored: Option<mirror::Mirrored>,
     /// What the dense stage found of each ear ([`crate::dense::place_ear`]; empty
@@ -970,14 +1010,22 @@ pub fn fit_prepared(
             };
         let register = |template: &TriMesh| finish(template, run(template, &params.dense_params)?);
         let mut registration = register(&proto.framed)?;
+        let rig = &proto.prototype.rig;
+        // The template's contractions for the registration kept.
+        let mut pose: BTreeMap<String, f64> = BTreeMap::new();
         // Where the lips came out apart, again from the template with its jaw open.
         let jaw = match params.open_jaw {
             OpenJaw::Auto => jaw_pose(proto, &registration.result.positions, &tgt.matcher),
             OpenJaw::Never => None,
         };
         let mut template = None;
-        if let Some(posed) = jaw.and_then(|j| posed_template(proto, j.jaw)) {
+        let opened = jaw.and_then(|j| {
+            let c = pose_contractions(rig, "jaw", j.jaw.clamp(0.0, 1.0))?;
+            posed(proto, &c).map(|m| (c, m))
+        });
+        if let Some((c, posed)) = opened {
             registration = register(&posed)?;
+            pose = c;
         } else if params.pose_template != PoseTemplate::Never {
             // Where the closed template stretched the lower face, from each pose too (or
             // from the smile as asked); the reach pulls, where they are needed, only for
@@ -990,10 +1038,30 @@ pub fn fit_prepared(
                 |t| run(t, &params.dense_params),
             )?;
             if let Some(trials) = trials {
-                if let Some((posed, result)) = trials.kept {
+                if let Some((c, posed, result)) = trials.kept {
                     registration = finish(&posed, result)?;
+                    pose = c;
                 }
                 template = Some(trials.choice);
+            }
+        }
+        // Where the target and the registration lie apart around an eye, again from that
+        // template with the eye shut; each eye's blink kept where it closes the gap.
+        let mut eyes = None;
+        if params.eyes_shut == EyesShut::Auto {
+            let trial = eyes::try_shut(
+                proto,
+                &registration.result.positions,
+                (&tgt.framed, &tgt.matcher),
+                &pose,
+                params.eyes_gap,
+                |t| run(t, &params.dense_params),
+            )?;
+            if let Some(trial) = trial {
+                if let Some((shut, result)) = trial.kept {
+                    registration = finish(&shut, result)?;
+                }
+                eyes = Some(trial.pose);
             }
         }
         Ok(DenseRun {
@@ -1005,6 +1073,7 @@ pub fn fit_prepared(
             reach: registration.reach,
             jaw,
             template,
+            eyes,
         })
     };
     // From `--start dense` the GA starts where the dense stage put the points, so the
@@ -1087,6 +1156,7 @@ pub fn fit_prepared(
     };
     let jaw = dense_run.as_ref().and_then(|r| r.jaw);
     let template = dense_run.as_ref().and_then(|r| r.template.clone());
+    let eyes = dense_run.as_ref().and_then(|r| r.eyes.clone());
     let (mut morphed_frame, dense_steps, t_dense, t_ears, reach_retry, ears, dense_reach) =
         match dense_run {
             None => (
@@ -1230,6 +1300,7 @@ pub fn fit_prepared(
         reach_retry,
         jaw,
         template,
+        eyes,
         mirrored,
         ears,
         timings: vec![

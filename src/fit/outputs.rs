@@ -166,6 +166,12 @@ pub struct FitReport {
     /// strain, and the pose kept.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub template: Option<super::TemplateChoice>,
+    /// Where the dense stage found the eyes closing: each eye's opening in its first
+    /// registration (a share of the prototype's), the blinks the template was shut by,
+    /// the eyelids' strain from the open template and the shut one, and whether the
+    /// shut one was kept.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eyes: Option<super::EyesPose>,
     /// Where the scan lacked part of one side and the fit took it from the other: how
     /// many vertices moved (and wholly), and how symmetric the fit was where the scan
     /// has both sides.
@@ -252,6 +258,7 @@ impl FitReport {
             reach_retry: result.reach_retry,
             jaw: result.jaw,
             template: result.template.clone(),
+            eyes: result.eyes.clone(),
             mirrored: result.mirrored,
             ears: result.ears.clone(),
             target_axes: None,

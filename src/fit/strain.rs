@@ -76,7 +76,7 @@ pub const POSES: [Pose; 2] = [
 /// raised, or the smile asked for), and which was kept.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TemplateChoice {
-    /// The closed template's registration's lower-face strain ([`lower_face_strain`]).
+    /// The closed template's registration's lower-face strain ([`region_strain`]).
     pub closed_strain: f64,
     /// How much higher the target's mouth corners sit than the prototype's
     /// ([`super::pose::corners_raised`]); `None` where the target has no open mouth rim.
@@ -156,11 +156,12 @@ impl std::fmt::Display for TemplateChoice {
     }
 }
 
-/// What [`try_poses`] found: the strains, and the pose kept with its registration's
-/// first run (without the reach pulls, which only the pose kept needs).
+/// What [`try_poses`] found: the strains, and the pose kept (its contractions and
+/// mesh) with its registration's first run (without the reach pulls, which only the
+/// pose kept needs).
 pub(super) struct PoseTrials {
     pub choice: TemplateChoice,
-    pub kept: Option<(TriMesh, DenseResult)>,
+    pub kept: Option<(BTreeMap<String, f64>, TriMesh, DenseResult)>,
 }
 
 /// Where the closed template's registration `registered` stretched the lower face over
@@ -181,7 +182,7 @@ pub(super) fn try_poses(
     let Some(edges) = lower_face_edges(proto) else {
         return Ok(None);
     };
-    let closed = lower_face_strain(&edges, &proto.framed.positions, registered);
+    let closed = region_strain(&edges, &proto.framed.positions, registered);
     let corners_raised = super::pose::corners_raised(proto, registered, matcher);
     let mut choice = TemplateChoice {
         closed_strain: closed,
@@ -194,7 +195,8 @@ pub(super) fn try_poses(
         return Ok(None);
     }
     let rimless = super::pose::target_lip_opening(proto, registered, matcher).is_none();
-    let posed: Vec<(String, TriMesh)> = (POSES.iter())
+    let rig = &proto.prototype.rig;
+    let posed: Vec<(String, BTreeMap<String, f64>, TriMesh)> = (POSES.iter())
         .filter(|p| {
             if smile {
                 p.name == "happiness"
@@ -204,53 +206,61 @@ pub(super) fn try_poses(
         })
         .filter_map(|pose| {
             let label = format!("{}={}", pose.name, pose.contraction);
-            posed_by(proto, pose.name, pose.contraction).map(|m| (label, m))
+            let contractions = pose_contractions(rig, pose.name, pose.contraction)?;
+            posed(proto, &contractions).map(|m| (label, contractions, m))
         })
         .collect();
     // The poses' registrations are independent and each solves on one thread, so they
     // run side by side, to the same answers (Demosthenes, whose filled mouth has both
     // tried: the two 5.95 -> 2.55 s, the fit 11.2 -> 8.8 s on two cores).
     let results: Vec<Result<DenseResult, DenseError>> =
-        posed.par_iter().map(|(_, m)| run(m)).collect();
-    let mut best: Option<(f64, String, TriMesh, DenseResult)> = None;
-    for ((label, posed), result) in posed.into_iter().zip(results) {
+        posed.par_iter().map(|(_, _, m)| run(m)).collect();
+    let mut best = None;
+    for ((label, contractions, mesh), result) in posed.into_iter().zip(results) {
         let result = result?;
-        let s = lower_face_strain(&edges, &posed.positions, &result.positions);
+        let s = region_strain(&edges, &mesh.positions, &result.positions);
         choice.tried.push((label.clone(), s));
-        if best.as_ref().is_none_or(|b| s < b.0) {
-            best = Some((s, label, posed, result));
+        if best.as_ref().is_none_or(|b: &(f64, _, _, _, _)| s < b.0) {
+            best = Some((s, label, contractions, mesh, result));
         }
     }
     let kept = match best {
-        Some((s, label, posed, result)) if s < choice.keep_under() * closed => {
+        Some((s, label, contractions, mesh, result)) if s < choice.keep_under() * closed => {
             choice.chosen = Some(label);
-            Some((posed, result))
+            Some((contractions, mesh, result))
         }
         _ => None,
     };
     Ok(Some(PoseTrials { choice, kept }))
 }
 
-/// The prototype's edges (both ends' vertices), once each: those of the lower face, and
-/// all of them.
+/// The prototype's edges (both ends' vertices), once each: those touching a region
+/// (the lower face, the eyelids), and all of them.
 #[derive(Debug, Clone)]
-pub struct LowerFaceEdges {
-    pub lower: Vec<[u32; 2]>,
+pub struct RegionEdges {
+    pub region: Vec<[u32; 2]>,
     pub all: Vec<[u32; 2]>,
 }
 
-/// The prototype's [`LowerFaceEdges`]; `None` where the rig names no lower-face region.
-pub fn lower_face_edges(proto: &PreparedPrototype) -> Option<LowerFaceEdges> {
+/// The prototype's [`RegionEdges`] of the lower face; `None` where the rig names no
+/// lower-face region.
+pub fn lower_face_edges(proto: &PreparedPrototype) -> Option<RegionEdges> {
+    region_edges(proto, &LOWER_FACE)
+}
+
+/// The prototype's [`RegionEdges`] of the rig's regions `names`; `None` where the rig
+/// names none of them.
+pub fn region_edges(proto: &PreparedPrototype, names: &[&str]) -> Option<RegionEdges> {
     let rig = &proto.prototype.rig;
-    let mut lower = vec![false; rig.vertex_count];
+    let mut inside = vec![false; rig.vertex_count];
     let mut any = false;
     for r in rig
         .regions
         .iter()
-        .filter(|r| LOWER_FACE.contains(&r.name.as_str()))
+        .filter(|r| names.contains(&r.name.as_str()))
     {
         for &v in &r.vertices {
-            lower[v as usize] = true;
+            inside[v as usize] = true;
             any = true;
         }
     }
@@ -263,17 +273,17 @@ pub fn lower_face_edges(proto: &PreparedPrototype) -> Option<LowerFaceEdges> {
         .collect();
     all.sort_unstable();
     all.dedup();
-    let low = (all.iter().copied())
-        .filter(|e| lower[e[0] as usize] || lower[e[1] as usize])
+    let region = (all.iter().copied())
+        .filter(|e| inside[e[0] as usize] || inside[e[1] as usize])
         .collect();
-    Some(LowerFaceEdges { lower: low, all })
+    Some(RegionEdges { region, all })
 }
 
-/// How much a registration `registered` stretched `template` in the lower face: the
-/// mean over its edges of ln²(ℓ' / (s·ℓ)), ℓ an edge's length in the template and ℓ'
-/// in the registration, s the median of ℓ'/ℓ over all edges (so the head's size does
-/// not count). `edges` from [`lower_face_edges`].
-pub fn lower_face_strain(edges: &LowerFaceEdges, template: &[DVec3], registered: &[DVec3]) -> f64 {
+/// How much a registration `registered` stretched `template` in a region: the mean
+/// over its edges of ln²(ℓ' / (s·ℓ)), ℓ an edge's length in the template and ℓ' in the
+/// registration, s the median of ℓ'/ℓ over all edges (so the head's size does not
+/// count). `edges` from [`region_edges`].
+pub fn region_strain(edges: &RegionEdges, template: &[DVec3], registered: &[DVec3]) -> f64 {
     let ratio = |e: &[u32; 2]| {
         let (a, b) = (e[0] as usize, e[1] as usize);
         registered[a].distance(registered[b]) / template[a].distance(template[b]).max(1e-300)
@@ -281,31 +291,47 @@ pub fn lower_face_strain(edges: &LowerFaceEdges, template: &[DVec3], registered:
     let mut all: Vec<f64> = edges.all.iter().map(ratio).collect();
     let mid = all.len() / 2;
     let s = *all.select_nth_unstable_by(mid, f64::total_cmp).1;
-    let sum: f64 = (edges.lower.iter())
+    let sum: f64 = (edges.region.iter())
         .map(|e| (ratio(e) / s).ln().powi(2))
         .sum();
-    sum / edges.lower.len().max(1) as f64
+    sum / edges.region.len().max(1) as f64
 }
 
-/// The prototype's framed mesh posed with `name` at `contraction`: `jaw` for the rig's
-/// jaw tag, else one of its expressions at that intensity; `None` where the rig has no
-/// such thing.
-pub fn posed_by(proto: &PreparedPrototype, name: &str, contraction: f64) -> Option<TriMesh> {
-    let rig = &proto.prototype.rig;
-    let (contractions, intensity) = if name == "jaw" {
+/// The contractions (muscle or tag name → 0..1) that pose the rig with `name` at
+/// `contraction`: `jaw` for the rig's jaw tag, else one of its expressions scaled to
+/// that intensity; `None` where the rig has no such thing.
+pub fn pose_contractions(
+    rig: &crate::rig::Rig,
+    name: &str,
+    contraction: f64,
+) -> Option<BTreeMap<String, f64>> {
+    if name == "jaw" {
         let jaw = rig.tags.iter().find(|t| t.kind == TagKind::Jaw)?;
-        (BTreeMap::from([(jaw.name.clone(), contraction)]), 1.0)
-    } else {
-        let e = rig.expressions.iter().find(|e| e.name == name)?;
-        (e.contractions.clone(), contraction)
-    };
-    let posed = crate::muscle::deform(
-        &proto.prototype.mesh.positions,
-        rig,
-        &contractions,
-        intensity,
+        return Some(BTreeMap::from([(jaw.name.clone(), contraction)]));
+    }
+    let e = rig.expressions.iter().find(|e| e.name == name)?;
+    Some(
+        (e.contractions.iter())
+            .map(|(k, &c)| (k.clone(), c * contraction))
+            .collect(),
     )
-    .ok()?;
+}
+
+/// The prototype's framed mesh posed with `name` at `contraction` ([`pose_contractions`]);
+/// `None` where the rig has no such thing.
+pub fn posed_by(proto: &PreparedPrototype, name: &str, contraction: f64) -> Option<TriMesh> {
+    posed(
+        proto,
+        &pose_contractions(&proto.prototype.rig, name, contraction)?,
+    )
+}
+
+/// The prototype's framed mesh posed with `contractions`; `None` where the rig lacks a
+/// name or a contraction is outside 0..1.
+pub fn posed(proto: &PreparedPrototype, contractions: &BTreeMap<String, f64>) -> Option<TriMesh> {
+    let rig = &proto.prototype.rig;
+    let posed =
+        crate::muscle::deform(&proto.prototype.mesh.positions, rig, contractions, 1.0).ok()?;
     let mesh = TriMesh::new(posed, proto.prototype.mesh.triangles.clone());
     Some(proto.frame.to_frame_mesh(&mesh))
 }
@@ -322,14 +348,14 @@ mod tests {
         let proto = prepared();
         let edges = lower_face_edges(&proto).expect("the built-in rig has lips and a jaw");
         let p = &proto.framed.positions;
-        assert_eq!(lower_face_strain(&edges, p, p), 0.0);
+        assert_eq!(region_strain(&edges, p, p), 0.0);
         let s = crate::mesh::Similarity {
             rotation: glam::DMat3::from_rotation_y(0.7),
             scale: 3.5,
             translation: DVec3::new(1.0, -2.0, 40.0),
         };
         let moved: Vec<DVec3> = p.iter().map(|&q| s.apply(q)).collect();
-        assert!(lower_face_strain(&edges, p, &moved) < 1e-20);
+        assert!(region_strain(&edges, p, &moved) < 1e-20);
     }
 
     #[test]
@@ -341,15 +367,15 @@ mod tests {
         for c in [0.3, 0.6, 1.0] {
             for name in ["happiness", "jaw"] {
                 let posed = posed_by(&proto, name, c).unwrap();
-                let s = lower_face_strain(&edges, closed, &posed.positions);
+                let s = region_strain(&edges, closed, &posed.positions);
                 // Measured from the pose itself, the pose is unstrained.
                 assert_eq!(
-                    lower_face_strain(&edges, &posed.positions, &posed.positions),
+                    region_strain(&edges, &posed.positions, &posed.positions),
                     0.0
                 );
                 assert!(s > 0.0, "{name} {c}");
             }
-            let s = lower_face_strain(
+            let s = region_strain(
                 &edges,
                 closed,
                 &posed_by(&proto, "jaw", c).unwrap().positions,

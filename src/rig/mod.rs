@@ -15,4 +15,4 @@ pub use format::{
     Rig, Tag, TagKind,
 };
 pub use landmarks::{IBUG_MIRROR, read_landmarks_csv};
-pub use rules::{RigOptions, detector_name, remeasure_blinks, rig_from_landmarks};
+pub use rules::{EYES, RigOptions, detector_name, remeasure_blinks, rig_from_landmarks};

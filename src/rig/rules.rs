@@ -356,7 +356,7 @@ const BLINK_FADE: (f64, f64) = (0.0, 0.7);
 
 /// Each eye's iBUG landmarks, from its inner corner: the inner corner, the upper lid's
 /// two, the outer corner, the lower lid's two (the subject's left eye, then right).
-const EYES: [(&str, [usize; 6]); 2] = [
+pub const EYES: [(&str, [usize; 6]); 2] = [
     ("left", [42, 43, 44, 45, 46, 47]),
     ("right", [39, 38, 37, 36, 41, 40]),
 ];
