@@ -235,7 +235,9 @@ pub(super) fn try_shut(
         return Ok(None);
     };
     let tried = open_gaps.map(|g| if g > line { BLINK_TRIED } else { 0.0 });
-    if tried == [0.0; 2] {
+    // Nothing to try where no eye is apart, or the rig has no blink for one that is (a
+    // rig from before blinks, version 1).
+    if tried == [0.0; 2] || with_blinks(proto, base, tried).is_none() {
         return Ok(None);
     }
     let shut = |blink: [f64; 2]| -> Result<Option<(TriMesh, DenseResult)>, FitError> {
@@ -348,6 +350,19 @@ mod tests {
         let proto = PreparedPrototype::new(&p, RbfOptions::default()).unwrap();
         assert_eq!(with_blinks(&proto, &BTreeMap::new(), [0.5, 0.0]), None);
         assert!(with_blinks(&proto, &BTreeMap::new(), [0.0, 0.0]).is_some());
+        // Nor is any tried: a rig from before blinks registers nothing again, however far
+        // apart an eye lies.
+        let wink = blinked(&prepared(), [1.0, 0.0]);
+        let m = SurfaceMatcher::new(&wink).unwrap();
+        let trial = try_shut(
+            &proto,
+            &proto.framed.positions,
+            (&wink, &m),
+            &BTreeMap::new(),
+            0.0,
+            |_| panic!("registered again"),
+        );
+        assert!(matches!(trial, Ok(None)));
         let mut p = builtin_prototype();
         p.rig.landmarks68 = None;
         let proto = PreparedPrototype::new(&p, RbfOptions::default()).unwrap();
