@@ -402,13 +402,7 @@ mod tests {
             scale: 2.5,
             translation: DVec3::new(3.0, -1.0, 7.0),
         };
-        let far = |m: &TriMesh| {
-            TriMesh::new(
-                m.positions.iter().map(|&p| moved.apply(p)).collect(),
-                m.triangles.clone(),
-            )
-        };
-        let [lf, _] = gaps(&far(open), &far(&wink));
+        let [lf, _] = gaps(&moved.apply_mesh(open), &moved.apply_mesh(&wink));
         assert!((lf - l).abs() < 1e-6 * l, "{lf} vs {l}");
     }
 

@@ -361,17 +361,11 @@ mod tests {
             scale: 2.5,
             translation: DVec3::new(3.0, -1.0, 7.0),
         };
-        let far = |m: &TriMesh| {
-            TriMesh::new(
-                m.positions.iter().map(|&p| moved.apply(p)).collect(),
-                m.triangles.clone(),
-            )
-        };
         let there: Vec<DVec3> = closed.iter().map(|&p| moved.apply(p)).collect();
         let r = corners_raised(
             &proto,
             &there,
-            &SurfaceMatcher::new(&far(&smiling)).unwrap(),
+            &SurfaceMatcher::new(&moved.apply_mesh(&smiling)).unwrap(),
         )
         .unwrap();
         assert!((r - smile).abs() < 1e-9, "{r} vs {smile}");

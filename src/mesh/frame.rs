@@ -152,6 +152,14 @@ impl Similarity {
         self.scale * (self.rotation * p) + self.translation
     }
 
+    /// `mesh` with every vertex mapped, its triangles as they are.
+    pub fn apply_mesh(&self, mesh: &TriMesh) -> TriMesh {
+        TriMesh::new(
+            mesh.positions.iter().map(|&p| self.apply(p)).collect(),
+            mesh.triangles.clone(),
+        )
+    }
+
     /// Maps a direction (no translation, no scale).
     pub fn apply_direction(&self, d: DVec3) -> DVec3 {
         self.rotation * d
