@@ -1,7 +1,7 @@
 //! The prototype's eyes shut to the target's before the dense stage registers again. The
 //! dense stage prices every departure from the template's shape, so an open-eyed
 //! template registered onto shut eyes stretches its upper lids down over the eyeballs
-//! only part of the way (on the eyes-shut tune heads the upper lids ended 2.5–5.5 mm
+//! only part of the way (on the eyes-shut tune heads the upper lids ended 2.1–5.5 mm
 //! off, open eyes' 0.7–1.3), and leaves the target's lids in front of its eyes
 //! unreached. Where the registration and the target lie apart around an eye, the
 //! template is posed with that eye's blink and the target registered again; an eye's
