@@ -24,13 +24,22 @@ use crate::rig::{EYES, Rig, TagKind};
 
 /// An eye whose registration and target lie further apart than this around it (the
 /// two ways' mean gaps added, a share of the eye's width, [`eye_gaps`]) is tried shut.
+/// Each try costs a registration: at this line 45 of the 52 shut or closing eyes of the
+/// eyes-shut tune heads were tried and 17 eyes of 68 held-out tune heads (at 0.015: 51
+/// and 32, the same eyes kept shut but three with gaps of 0.015–0.016).
 pub const GAP_TRIGGER: f64 = 0.02;
 
-/// The blink an eye tried shut is posed with.
+/// The blink an eye tried shut is posed with: the rig's blink turns the lid rigidly, a
+/// real lid unfolds from its crease, so part of the turn and the registration's own
+/// stretch fit best. Upper lids of the eyes-shut tune heads' shut or closing eyes (2.80
+/// mm from the open template): blinks of 0.35, 0.5, 0.65, 0.8 gave 1.94, 1.95, 2.18,
+/// 2.58 mm on every eye, 2.00, 1.85, 1.91, 2.11 kept as [`GAP_RATIO`] keeps them; the
+/// eyes shut all the way did best at 0.5, and 1 was worse than 0.8.
 pub const BLINK_TRIED: f64 = 0.5;
 
 /// An eye's blink is kept where its gap from the shut template is under this share of
-/// the open one's.
+/// the open one's: of the eyes-shut tune heads' fits, 42 of 52 shut or closing eyes and
+/// none of 20 open ones, whose shares were 0.93 and over.
 pub const GAP_RATIO: f64 = 0.85;
 
 /// An eye's blink is not kept where the shut template's registration strains that eye's
