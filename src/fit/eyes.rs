@@ -108,15 +108,19 @@ impl std::fmt::Display for EyesPose {
     }
 }
 
+/// The middle of the eye `ids` (one of [`EYES`]) and its width, its corners at
+/// `positions` through the rig's 68 landmarks `lm`; `None` for an index out of range.
+fn eye_middle(lm: &[u32], positions: &[DVec3], ids: &[usize; 6]) -> Option<(DVec3, f64)> {
+    let corner = |i: usize| positions.get(*lm.get(ids[i])? as usize).copied();
+    let (a, b) = (corner(0)?, corner(3)?);
+    Some((0.5 * (a + b), a.distance(b)))
+}
+
 /// The rig's blink tag of each eye (the one whose pivot lies nearest the eye's
 /// corners at the rig's rest positions `rest`), by name; `None` for an eye without one.
 fn blink_tags(rig: &Rig, rest: &[DVec3]) -> [Option<String>; 2] {
     let Some(lm) = rig.landmarks68.as_ref() else {
         return [None, None];
-    };
-    let centre = |ids: &[usize; 6]| {
-        let p = |i: usize| rest.get(lm[ids[i]] as usize).copied().unwrap_or(DVec3::NAN);
-        0.5 * (p(0) + p(3))
     };
     let tags: Vec<_> = rig
         .tags
@@ -125,7 +129,9 @@ fn blink_tags(rig: &Rig, rest: &[DVec3]) -> [Option<String>; 2] {
         .collect();
     let mut out = [None, None];
     for (o, (_, ids)) in out.iter_mut().zip(EYES.iter()) {
-        let c = centre(ids);
+        let Some((c, _)) = eye_middle(lm, rest, ids) else {
+            continue;
+        };
         *o = (tags.iter())
             .min_by(|a, b| {
                 let d = |t: &&&crate::rig::Tag| DVec3::from_array(t.pivot.origin).distance(c);
@@ -176,11 +182,7 @@ pub fn eye_gaps(
     let onto = SurfaceMatcher::new(&mesh).ok()?;
     let mut out = [0.0; 2];
     for (o, (_, ids)) in out.iter_mut().zip(EYES.iter()) {
-        let (a, b) = (
-            *registered.get(*lm.get(ids[0])? as usize)?,
-            *registered.get(*lm.get(ids[3])? as usize)?,
-        );
-        let (centre, width) = (0.5 * (a + b), a.distance(b));
+        let (centre, width) = eye_middle(lm, registered, ids)?;
         if width.is_nan() || width <= 0.0 {
             return None;
         }
@@ -203,12 +205,9 @@ pub fn eye_gaps(
 /// `None` where the rig has no 68 landmarks.
 pub fn moved_away(proto: &PreparedPrototype, open: &[DVec3], shut: &[DVec3]) -> Option<f64> {
     let lm = proto.prototype.rig.landmarks68.as_ref()?;
-    let mut eyes = Vec::new();
-    for (_, ids) in &EYES {
-        let a = *open.get(*lm.get(ids[0])? as usize)?;
-        let b = *open.get(*lm.get(ids[3])? as usize)?;
-        eyes.push((0.5 * (a + b), a.distance(b)));
-    }
+    let eyes = (EYES.iter())
+        .map(|(_, ids)| eye_middle(lm, open, ids))
+        .collect::<Option<Vec<_>>>()?;
     let width = eyes.iter().map(|e| e.1).sum::<f64>() / eyes.len() as f64;
     let (sum, n) = (open.iter().zip(shut))
         .filter(|(p, _)| eyes.iter().all(|(c, _)| p.distance(*c) > 1.5 * width))
@@ -228,9 +227,8 @@ pub(super) struct EyesTrial {
 /// ([`eye_gaps`]): that eye shut by [`BLINK_TRIED`] and registered by `run`, and its
 /// blink kept where its gap falls under [`GAP_RATIO`] of the open one's, its lower
 /// lid's strain stays under [`LOWER_LID_STRAIN`] and the rest of the head moved under
-/// [`MOVED_AWAY`]. Where both
-/// eyes were tried and only one closed its gap, the template with that one shut is
-/// registered again. `None` where no eye was tried.
+/// [`MOVED_AWAY`]. Where both eyes were tried and only one closed its gap, the template
+/// with that one shut is registered again. `None` where no eye was tried.
 pub(super) fn try_shut(
     proto: &PreparedPrototype,
     registered: &[DVec3],
@@ -270,14 +268,14 @@ pub(super) fn try_shut(
     // Which of the eyes `blink` shut in the registration `result` (from `mesh`) closed
     // their gaps without dragging their lower lids or moving the rest of the head, with
     // the gaps, strains and move.
+    let lower_lids = EYES.map(|(side, _)| region_edges(proto, &[&format!("lower_eyelid_{side}")]));
     let judge = |blink: [f64; 2], mesh: &TriMesh, result: &DenseResult| {
         let shut_gaps = gaps(&result.positions).unwrap_or(open_gaps);
         let away = moved_away(proto, registered, &result.positions).unwrap_or(0.0);
         let mut strains = [0.0; 2];
-        for ((s, (side, _)), &b) in strains.iter_mut().zip(&EYES).zip(&blink) {
-            let lower = format!("lower_eyelid_{side}");
-            if let Some(edges) = (b > 0.0).then(|| region_edges(proto, &[&lower])).flatten() {
-                *s = region_strain(&edges, &mesh.positions, &result.positions);
+        for ((s, edges), &b) in strains.iter_mut().zip(&lower_lids).zip(&blink) {
+            if let Some(edges) = edges.as_ref().filter(|_| b > 0.0) {
+                *s = region_strain(edges, &mesh.positions, &result.positions);
             }
         }
         let closer = [0, 1].map(|i| {

@@ -25,8 +25,8 @@ pub use mirror::{MirrorMap, Mirrored, complete_by_mirror};
 pub use orient::{ORIENT_MARGIN, choose_axes};
 pub use outputs::{FitReport, write_outputs};
 pub use pose::{
-    JAW_MIN, JAW_SHARE, JawPose, LIPS_APART, corners_raised, jaw_pose, lip_heights, lip_opening,
-    posed_template,
+    JAW_MIN, JAW_SHARE, JawPose, LIPS_APART, corners_raised, jaw_contractions, jaw_pose,
+    lip_heights, lip_opening, posed_template,
 };
 pub use prepare::{PreparedPrototype, PreparedTarget};
 pub use reach::{REACH_RETRY, REACH_RETRY_PULL, REACH_TOLERANCE, REACH_WARNING, Reach, reach};
@@ -583,7 +583,8 @@ struct DenseRun {
     jaw: Option<JawPose>,
     /// Where poses of the template were tried ([`strain::try_poses`]): why, and the one kept.
     template: Option<strain::TemplateChoice>,
-    /// Where the first registration found the eyes closing: the blinks tried ([`shut_eyes`]).
+    /// Where the registration lay apart from the target around an eye: the blinks tried
+    /// and kept ([`eyes::try_shut`]).
     eyes: Option<EyesPose>,
 }
 
@@ -725,8 +726,8 @@ pub struct FitResult {
     /// corners raised, [`PoseTemplate::Auto`]; or [`PoseTemplate::Smile`]): the poses
     /// registered from and the one kept.
     pub template: Option<strain::TemplateChoice>,
-    /// Where the first registration found the eyes closing ([`EyesShut::Auto`]): their
-    /// openings, the blinks tried, and whether the shut template was kept.
+    /// Where the registration lay apart from the target around an eye
+    /// ([`EyesShut::Auto`]): the gaps, the blinks tried and those kept.
     pub eyes: Option<EyesPose>,
     /// What a one-sided scan lacked, taken from the side it has (`None`: nothing moved).
     pub mirrored: Option<mirror::Mirrored>,
@@ -1010,7 +1011,6 @@ pub fn fit_prepared(
             };
         let register = |template: &TriMesh| finish(template, run(template, &params.dense_params)?);
         let mut registration = register(&proto.framed)?;
-        let rig = &proto.prototype.rig;
         // The template's contractions for the registration kept.
         let mut pose: BTreeMap<String, f64> = BTreeMap::new();
         // Where the lips came out apart, again from the template with its jaw open.
@@ -1020,7 +1020,7 @@ pub fn fit_prepared(
         };
         let mut template = None;
         let opened = jaw.and_then(|j| {
-            let c = pose_contractions(rig, "jaw", j.jaw.clamp(0.0, 1.0))?;
+            let c = jaw_contractions(proto, j.jaw)?;
             posed(proto, &c).map(|m| (c, m))
         });
         if let Some((c, posed)) = opened {

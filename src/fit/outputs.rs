@@ -166,10 +166,9 @@ pub struct FitReport {
     /// strain, and the pose kept.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub template: Option<super::TemplateChoice>,
-    /// Where the dense stage found the eyes closing: each eye's opening in its first
-    /// registration (a share of the prototype's), the blinks the template was shut by,
-    /// the eyelids' strain from the open template and the shut one, and whether the
-    /// shut one was kept.
+    /// Where the dense stage found the registration apart from the target around an eye:
+    /// each eye's gap open and shut, the blinks tried, the lower lids' strain and the
+    /// rest of the head's move from the shut template, and the blinks kept.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub eyes: Option<super::EyesPose>,
     /// Where the scan lacked part of one side and the fit took it from the other: how

@@ -6,6 +6,8 @@
 //! posed with the rig's jaw by a share of that opening and registered again
 //! (docs/dense-stage.md, "Session 24").
 
+use std::collections::BTreeMap;
+
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
@@ -185,9 +187,15 @@ pub fn corners_raised(
     (upper - lower >= 0.5 * (own_upper - own_lower)).then_some(own_upper - upper)
 }
 
+/// The contractions that open the rig's jaw to `jaw` (clamped to 0..1); `None` where
+/// the rig has no jaw.
+pub fn jaw_contractions(proto: &PreparedPrototype, jaw: f64) -> Option<BTreeMap<String, f64>> {
+    super::strain::pose_contractions(&proto.prototype.rig, "jaw", jaw.clamp(0.0, 1.0))
+}
+
 /// The prototype's framed mesh with the rig's jaw at `jaw` (0..1).
 pub fn posed_template(proto: &PreparedPrototype, jaw: f64) -> Option<TriMesh> {
-    super::strain::posed_by(proto, "jaw", jaw.clamp(0.0, 1.0))
+    super::strain::posed(proto, &jaw_contractions(proto, jaw)?)
 }
 
 /// How far to open the template's jaw for a target whose first registration is
